@@ -1,0 +1,241 @@
+//! AGRoL's metrics (`utils/metrics.py`): MPJRE, MPJPE and its joint groups, MPJVE and jitter,
+//! averaged over the frames of a sequence; `SequenceMetrics::mean` averages over sequences.
+
+use crate::rotation::quat_to_axis_angle;
+use crate::skeleton::{HANDS, LOWER_BODY, NUM_JOINTS, ROOT, UPPER_BODY};
+use glam::{Quat, Vec3};
+use std::f32::consts::PI;
+
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct SequenceMetrics {
+    /// Mean absolute axis-angle difference of local rotations, joints 1–21, degrees.
+    pub mpjre_deg: f32,
+    /// Mean per-joint position error over all 22 joints, cm.
+    pub mpjpe_cm: f32,
+    pub upper_pe_cm: f32,
+    pub lower_pe_cm: f32,
+    pub hand_pe_cm: f32,
+    pub root_pe_cm: f32,
+    /// Mean per-joint velocity error, cm/s.
+    pub mpjve_cms: f32,
+    /// Mean norm of the third derivative of positions (m/s³), predicted and ground truth.
+    pub jitter_pred: f32,
+    pub jitter_gt: f32,
+}
+
+impl SequenceMetrics {
+    /// Predicted jitter over ground-truth jitter, the paper's ratio.
+    pub fn jitter_ratio(&self) -> f32 {
+        if self.jitter_gt > 0.0 {
+            self.jitter_pred / self.jitter_gt
+        } else {
+            f32::NAN
+        }
+    }
+
+    /// Average over sequences (AGRoL averages per sequence, then over sequences).
+    pub fn mean(all: &[SequenceMetrics]) -> SequenceMetrics {
+        let n = all.len().max(1) as f32;
+        let sum = |f: fn(&SequenceMetrics) -> f32| all.iter().map(f).sum::<f32>() / n;
+        SequenceMetrics {
+            mpjre_deg: sum(|m| m.mpjre_deg),
+            mpjpe_cm: sum(|m| m.mpjpe_cm),
+            upper_pe_cm: sum(|m| m.upper_pe_cm),
+            lower_pe_cm: sum(|m| m.lower_pe_cm),
+            hand_pe_cm: sum(|m| m.hand_pe_cm),
+            root_pe_cm: sum(|m| m.root_pe_cm),
+            mpjve_cms: sum(|m| m.mpjve_cms),
+            jitter_pred: sum(|m| m.jitter_pred),
+            jitter_gt: sum(|m| m.jitter_gt),
+        }
+    }
+}
+
+#[derive(Debug, PartialEq)]
+pub enum MetricsError {
+    LengthMismatch { predicted: usize, ground_truth: usize },
+    Empty,
+}
+
+impl std::fmt::Display for MetricsError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            MetricsError::LengthMismatch { predicted, ground_truth } => write!(
+                f,
+                "predicted sequence has {predicted} frames, ground truth has {ground_truth}"
+            ),
+            MetricsError::Empty => write!(f, "cannot evaluate an empty sequence"),
+        }
+    }
+}
+
+impl std::error::Error for MetricsError {}
+
+fn position_error(pred: &[[Vec3; NUM_JOINTS]], gt: &[[Vec3; NUM_JOINTS]], joints: &[usize]) -> f32 {
+    let mut sum = 0.0f64;
+    for (p, g) in pred.iter().zip(gt) {
+        for &j in joints {
+            sum += (p[j] - g[j]).length() as f64;
+        }
+    }
+    (sum / (pred.len() * joints.len()) as f64) as f32
+}
+
+fn jitter(pos: &[[Vec3; NUM_JOINTS]], fps: f32) -> f32 {
+    if pos.len() < 4 {
+        return 0.0;
+    }
+    let mut sum = 0.0f64;
+    for t in 3..pos.len() {
+        for j in 0..NUM_JOINTS {
+            let d = pos[t][j] - 3.0 * pos[t - 1][j] + 3.0 * pos[t - 2][j] - pos[t - 3][j];
+            sum += (d * fps.powi(3)).length() as f64;
+        }
+    }
+    (sum / ((pos.len() - 3) * NUM_JOINTS) as f64) as f32
+}
+
+/// Wrap an angle difference into [−π, π] like AGRoL does component-wise.
+fn wrap(mut d: f32) -> f32 {
+    if d > PI {
+        d -= 2.0 * PI;
+    }
+    if d < -PI {
+        d += 2.0 * PI;
+    }
+    d
+}
+
+/// Metrics of one sequence: global joint positions and local rotations per frame.
+pub fn evaluate_sequence(
+    pred_positions: &[[Vec3; NUM_JOINTS]],
+    gt_positions: &[[Vec3; NUM_JOINTS]],
+    pred_local: &[[Quat; NUM_JOINTS]],
+    gt_local: &[[Quat; NUM_JOINTS]],
+    fps: f32,
+) -> Result<SequenceMetrics, MetricsError> {
+    let n = gt_positions.len();
+    for len in [pred_positions.len(), pred_local.len(), gt_local.len()] {
+        if len != n {
+            return Err(MetricsError::LengthMismatch { predicted: len, ground_truth: n });
+        }
+    }
+    if n == 0 {
+        return Err(MetricsError::Empty);
+    }
+    let all: Vec<usize> = (0..NUM_JOINTS).collect();
+
+    let mut rot_sum = 0.0f64;
+    for (p, g) in pred_local.iter().zip(gt_local) {
+        for j in 1..NUM_JOINTS {
+            let d = quat_to_axis_angle(g[j]) - quat_to_axis_angle(p[j]);
+            rot_sum += (wrap(d.x).abs() + wrap(d.y).abs() + wrap(d.z).abs()) as f64;
+        }
+    }
+    let mpjre = rot_sum / (n * (NUM_JOINTS - 1) * 3) as f64;
+
+    let mut vel_sum = 0.0f64;
+    for t in 1..n {
+        for j in 0..NUM_JOINTS {
+            let vp = (pred_positions[t][j] - pred_positions[t - 1][j]) * fps;
+            let vg = (gt_positions[t][j] - gt_positions[t - 1][j]) * fps;
+            vel_sum += (vp - vg).length() as f64;
+        }
+    }
+    let mpjve = if n > 1 { vel_sum / ((n - 1) * NUM_JOINTS) as f64 } else { 0.0 };
+
+    Ok(SequenceMetrics {
+        mpjre_deg: mpjre.to_degrees() as f32,
+        mpjpe_cm: 100.0 * position_error(pred_positions, gt_positions, &all),
+        upper_pe_cm: 100.0 * position_error(pred_positions, gt_positions, &UPPER_BODY),
+        lower_pe_cm: 100.0 * position_error(pred_positions, gt_positions, &LOWER_BODY),
+        hand_pe_cm: 100.0 * position_error(pred_positions, gt_positions, &HANDS),
+        root_pe_cm: 100.0 * position_error(pred_positions, gt_positions, &ROOT),
+        mpjve_cms: 100.0 * mpjve as f32,
+        jitter_pred: jitter(pred_positions, fps),
+        jitter_gt: jitter(gt_positions, fps),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn still(n: usize) -> Vec<[Vec3; NUM_JOINTS]> {
+        vec![[Vec3::ZERO; NUM_JOINTS]; n]
+    }
+
+    #[test]
+    fn position_errors_by_group_hand_computed() {
+        let gt = still(2);
+        let mut pred = still(2);
+        // Frame 0: left wrist 10 cm off; frame 1: left knee 30 cm off.
+        pred[0][20] = Vec3::new(0.1, 0.0, 0.0);
+        pred[1][4] = Vec3::new(0.0, 0.3, 0.0);
+        let rot = vec![[Quat::IDENTITY; NUM_JOINTS]; 2];
+        let m = evaluate_sequence(&pred, &gt, &rot, &rot, 60.0).unwrap();
+        assert!((m.mpjpe_cm - 40.0 / 44.0).abs() < 1e-4); // (10 + 30) / (2 × 22)
+        assert!((m.hand_pe_cm - 10.0 / 4.0).abs() < 1e-4); // 10 / (2 × 2)
+        assert!((m.lower_pe_cm - 30.0 / 18.0).abs() < 1e-4); // 30 / (2 × 9)
+        assert!((m.upper_pe_cm - 10.0 / 26.0).abs() < 1e-4); // 10 / (2 × 13)
+        assert_eq!(m.root_pe_cm, 0.0);
+        // Velocity: between the frames the wrist moves back 0.1 m and the knee 0.3 m, in 1/60 s.
+        let expected = (0.1 * 60.0 + 0.3 * 60.0) / 22.0 * 100.0;
+        assert!((m.mpjve_cms - expected).abs() < 1e-2);
+        assert_eq!(m.mpjre_deg, 0.0);
+    }
+
+    #[test]
+    fn rotation_error_hand_computed_with_wrapping() {
+        let pos = still(1);
+        let gt = [[Quat::IDENTITY; NUM_JOINTS]];
+        let mut pred = gt;
+        // 30° about X on one joint: |Δ| = (30°, 0, 0) → mean over 21 joints × 3 components.
+        pred[0][5] = Quat::from_rotation_x(30f32.to_radians());
+        let m = evaluate_sequence(&pos, &pos, &pred, &gt, 60.0).unwrap();
+        assert!((m.mpjre_deg - 30.0 / 63.0).abs() < 1e-4);
+        // The root (joint 0) is not part of MPJRE.
+        let mut pred = gt;
+        pred[0][0] = Quat::from_rotation_x(1.0);
+        let m = evaluate_sequence(&pos, &pos, &pred, &gt, 60.0).unwrap();
+        assert_eq!(m.mpjre_deg, 0.0);
+        assert!((wrap(1.9 * PI) + 0.1 * PI).abs() < 1e-5);
+    }
+
+    #[test]
+    fn jitter_of_a_cubic_path_is_its_third_derivative() {
+        // x(t) = t³ has x''' = 6 everywhere; with 60 fps finite differences this is exact.
+        let fps = 60.0;
+        let pos: Vec<[Vec3; NUM_JOINTS]> = (0..10)
+            .map(|i| {
+                let t = i as f32 / fps;
+                [Vec3::new(t * t * t, 0.0, 0.0); NUM_JOINTS]
+            })
+            .collect();
+        let rot = vec![[Quat::IDENTITY; NUM_JOINTS]; 10];
+        let still = still(10);
+        let m = evaluate_sequence(&pos, &still, &rot, &rot, fps).unwrap();
+        assert!((m.jitter_pred - 6.0).abs() < 1e-2, "{}", m.jitter_pred);
+        assert_eq!(m.jitter_gt, 0.0);
+        assert!(m.jitter_ratio().is_nan());
+    }
+
+    #[test]
+    fn mismatched_or_empty_sequences_are_errors() {
+        let rot = vec![[Quat::IDENTITY; NUM_JOINTS]; 2];
+        assert_eq!(
+            evaluate_sequence(&still(2), &still(3), &rot, &rot, 60.0),
+            Err(MetricsError::LengthMismatch { predicted: 2, ground_truth: 3 })
+        );
+        assert_eq!(evaluate_sequence(&[], &[], &[], &[], 60.0), Err(MetricsError::Empty));
+    }
+
+    #[test]
+    fn mean_over_sequences() {
+        let a = SequenceMetrics { mpjpe_cm: 2.0, jitter_pred: 1.0, jitter_gt: 2.0, ..Default::default() };
+        let b = SequenceMetrics { mpjpe_cm: 4.0, jitter_pred: 3.0, jitter_gt: 2.0, ..Default::default() };
+        let m = SequenceMetrics::mean(&[a, b]);
+        assert_eq!(m.mpjpe_cm, 3.0);
+        assert_eq!(m.jitter_ratio(), 1.0);
+    }
+}

@@ -1,0 +1,258 @@
+//! Depth → points: pinhole back-projection, the body filter of DESIGN.md ("simple
+//! proximity and density assumptions") and depth-proportional sampling of P points.
+
+use crate::features::RigidPose;
+use crate::Rng;
+use glam::Vec3;
+use std::collections::HashMap;
+
+/// Points the networks consume per frame.
+pub const NUM_POINTS: usize = 100;
+
+/// Pinhole intrinsics in pixels. Camera looks down −Z with +Y up (OpenGL/WebXR view space);
+/// image rows go down.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Intrinsics {
+    pub width: usize,
+    pub height: usize,
+    pub fx: f32,
+    pub fy: f32,
+    pub cx: f32,
+    pub cy: f32,
+}
+
+impl Intrinsics {
+    /// Symmetric intrinsics from horizontal and vertical fields of view (radians).
+    pub fn from_fov(width: usize, height: usize, fov_x: f32, fov_y: f32) -> Self {
+        Self {
+            width,
+            height,
+            fx: width as f32 / (2.0 * (fov_x / 2.0).tan()),
+            fy: height as f32 / (2.0 * (fov_y / 2.0).tan()),
+            cx: width as f32 / 2.0,
+            cy: height as f32 / 2.0,
+        }
+    }
+
+    /// View-space point of pixel centre (u, v) at view depth `d` (metres along −Z).
+    pub fn unproject(&self, u: usize, v: usize, d: f32) -> Vec3 {
+        let x = (u as f32 + 0.5 - self.cx) / self.fx * d;
+        let y = -(v as f32 + 0.5 - self.cy) / self.fy * d;
+        Vec3::new(x, y, -d)
+    }
+
+    /// Pixel coordinates (continuous) and depth of a view-space point; `None` behind the camera.
+    pub fn project(&self, p: Vec3) -> Option<(f32, f32, f32)> {
+        let d = -p.z;
+        if d <= 1e-6 {
+            return None;
+        }
+        Some((p.x / d * self.fx + self.cx, -p.y / d * self.fy + self.cy, d))
+    }
+}
+
+/// Back-project a depth image (metres along the view axis; 0, NaN or out of
+/// `[near, far]` = no reading) into world points, visiting every `stride`-th pixel.
+/// Points are appended to `out` (cleared first), so the caller can reuse its buffer.
+pub fn backproject_depth(
+    depth: &[f32],
+    intrinsics: &Intrinsics,
+    sensor: &RigidPose,
+    near: f32,
+    far: f32,
+    stride: usize,
+    out: &mut Vec<Vec3>,
+) {
+    out.clear();
+    let stride = stride.max(1);
+    for v in (0..intrinsics.height).step_by(stride) {
+        for u in (0..intrinsics.width).step_by(stride) {
+            let d = depth.get(v * intrinsics.width + u).copied().unwrap_or(0.0);
+            if d.is_finite() && d >= near && d <= far {
+                let p = intrinsics.unproject(u, v, d);
+                out.push(sensor.position + sensor.rotation * p);
+            }
+        }
+    }
+}
+
+/// Keeps the points that belong to the user: near the head's vertical column, above the floor,
+/// not far above the head, and in a dense neighbourhood (drops isolated noise and stray room).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct BodyFilter {
+    /// Horizontal distance from the head column, metres.
+    pub radius: f32,
+    /// Minimum height above the floor, metres (drops the floor itself).
+    pub min_height: f32,
+    /// Maximum height above the head, metres.
+    pub max_above_head: f32,
+    /// Cell size of the density grid, metres.
+    pub density_cell: f32,
+    /// Minimum number of points in the 3×3×3 cells around a point.
+    pub min_neighbours: usize,
+}
+
+impl Default for BodyFilter {
+    fn default() -> Self {
+        Self { radius: 0.8, min_height: 0.02, max_above_head: 0.3, density_cell: 0.06, min_neighbours: 4 }
+    }
+}
+
+impl BodyFilter {
+    /// Indices of `points` that pass the filter, written to `keep` (cleared first).
+    pub fn apply(&self, points: &[Vec3], head: Vec3, keep: &mut Vec<usize>) {
+        keep.clear();
+        let r2 = self.radius * self.radius;
+        let near: Vec<usize> = (0..points.len())
+            .filter(|&i| {
+                let p = points[i];
+                let dx = p.x - head.x;
+                let dz = p.z - head.z;
+                dx * dx + dz * dz <= r2 && p.y >= self.min_height && p.y <= head.y + self.max_above_head
+            })
+            .collect();
+        let cell = |p: Vec3| {
+            let c = (p / self.density_cell).floor();
+            (c.x as i32, c.y as i32, c.z as i32)
+        };
+        let mut counts: HashMap<(i32, i32, i32), usize> = HashMap::with_capacity(near.len());
+        for &i in &near {
+            *counts.entry(cell(points[i])).or_insert(0) += 1;
+        }
+        for &i in &near {
+            let (x, y, z) = cell(points[i]);
+            let mut n = 0;
+            for dx in -1..=1 {
+                for dy in -1..=1 {
+                    for dz in -1..=1 {
+                        n += counts.get(&(x + dx, y + dy, z + dz)).copied().unwrap_or(0);
+                    }
+                }
+            }
+            // `n` counts the point itself.
+            if n > self.min_neighbours {
+                keep.push(i);
+            }
+        }
+    }
+}
+
+/// Sample `count` indices of `points` with probability proportional to their distance from
+/// the sensor (far body parts such as the feet cover fewer pixels). Without replacement when
+/// there are enough points (Efraimidis–Spirakis keys), with replacement otherwise.
+pub fn sample_by_depth(
+    points: &[Vec3],
+    candidates: &[usize],
+    sensor: Vec3,
+    count: usize,
+    rng: &mut Rng,
+) -> Vec<usize> {
+    if candidates.is_empty() || count == 0 {
+        return Vec::new();
+    }
+    let weight = |i: usize| (points[i] - sensor).length().max(1e-3);
+    if candidates.len() <= count {
+        let mut out: Vec<usize> = candidates.to_vec();
+        let total: f32 = candidates.iter().map(|&i| weight(i)).sum();
+        while out.len() < count {
+            let mut x = rng.uniform() * total;
+            let mut pick = candidates[candidates.len() - 1];
+            for &i in candidates {
+                x -= weight(i);
+                if x <= 0.0 {
+                    pick = i;
+                    break;
+                }
+            }
+            out.push(pick);
+        }
+        return out;
+    }
+    let mut keyed: Vec<(f32, usize)> = candidates
+        .iter()
+        .map(|&i| {
+            let u = rng.uniform().max(1e-12);
+            (u.ln() / weight(i), i)
+        })
+        .collect();
+    keyed.select_nth_unstable_by(count - 1, |a, b| b.0.total_cmp(&a.0));
+    keyed.truncate(count);
+    keyed.into_iter().map(|(_, i)| i).collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use glam::Quat;
+
+    #[test]
+    fn project_unproject_round_trip() {
+        let k = Intrinsics::from_fov(320, 240, 1.6, 1.3);
+        let p = k.unproject(17, 200, 1.3);
+        let (u, v, d) = k.project(p).unwrap();
+        assert!((u - 17.5).abs() < 1e-3 && (v - 200.5).abs() < 1e-3 && (d - 1.3).abs() < 1e-6);
+        // Centre pixel looks straight ahead; lower rows look down.
+        assert!(k.unproject(160, 239, 1.0).y < 0.0);
+        assert!(k.project(Vec3::new(0.0, 0.0, 1.0)).is_none());
+    }
+
+    #[test]
+    fn backprojection_skips_invalid_readings_and_applies_the_pose() {
+        let k = Intrinsics::from_fov(4, 2, 1.0, 1.0);
+        let depth = [1.0, 0.0, f32::NAN, 9.0, 2.0, 2.0, -1.0, 1.5];
+        let sensor = RigidPose::new(Vec3::new(0.0, 1.6, 0.0), Quat::from_rotation_x(-0.5));
+        let mut out = Vec::new();
+        backproject_depth(&depth, &k, &sensor, 0.1, 5.0, 1, &mut out);
+        assert_eq!(out.len(), 4);
+        let expect = sensor.position + sensor.rotation * k.unproject(0, 0, 1.0);
+        assert!((out[0] - expect).length() < 1e-6);
+        // A truncated buffer reads as missing depth, not a panic.
+        backproject_depth(&depth[..3], &k, &sensor, 0.1, 5.0, 1, &mut out);
+        assert_eq!(out.len(), 1);
+    }
+
+    #[test]
+    fn body_filter_keeps_the_dense_body_and_drops_room_floor_and_noise() {
+        let mut rng = Rng::new(4);
+        let head = Vec3::new(0.0, 1.6, 0.0);
+        let mut points = Vec::new();
+        for _ in 0..500 {
+            // A leg-like blob in front of the user.
+            points.push(Vec3::new(0.1 + 0.05 * rng.normal(), 0.5 + 0.2 * rng.normal(), -0.1));
+        }
+        let body = points.len();
+        points.push(Vec3::new(0.5, 1.0, 0.3)); // isolated outlier near the user
+        points.push(Vec3::new(2.0, 1.0, 0.0)); // room, outside the radius
+        points.push(Vec3::new(0.2, 0.0, -0.2)); // floor
+        let mut keep = Vec::new();
+        BodyFilter::default().apply(&points, head, &mut keep);
+        assert!(keep.len() > body * 9 / 10, "kept {}", keep.len());
+        assert!(keep.iter().all(|&i| i < body));
+    }
+
+    #[test]
+    fn sampling_prefers_far_points_and_pads_small_sets() {
+        let mut rng = Rng::new(5);
+        let sensor = Vec3::ZERO;
+        // 1000 near points at 0.5 m and 1000 far points at 1.5 m.
+        let points: Vec<Vec3> = (0..2000)
+            .map(|i| if i < 1000 { Vec3::new(0.0, 0.0, -0.5) } else { Vec3::new(0.0, 0.0, -1.5) })
+            .collect();
+        let all: Vec<usize> = (0..2000).collect();
+        let mut far = 0;
+        for _ in 0..50 {
+            let s = sample_by_depth(&points, &all, sensor, NUM_POINTS, &mut rng);
+            assert_eq!(s.len(), NUM_POINTS);
+            let mut sorted = s.clone();
+            sorted.sort();
+            sorted.dedup();
+            assert_eq!(sorted.len(), NUM_POINTS, "without replacement");
+            far += s.iter().filter(|&&i| i >= 1000).count();
+        }
+        let share = far as f32 / (50 * NUM_POINTS) as f32;
+        assert!((share - 0.75).abs() < 0.05, "far share {share}"); // 1.5 / (0.5 + 1.5)
+        let few = sample_by_depth(&points, &[3, 1500], sensor, 10, &mut rng);
+        assert_eq!(few.len(), 10);
+        assert!(sample_by_depth(&points, &[], sensor, 10, &mut rng).is_empty());
+    }
+}
