@@ -1,1 +1,37 @@
-fn main() {}
+//! `xrmbt`: the project's command line (data building and inspection; training and
+//! evaluation join here).
+
+mod cli_data;
+mod render;
+
+use std::process::ExitCode;
+
+const USAGE: &str = "usage:
+  xrmbt data inspect FILE                       one clip's checks as JSON
+  xrmbt data render FILE --frame N --out OUT.png [--body-seed S]
+  xrmbt data table DIR [--out docs/DATA-table.md]  the checks of every clip under DIR
+  xrmbt data build DIR --out OUT_DIR [--shapes K] [--seed S] [--val-subjects a,b]
+  xrmbt demo --out OUT_DIR                      render a demo from a bundled/registry clip";
+
+fn main() -> ExitCode {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let result = match args.iter().map(String::as_str).collect::<Vec<_>>().as_slice() {
+        ["data", "inspect", file] => cli_data::inspect(file),
+        ["data", "render", rest @ ..] => cli_data::render(rest),
+        ["data", "table", rest @ ..] => cli_data::table(rest),
+        ["data", "build", rest @ ..] => cli_data::build(rest),
+        ["demo", rest @ ..] => cli_data::demo(rest),
+        ["--help"] | ["-h"] | ["help"] => {
+            println!("{USAGE}");
+            Ok(())
+        }
+        _ => Err(format!("unrecognised arguments\n{USAGE}")),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("xrmbt: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}
