@@ -351,7 +351,7 @@ Frame Time: 0.0083333
         let e = parse(p, truncated).unwrap_err().to_string();
         assert!(e.contains("values") || e.contains("truncated"), "{e}");
         let e = parse(p, &TINY.replace("1 90 0 90", "1 90 x 90")).unwrap_err().to_string();
-        assert!(e.contains("`x` is not a finite number") && e.contains("bad.bvh:21"), "{e}");
+        assert!(e.contains("`x` is not a finite number") && e.contains("bad.bvh:20"), "{e}");
         let e = parse(p, &TINY.replace("0 90 0 0 0 0 0 0 0", "0 90 0 0 0 0 0 0")).unwrap_err().to_string();
         assert!(e.contains("8 values") && e.contains("9 channels"), "{e}");
         let e = parse(p, &TINY.replace("CHANNELS 3", "CHANNELS 9")).unwrap_err().to_string();
