@@ -82,7 +82,8 @@ pub fn backproject_depth(
 pub struct BodyFilter {
     /// Horizontal distance from the head column, metres.
     pub radius: f32,
-    /// Minimum height above the floor, metres (drops the floor itself).
+    /// Minimum height above the floor, metres: drops the floor, whose 2 cm sensor noise
+    /// puts 0.1 % of its points above 6 cm (3σ).
     pub min_height: f32,
     /// Maximum height above the head, metres.
     pub max_above_head: f32,
@@ -94,7 +95,7 @@ pub struct BodyFilter {
 
 impl Default for BodyFilter {
     fn default() -> Self {
-        Self { radius: 0.8, min_height: 0.02, max_above_head: 0.3, density_cell: 0.06, min_neighbours: 4 }
+        Self { radius: 0.8, min_height: 0.06, max_above_head: 0.3, density_cell: 0.06, min_neighbours: 4 }
     }
 }
 
