@@ -16,7 +16,10 @@ pub struct RigidPose {
 }
 
 impl RigidPose {
-    pub const IDENTITY: RigidPose = RigidPose { position: Vec3::ZERO, rotation: Quat::IDENTITY };
+    pub const IDENTITY: RigidPose = RigidPose {
+        position: Vec3::ZERO,
+        rotation: Quat::IDENTITY,
+    };
 
     pub fn new(position: Vec3, rotation: Quat) -> Self {
         Self { position, rotation }
@@ -32,7 +35,10 @@ impl RigidPose {
 
     pub fn inverse(&self) -> RigidPose {
         let r = self.rotation.inverse();
-        RigidPose { position: -(r * self.position), rotation: r }
+        RigidPose {
+            position: -(r * self.position),
+            rotation: r,
+        }
     }
 
     pub fn is_finite(&self) -> bool {
@@ -119,10 +125,23 @@ mod tests {
     fn invariant_to_where_the_user_stands_and_faces() {
         let (a0, b0) = sample(0.0, Vec3::ZERO);
         let (a1, b1) = sample(2.3, Vec3::new(4.0, 0.0, -1.5));
-        let f0 = three_point_features(&a0, &b0, &HeadingFrame::from_head(b0.head.position, b0.head.rotation));
-        let f1 = three_point_features(&a1, &b1, &HeadingFrame::from_head(b1.head.position, b1.head.rotation));
+        let f0 = three_point_features(
+            &a0,
+            &b0,
+            &HeadingFrame::from_head(b0.head.position, b0.head.rotation),
+        );
+        let f1 = three_point_features(
+            &a1,
+            &b1,
+            &HeadingFrame::from_head(b1.head.position, b1.head.rotation),
+        );
         for k in 0..FEATURE_DIM {
-            assert!((f0[k] - f1[k]).abs() < 1e-4, "feature {k}: {} vs {}", f0[k], f1[k]);
+            assert!(
+                (f0[k] - f1[k]).abs() < 1e-4,
+                "feature {k}: {} vs {}",
+                f0[k],
+                f1[k]
+            );
         }
     }
 

@@ -14,7 +14,10 @@ pub struct HeadingFrame {
 
 impl HeadingFrame {
     pub fn from_head(position: Vec3, rotation: Quat) -> Self {
-        Self { origin: Vec3::new(position.x, 0.0, position.z), yaw: yaw_of(rotation) }
+        Self {
+            origin: Vec3::new(position.x, 0.0, position.z),
+            yaw: yaw_of(rotation),
+        }
     }
 
     fn world_from_local_rotation(&self) -> Quat {

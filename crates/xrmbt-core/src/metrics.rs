@@ -53,14 +53,20 @@ impl SequenceMetrics {
 
 #[derive(Debug, PartialEq)]
 pub enum MetricsError {
-    LengthMismatch { predicted: usize, ground_truth: usize },
+    LengthMismatch {
+        predicted: usize,
+        ground_truth: usize,
+    },
     Empty,
 }
 
 impl std::fmt::Display for MetricsError {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
-            MetricsError::LengthMismatch { predicted, ground_truth } => write!(
+            MetricsError::LengthMismatch {
+                predicted,
+                ground_truth,
+            } => write!(
                 f,
                 "predicted sequence has {predicted} frames, ground truth has {ground_truth}"
             ),
@@ -117,7 +123,10 @@ pub fn evaluate_sequence(
     let n = gt_positions.len();
     for len in [pred_positions.len(), pred_local.len(), gt_local.len()] {
         if len != n {
-            return Err(MetricsError::LengthMismatch { predicted: len, ground_truth: n });
+            return Err(MetricsError::LengthMismatch {
+                predicted: len,
+                ground_truth: n,
+            });
         }
     }
     if n == 0 {
@@ -142,7 +151,11 @@ pub fn evaluate_sequence(
             vel_sum += (vp - vg).length() as f64;
         }
     }
-    let mpjve = if n > 1 { vel_sum / ((n - 1) * NUM_JOINTS) as f64 } else { 0.0 };
+    let mpjve = if n > 1 {
+        vel_sum / ((n - 1) * NUM_JOINTS) as f64
+    } else {
+        0.0
+    };
 
     Ok(SequenceMetrics {
         mpjre_deg: mpjre.to_degrees() as f32,
@@ -225,15 +238,31 @@ mod tests {
         let rot = vec![[Quat::IDENTITY; NUM_JOINTS]; 2];
         assert_eq!(
             evaluate_sequence(&still(2), &still(3), &rot, &rot, 60.0),
-            Err(MetricsError::LengthMismatch { predicted: 2, ground_truth: 3 })
+            Err(MetricsError::LengthMismatch {
+                predicted: 2,
+                ground_truth: 3
+            })
         );
-        assert_eq!(evaluate_sequence(&[], &[], &[], &[], 60.0), Err(MetricsError::Empty));
+        assert_eq!(
+            evaluate_sequence(&[], &[], &[], &[], 60.0),
+            Err(MetricsError::Empty)
+        );
     }
 
     #[test]
     fn mean_over_sequences() {
-        let a = SequenceMetrics { mpjpe_cm: 2.0, jitter_pred: 1.0, jitter_gt: 2.0, ..Default::default() };
-        let b = SequenceMetrics { mpjpe_cm: 4.0, jitter_pred: 3.0, jitter_gt: 2.0, ..Default::default() };
+        let a = SequenceMetrics {
+            mpjpe_cm: 2.0,
+            jitter_pred: 1.0,
+            jitter_gt: 2.0,
+            ..Default::default()
+        };
+        let b = SequenceMetrics {
+            mpjpe_cm: 4.0,
+            jitter_pred: 3.0,
+            jitter_gt: 2.0,
+            ..Default::default()
+        };
         let m = SequenceMetrics::mean(&[a, b]);
         assert_eq!(m.mpjpe_cm, 3.0);
         assert_eq!(m.jitter_ratio(), 1.0);

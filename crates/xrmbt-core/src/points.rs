@@ -95,7 +95,13 @@ pub struct BodyFilter {
 
 impl Default for BodyFilter {
     fn default() -> Self {
-        Self { radius: 0.8, min_height: 0.06, max_above_head: 0.3, density_cell: 0.06, min_neighbours: 4 }
+        Self {
+            radius: 0.8,
+            min_height: 0.06,
+            max_above_head: 0.3,
+            density_cell: 0.06,
+            min_neighbours: 4,
+        }
     }
 }
 
@@ -109,7 +115,9 @@ impl BodyFilter {
                 let p = points[i];
                 let dx = p.x - head.x;
                 let dz = p.z - head.z;
-                dx * dx + dz * dz <= r2 && p.y >= self.min_height && p.y <= head.y + self.max_above_head
+                dx * dx + dz * dz <= r2
+                    && p.y >= self.min_height
+                    && p.y <= head.y + self.max_above_head
             })
             .collect();
         let cell = |p: Vec3| {
@@ -219,7 +227,11 @@ mod tests {
         let mut points = Vec::new();
         for _ in 0..500 {
             // A leg-like blob in front of the user.
-            points.push(Vec3::new(0.1 + 0.05 * rng.normal(), 0.5 + 0.2 * rng.normal(), -0.1));
+            points.push(Vec3::new(
+                0.1 + 0.05 * rng.normal(),
+                0.5 + 0.2 * rng.normal(),
+                -0.1,
+            ));
         }
         let body = points.len();
         points.push(Vec3::new(0.5, 1.0, 0.3)); // isolated outlier near the user
@@ -237,7 +249,13 @@ mod tests {
         let sensor = Vec3::ZERO;
         // 1000 near points at 0.5 m and 1000 far points at 1.5 m.
         let points: Vec<Vec3> = (0..2000)
-            .map(|i| if i < 1000 { Vec3::new(0.0, 0.0, -0.5) } else { Vec3::new(0.0, 0.0, -1.5) })
+            .map(|i| {
+                if i < 1000 {
+                    Vec3::new(0.0, 0.0, -0.5)
+                } else {
+                    Vec3::new(0.0, 0.0, -1.5)
+                }
+            })
             .collect();
         let all: Vec<usize> = (0..2000).collect();
         let mut far = 0;

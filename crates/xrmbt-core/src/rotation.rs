@@ -6,7 +6,9 @@ use glam::{Mat3, Quat, Vec3};
 /// The 6D representation: first column then second column of the rotation matrix
 /// (the layout AGRoL uses after `matrot2sixd`).
 pub fn mat3_to_6d(m: &Mat3) -> [f32; 6] {
-    [m.x_axis.x, m.x_axis.y, m.x_axis.z, m.y_axis.x, m.y_axis.y, m.y_axis.z]
+    [
+        m.x_axis.x, m.x_axis.y, m.x_axis.z, m.y_axis.x, m.y_axis.y, m.y_axis.z,
+    ]
 }
 
 /// Gram–Schmidt back to a proper rotation. Degenerate input (zero or parallel columns)
@@ -16,7 +18,9 @@ pub fn mat3_from_6d(d: &[f32]) -> Mat3 {
     let b = Vec3::new(d[3], d[4], d[5]);
     let x = a.try_normalize().unwrap_or(Vec3::X);
     let y_raw = b - x * x.dot(b);
-    let y = y_raw.try_normalize().unwrap_or_else(|| x.any_orthonormal_vector());
+    let y = y_raw
+        .try_normalize()
+        .unwrap_or_else(|| x.any_orthonormal_vector());
     let z = x.cross(y);
     Mat3::from_cols(x, y, z)
 }

@@ -85,8 +85,9 @@ pub const PRIMARY_CHILD: [Option<usize>; NUM_JOINTS] = [
 ];
 
 /// Left/right counterpart of each joint (itself on the midline).
-pub const MIRROR: [usize; NUM_JOINTS] =
-    [0, 2, 1, 3, 5, 4, 6, 8, 7, 9, 11, 10, 12, 14, 13, 15, 17, 16, 19, 18, 21, 20];
+pub const MIRROR: [usize; NUM_JOINTS] = [
+    0, 2, 1, 3, 5, 4, 6, 8, 7, 9, 11, 10, 12, 14, 13, 15, 17, 16, 19, 18, 21, 20,
+];
 
 /// Joint groups of AGRoL's metrics.
 pub const UPPER_BODY: [usize; 13] = [3, 6, 9, 12, 13, 14, 15, 16, 17, 18, 19, 20, 21];
@@ -198,7 +199,10 @@ impl Skeleton {
             rotations[j] = rotations[parent] * local[j];
             positions[j] = positions[parent] + rotations[parent] * self.offsets[j];
         }
-        Pose { rotations, positions }
+        Pose {
+            rotations,
+            positions,
+        }
     }
 
     /// Length of the bone from each joint's parent to the joint (0 for the pelvis).
@@ -312,6 +316,9 @@ mod tests {
             let b = mirrored.positions[j];
             assert!((Vec3::new(-a.x, a.y, a.z) - b).length() < 1e-5, "joint {j}");
         }
-        assert_eq!(mirror_local_rotations(&mirror_local_rotations(&local)), local);
+        assert_eq!(
+            mirror_local_rotations(&mirror_local_rotations(&local)),
+            local
+        );
     }
 }

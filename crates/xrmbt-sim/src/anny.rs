@@ -23,7 +23,11 @@ pub fn find_wheel() -> Option<PathBuf> {
     }
     let mut starts = vec![std::env::current_dir().ok()?];
     starts.push(PathBuf::from(env!("CARGO_MANIFEST_DIR")));
-    starts.iter().find_map(|s| s.ancestors().map(|d| d.join(".cache/anny").join(WHEEL_NAME)).find(|p| p.is_file()))
+    starts.iter().find_map(|s| {
+        s.ancestors()
+            .map(|d| d.join(".cache/anny").join(WHEEL_NAME))
+            .find(|p| p.is_file())
+    })
 }
 
 pub struct AnnyAssets {
@@ -67,7 +71,11 @@ impl AnnyAssets {
                 Some("v") => {
                     let v: Vec<f32> = w.take(3).filter_map(|x| x.parse().ok()).collect();
                     if v.len() != 3 {
-                        return Err(Error::parse(path, 0, format!("base.obj: bad vertex line `{line}`")));
+                        return Err(Error::parse(
+                            path,
+                            0,
+                            format!("base.obj: bad vertex line `{line}`"),
+                        ));
                     }
                     a.vertices.push(Vec3::new(v[0], v[1], v[2]) * 0.1); // decimetres
                 }
@@ -86,7 +94,11 @@ impl AnnyAssets {
             }
         }
         if a.vertices.len() <= BODY_VERTICES || a.triangles.is_empty() {
-            return Err(Error::parse(path, 0, "base.obj has fewer vertices than the body"));
+            return Err(Error::parse(
+                path,
+                0,
+                "base.obj has fewer vertices than the body",
+            ));
         }
         let groups: HashMap<String, Vec<[usize; 2]>> =
             serde_json::from_str(&a.read_text("mesh_metadata/basemesh_vertex_groups.json")?)
@@ -102,46 +114,76 @@ impl AnnyAssets {
             .by_name(&full)
             .map_err(|e| Error::parse(&self.path, 0, format!("{full}: {e}")))?;
         let mut out = Vec::new();
-        f.read_to_end(&mut out).map_err(|e| Error::io(&self.path, e))?;
+        f.read_to_end(&mut out)
+            .map_err(|e| Error::io(&self.path, e))?;
         Ok(out)
     }
 
     fn read_text(&mut self, name: &str) -> Result<String> {
-        String::from_utf8(self.read_bytes(name)?).map_err(|_| Error::parse(&self.path, 0, format!("{name}: not UTF-8")))
+        String::from_utf8(self.read_bytes(name)?)
+            .map_err(|_| Error::parse(&self.path, 0, format!("{name}: not UTF-8")))
     }
 
     pub fn read_json(&mut self, name: &str) -> Result<serde_json::Value> {
-        serde_json::from_str(&self.read_text(name)?).map_err(|e| Error::parse(&self.path, 0, format!("{name}: {e}")))
+        serde_json::from_str(&self.read_text(name)?)
+            .map_err(|e| Error::parse(&self.path, 0, format!("{name}: {e}")))
     }
 
     /// Vertices of a vertex group (its ranges are inclusive).
     pub fn group(&self, name: &str) -> Option<Vec<usize>> {
-        self.groups.get(name).map(|ranges| ranges.iter().flat_map(|r| r[0]..=r[1]).collect())
+        self.groups
+            .get(name)
+            .map(|ranges| ranges.iter().flat_map(|r| r[0]..=r[1]).collect())
     }
 
     /// The `cmu_mb` rig: bone heads as vertex sets (cube means or explicit vertex means).
     pub fn rig(&mut self) -> Result<Vec<RigBone>> {
         let json = self.read_json("rigs/standard/rig.cmu_mb.json")?;
-        let obj = json.as_object().ok_or_else(|| Error::parse(&self.path, 0, "rig is not an object"))?;
+        let obj = json
+            .as_object()
+            .ok_or_else(|| Error::parse(&self.path, 0, "rig is not an object"))?;
         let mut bones = Vec::new();
         for (name, bone) in obj {
             let head = &bone["head"];
             let head_vertices = match head["strategy"].as_str() {
                 Some("CUBE") => {
                     let cube = head["cube_name"].as_str().unwrap_or_default();
-                    self.group(cube).ok_or_else(|| Error::parse(&self.path, 0, format!("rig: no vertex group {cube}")))?
+                    self.group(cube).ok_or_else(|| {
+                        Error::parse(&self.path, 0, format!("rig: no vertex group {cube}"))
+                    })?
                 }
                 Some("MEAN") => head["vertex_indices"]
                     .as_array()
-                    .map(|a| a.iter().filter_map(|v| v.as_u64().map(|x| x as usize)).collect())
+                    .map(|a| {
+                        a.iter()
+                            .filter_map(|v| v.as_u64().map(|x| x as usize))
+                            .collect()
+                    })
                     .unwrap_or_default(),
-                other => return Err(Error::parse(&self.path, 0, format!("rig: bone {name} strategy {other:?}"))),
+                other => {
+                    return Err(Error::parse(
+                        &self.path,
+                        0,
+                        format!("rig: bone {name} strategy {other:?}"),
+                    ))
+                }
             };
             if head_vertices.is_empty() || head_vertices.iter().any(|&v| v >= self.vertices.len()) {
-                return Err(Error::parse(&self.path, 0, format!("rig: bone {name} has no valid head vertices")));
+                return Err(Error::parse(
+                    &self.path,
+                    0,
+                    format!("rig: bone {name} has no valid head vertices"),
+                ));
             }
-            let parent = bone["parent"].as_str().filter(|p| !p.is_empty()).map(String::from);
-            bones.push(RigBone { name: name.clone(), parent, head_vertices });
+            let parent = bone["parent"]
+                .as_str()
+                .filter(|p| !p.is_empty())
+                .map(String::from);
+            bones.push(RigBone {
+                name: name.clone(),
+                parent,
+                head_vertices,
+            });
         }
         Ok(bones)
     }
@@ -149,7 +191,9 @@ impl AnnyAssets {
     /// `weights.cmu_mb.json`: per bone, (vertex, weight) pairs.
     pub fn skin_weights(&mut self) -> Result<HashMap<String, Vec<(usize, f32)>>> {
         let json = self.read_json("rigs/standard/weights.cmu_mb.json")?;
-        let w = json["weights"].as_object().ok_or_else(|| Error::parse(&self.path, 0, "weights: no `weights`"))?;
+        let w = json["weights"]
+            .as_object()
+            .ok_or_else(|| Error::parse(&self.path, 0, "weights: no `weights`"))?;
         Ok(w.iter()
             .map(|(bone, list)| {
                 let pairs = list
@@ -178,8 +222,17 @@ impl AnnyAssets {
             for line in text.lines() {
                 let w: Vec<&str> = line.split_whitespace().collect();
                 if w.len() == 4 && !line.starts_with('#') {
-                    let (Ok(i), Ok(x), Ok(y), Ok(z)) = (w[0].parse::<u32>(), w[1].parse::<f32>(), w[2].parse::<f32>(), w[3].parse::<f32>()) else {
-                        return Err(Error::parse(&self.path, 0, format!("{name}: bad line `{line}`")));
+                    let (Ok(i), Ok(x), Ok(y), Ok(z)) = (
+                        w[0].parse::<u32>(),
+                        w[1].parse::<f32>(),
+                        w[2].parse::<f32>(),
+                        w[3].parse::<f32>(),
+                    ) else {
+                        return Err(Error::parse(
+                            &self.path,
+                            0,
+                            format!("{name}: bad line `{line}`"),
+                        ));
                     };
                     offsets.push((i, Vec3::new(x, y, z) * 0.1));
                 }

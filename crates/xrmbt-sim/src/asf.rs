@@ -56,7 +56,11 @@ fn euler_in_order(values: [f32; 3], order: &str) -> Quat {
 fn num(path: &Path, line: usize, w: &str) -> Result<f32> {
     match w.parse::<f32>() {
         Ok(v) if v.is_finite() => Ok(v),
-        _ => Err(Error::parse(path, line, format!("`{w}` is not a finite number"))),
+        _ => Err(Error::parse(
+            path,
+            line,
+            format!("`{w}` is not a finite number"),
+        )),
     }
 }
 
@@ -91,22 +95,26 @@ pub fn parse_asf(path: &Path, text: &str) -> Result<Asf> {
                 "angle" if words.len() > 1 => degrees = words[1].eq_ignore_ascii_case("deg"),
                 _ => {}
             },
-            "root" => {
-                if words[0] == "order" {
-                    let mut dof = Vec::new();
-                    for w in &words[1..] {
-                        dof.push(match w.to_ascii_lowercase().as_str() {
-                            "rx" => 0,
-                            "ry" => 1,
-                            "rz" => 2,
-                            "tx" => 3,
-                            "ty" => 4,
-                            "tz" => 5,
-                            other => return Err(Error::parse(path, line_no, format!("unknown root order `{other}`"))),
-                        });
-                    }
-                    bones[0].dof = dof;
+            "root" if words[0] == "order" => {
+                let mut dof = Vec::new();
+                for w in &words[1..] {
+                    dof.push(match w.to_ascii_lowercase().as_str() {
+                        "rx" => 0,
+                        "ry" => 1,
+                        "rz" => 2,
+                        "tx" => 3,
+                        "ty" => 4,
+                        "tz" => 5,
+                        other => {
+                            return Err(Error::parse(
+                                path,
+                                line_no,
+                                format!("unknown root order `{other}`"),
+                            ))
+                        }
+                    });
                 }
+                bones[0].dof = dof;
             }
             "bonedata" => match words[0] {
                 "begin" => {
@@ -124,9 +132,9 @@ pub fn parse_asf(path: &Path, text: &str) -> Result<Asf> {
                     _ => return Err(Error::parse(path, line_no, "bone without a name")),
                 },
                 key => {
-                    let b = current
-                        .as_mut()
-                        .ok_or_else(|| Error::parse(path, line_no, format!("`{key}` outside begin/end")))?;
+                    let b = current.as_mut().ok_or_else(|| {
+                        Error::parse(path, line_no, format!("`{key}` outside begin/end"))
+                    })?;
                     match key {
                         "name" if words.len() > 1 => b.name = words[1].to_string(),
                         "direction" if words.len() >= 4 => {
@@ -138,7 +146,11 @@ pub fn parse_asf(path: &Path, text: &str) -> Result<Asf> {
                         }
                         "length" if words.len() > 1 => b.length = num(path, line_no, words[1])?,
                         "axis" if words.len() >= 4 => {
-                            let k = if degrees { std::f32::consts::PI / 180.0 } else { 1.0 };
+                            let k = if degrees {
+                                std::f32::consts::PI / 180.0
+                            } else {
+                                1.0
+                            };
                             let v = [
                                 num(path, line_no, words[1])? * k,
                                 num(path, line_no, words[2])? * k,
@@ -154,7 +166,11 @@ pub fn parse_asf(path: &Path, text: &str) -> Result<Asf> {
                                     "rz" => 2,
                                     "tx" | "ty" | "tz" | "l" => 6, // translation/stretch: ignored
                                     other => {
-                                        return Err(Error::parse(path, line_no, format!("unknown dof `{other}`")))
+                                        return Err(Error::parse(
+                                            path,
+                                            line_no,
+                                            format!("unknown dof `{other}`"),
+                                        ))
                                     }
                                 });
                             }
@@ -175,30 +191,63 @@ pub fn parse_asf(path: &Path, text: &str) -> Result<Asf> {
         }
     }
     if current.is_some() {
-        return Err(Error::parse(path, 0, "bone data ends inside a begin/end block (truncated?)"));
+        return Err(Error::parse(
+            path,
+            0,
+            "bone data ends inside a begin/end block (truncated?)",
+        ));
     }
-    let index: HashMap<String, usize> = bones.iter().enumerate().map(|(i, b)| (b.name.clone(), i)).collect();
+    let index: HashMap<String, usize> = bones
+        .iter()
+        .enumerate()
+        .map(|(i, b)| (b.name.clone(), i))
+        .collect();
     for (line, parent, children) in hierarchy {
-        let p = *index
-            .get(&parent)
-            .ok_or_else(|| Error::parse(path, line, format!("hierarchy names unknown bone `{parent}`")))?;
+        let p = *index.get(&parent).ok_or_else(|| {
+            Error::parse(
+                path,
+                line,
+                format!("hierarchy names unknown bone `{parent}`"),
+            )
+        })?;
         for c in children {
-            let ci = *index
-                .get(&c)
-                .ok_or_else(|| Error::parse(path, line, format!("hierarchy names unknown bone `{c}`")))?;
+            let ci = *index.get(&c).ok_or_else(|| {
+                Error::parse(path, line, format!("hierarchy names unknown bone `{c}`"))
+            })?;
             bones[ci].parent = Some(p);
         }
     }
     if bones.len() < 2 || bones.iter().skip(1).any(|b| b.parent.is_none()) {
-        let orphans: Vec<&str> = bones.iter().skip(1).filter(|b| b.parent.is_none()).map(|b| b.name.as_str()).collect();
-        return Err(Error::parse(path, 0, format!("bones without a parent in :hierarchy: {}", orphans.join(", "))));
+        let orphans: Vec<&str> = bones
+            .iter()
+            .skip(1)
+            .filter(|b| b.parent.is_none())
+            .map(|b| b.name.as_str())
+            .collect();
+        return Err(Error::parse(
+            path,
+            0,
+            format!(
+                "bones without a parent in :hierarchy: {}",
+                orphans.join(", ")
+            ),
+        ));
     }
-    Ok(Asf { bones, scale, degrees })
+    Ok(Asf {
+        bones,
+        scale,
+        degrees,
+    })
 }
 
 /// AMC frames: per bone, the values of its dofs in file order.
 pub fn parse_amc(path: &Path, text: &str, asf: &Asf) -> Result<Vec<Vec<Vec<f32>>>> {
-    let index: HashMap<&str, usize> = asf.bones.iter().enumerate().map(|(i, b)| (b.name.as_str(), i)).collect();
+    let index: HashMap<&str, usize> = asf
+        .bones
+        .iter()
+        .enumerate()
+        .map(|(i, b)| (b.name.as_str(), i))
+        .collect();
     let mut frames: Vec<Vec<Vec<f32>>> = Vec::new();
     for (i, raw) in text.lines().enumerate() {
         let line_no = i + 1;
@@ -211,9 +260,9 @@ pub fn parse_amc(path: &Path, text: &str, asf: &Asf) -> Result<Vec<Vec<Vec<f32>>
             frames.push(vec![Vec::new(); asf.bones.len()]);
             continue;
         }
-        let frame = frames
-            .last_mut()
-            .ok_or_else(|| Error::parse(path, line_no, "bone values before the first frame number"))?;
+        let frame = frames.last_mut().ok_or_else(|| {
+            Error::parse(path, line_no, "bone values before the first frame number")
+        })?;
         let b = *index
             .get(words[0])
             .ok_or_else(|| Error::parse(path, line_no, format!("unknown bone `{}`", words[0])))?;
@@ -222,10 +271,17 @@ pub fn parse_amc(path: &Path, text: &str, asf: &Asf) -> Result<Vec<Vec<Vec<f32>>
             return Err(Error::parse(
                 path,
                 line_no,
-                format!("bone {} has {} values, its dof declares {expected}", words[0], words.len() - 1),
+                format!(
+                    "bone {} has {} values, its dof declares {expected}",
+                    words[0],
+                    words.len() - 1
+                ),
             ));
         }
-        frame[b] = words[1..].iter().map(|w| num(path, line_no, w)).collect::<Result<_>>()?;
+        frame[b] = words[1..]
+            .iter()
+            .map(|w| num(path, line_no, w))
+            .collect::<Result<_>>()?;
     }
     if frames.is_empty() {
         return Err(Error::parse(path, 0, "no frames"));
@@ -238,7 +294,11 @@ pub fn parse_amc(path: &Path, text: &str, asf: &Asf) -> Result<Vec<Vec<Vec<f32>>
                 return Err(Error::parse(
                     path,
                     0,
-                    format!("frame {} of {last} has no values for bone {} (truncated?)", n + 1, bone.name),
+                    format!(
+                        "frame {} of {last} has no values for bone {} (truncated?)",
+                        n + 1,
+                        bone.name
+                    ),
                 ));
             }
         }
@@ -249,7 +309,11 @@ pub fn parse_amc(path: &Path, text: &str, asf: &Asf) -> Result<Vec<Vec<Vec<f32>>
 impl Asf {
     /// Global poses of the joints (bone starts) for one frame, or the rest pose for `None`.
     fn pose(&self, values: Option<&[Vec<f32>]>) -> Vec<RigidPose> {
-        let k = if self.degrees { std::f32::consts::PI / 180.0 } else { 1.0 };
+        let k = if self.degrees {
+            std::f32::consts::PI / 180.0
+        } else {
+            1.0
+        };
         let n = self.bones.len();
         let mut rot = vec![Quat::IDENTITY; n];
         let mut start = vec![Vec3::ZERO; n];
@@ -277,7 +341,8 @@ impl Asf {
                 Some(p) => {
                     rot[b] = (rot[p] * local).normalize();
                     start[b] = end[p];
-                    end[b] = start[b] + rot[b] * (bone.direction.normalize_or_zero() * bone.length * self.scale);
+                    end[b] = start[b]
+                        + rot[b] * (bone.direction.normalize_or_zero() * bone.length * self.scale);
                 }
             }
         }
@@ -295,7 +360,10 @@ impl Asf {
 /// The `.asf` for an `.amc`: `SS.asf` for `SS_TT.amc`, else the only `.asf` in the folder.
 pub fn skeleton_path_for(amc: &Path) -> Result<PathBuf> {
     let dir = amc.parent().unwrap_or(Path::new("."));
-    let stem = amc.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+    let stem = amc
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default();
     if let Some((subject, _)) = stem.split_once('_') {
         let p = dir.join(format!("{subject}.asf"));
         if p.is_file() {
@@ -309,8 +377,14 @@ pub fn skeleton_path_for(amc: &Path) -> Result<PathBuf> {
         .collect();
     match asfs.as_slice() {
         [one] => Ok(one.clone()),
-        [] => Err(Error::Invalid(format!("{}: no .asf skeleton beside it", amc.display()))),
-        _ => Err(Error::Invalid(format!("{}: several .asf files beside it and none named after the subject", amc.display()))),
+        [] => Err(Error::Invalid(format!(
+            "{}: no .asf skeleton beside it",
+            amc.display()
+        ))),
+        _ => Err(Error::Invalid(format!(
+            "{}: several .asf files beside it and none named after the subject",
+            amc.display()
+        ))),
     }
 }
 
@@ -369,7 +443,7 @@ mod tests {
         let frames = parse_amc(Path::new("t.amc"), amc, &asf).unwrap();
         let pose = asf.pose(Some(&frames[0]));
         assert!((pose[0].position.y - 1.0).abs() < 1e-3); // 17.7165 × 0.0254 / 0.45 = 1 m
-        // rx 90° in a bone frame rolled 20° about Z still swings the leg forward/backward.
+                                                          // rx 90° in a bone frame rolled 20° about Z still swings the leg forward/backward.
         let leg = pose[1].rotation * Vec3::NEG_Y;
         assert!(leg.y.abs() < 0.35 && leg.z.abs() > 0.9, "{leg}");
     }
@@ -378,15 +452,30 @@ mod tests {
     fn malformed_amc_is_a_clear_error() {
         let asf = parse_asf(Path::new("t.asf"), ASF).unwrap();
         let p = Path::new("t.amc");
-        let e = parse_amc(p, "1\nroot 0 0 0 0 0 0\nlfemur 1 2\n", &asf).unwrap_err().to_string();
+        let e = parse_amc(p, "1\nroot 0 0 0 0 0 0\nlfemur 1 2\n", &asf)
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("t.amc:3") && e.contains("2 values"), "{e}");
-        let e = parse_amc(p, "1\nroot 0 0 0 0 0 0\nlfemur 1 2 z\n", &asf).unwrap_err().to_string();
+        let e = parse_amc(p, "1\nroot 0 0 0 0 0 0\nlfemur 1 2 z\n", &asf)
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("`z`"), "{e}");
-        let e = parse_amc(p, "1\nroot 0 0 0 0 0 0\nlfemur 1 2 3\n2\nroot 0 0 0 0 0 0\n", &asf).unwrap_err().to_string();
+        let e = parse_amc(
+            p,
+            "1\nroot 0 0 0 0 0 0\nlfemur 1 2 3\n2\nroot 0 0 0 0 0 0\n",
+            &asf,
+        )
+        .unwrap_err()
+        .to_string();
         assert!(e.contains("truncated"), "{e}");
         let e = parse_amc(p, "1\nknee 0\n", &asf).unwrap_err().to_string();
         assert!(e.contains("unknown bone `knee`"), "{e}");
-        let e = parse_asf(Path::new("t.asf"), &ASF.replace("root lfemur", "root lfemur ltibia")).unwrap_err().to_string();
+        let e = parse_asf(
+            Path::new("t.asf"),
+            &ASF.replace("root lfemur", "root lfemur ltibia"),
+        )
+        .unwrap_err()
+        .to_string();
         assert!(e.contains("ltibia"), "{e}");
     }
 }

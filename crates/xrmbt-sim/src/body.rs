@@ -30,8 +30,14 @@ pub struct BodyShape {
 }
 
 impl BodyShape {
-    pub const AVERAGE: BodyShape =
-        BodyShape { gender: 0.5, age: 0.5, muscle: 0.5, weight: 0.5, height: 0.5, proportions: 0.5 };
+    pub const AVERAGE: BodyShape = BodyShape {
+        gender: 0.5,
+        age: 0.5,
+        muscle: 0.5,
+        weight: 0.5,
+        height: 0.5,
+        proportions: 0.5,
+    };
 
     /// A random adult (about 20 to 60 years) of any build within MakeHuman's normal range.
     pub fn random_adult(rng: &mut Rng) -> Self {
@@ -46,9 +52,16 @@ impl BodyShape {
     }
 
     pub fn is_valid(&self) -> bool {
-        [self.gender, self.age, self.muscle, self.weight, self.height, self.proportions]
-            .iter()
-            .all(|v| (0.0..=1.0).contains(v))
+        [
+            self.gender,
+            self.age,
+            self.muscle,
+            self.weight,
+            self.height,
+            self.proportions,
+        ]
+        .iter()
+        .all(|v| (0.0..=1.0).contains(v))
     }
 
     /// The macrodetails targets and their weights for this shape (MakeHuman's macro rules).
@@ -63,15 +76,24 @@ impl BodyShape {
         };
         let three = |v: f32, stem: &'static str| -> [(String, f32); 2] {
             if v < 0.5 {
-                [(format!("min{stem}"), 1.0 - 2.0 * v), (format!("average{stem}"), 2.0 * v)]
+                [
+                    (format!("min{stem}"), 1.0 - 2.0 * v),
+                    (format!("average{stem}"), 2.0 * v),
+                ]
             } else {
-                [(format!("average{stem}"), 2.0 - 2.0 * v), (format!("max{stem}"), 2.0 * v - 1.0)]
+                [
+                    (format!("average{stem}"), 2.0 - 2.0 * v),
+                    (format!("max{stem}"), 2.0 * v - 1.0),
+                ]
             }
         };
         let muscle = three(self.muscle, "muscle");
         let weight = three(self.weight, "weight");
-        let (height_name, height_w) =
-            if self.height >= 0.5 { ("maxheight", 2.0 * self.height - 1.0) } else { ("minheight", 1.0 - 2.0 * self.height) };
+        let (height_name, height_w) = if self.height >= 0.5 {
+            ("maxheight", 2.0 * self.height - 1.0)
+        } else {
+            ("minheight", 1.0 - 2.0 * self.height)
+        };
         let (prop_name, prop_w) = if self.proportions >= 0.5 {
             ("idealproportions", 2.0 * self.proportions - 1.0)
         } else {
@@ -87,8 +109,14 @@ impl BodyShape {
                     for (w, ww) in &weight {
                         let base = gw * aw * mw * ww;
                         out.push((format!("universal-{g}-{a}-{m}-{w}"), base));
-                        out.push((format!("height/{g}-{a}-{m}-{w}-{height_name}"), base * height_w));
-                        out.push((format!("proportions/{g}-{a}-{m}-{w}-{prop_name}"), base * prop_w));
+                        out.push((
+                            format!("height/{g}-{a}-{m}-{w}-{height_name}"),
+                            base * height_w,
+                        ));
+                        out.push((
+                            format!("proportions/{g}-{a}-{m}-{w}-{prop_name}"),
+                            base * prop_w,
+                        ));
                     }
                 }
             }
@@ -128,7 +156,8 @@ impl BodyModel {
         let mut assets = AnnyAssets::open(wheel)?;
         let rig = assets.rig()?;
         let names: Vec<String> = rig.iter().map(|b| b.name.clone()).collect();
-        let attach = map_by_name(&names).map_err(|e| Error::parse(wheel, 0, format!("cmu_mb rig: {e}")))?;
+        let attach =
+            map_by_name(&names).map_err(|e| Error::parse(wheel, 0, format!("cmu_mb rig: {e}")))?;
         let canonical_of: HashMap<&str, usize> = attach
             .iter()
             .enumerate()
@@ -138,8 +167,10 @@ impl BodyModel {
             .collect();
         // A rig bone folds onto the nearest mapped bone at or above it (LHipJoint → pelvis,
         // Neck1 → neck, fingers → wrist).
-        let parent_of: HashMap<&str, Option<&str>> =
-            rig.iter().map(|b| (b.name.as_str(), b.parent.as_deref())).collect();
+        let parent_of: HashMap<&str, Option<&str>> = rig
+            .iter()
+            .map(|b| (b.name.as_str(), b.parent.as_deref()))
+            .collect();
         let fold = |bone: &str| -> Option<usize> {
             let mut cur = Some(bone);
             while let Some(b) = cur {
@@ -163,17 +194,28 @@ impl BodyModel {
         let mut weights = Vec::with_capacity(BODY_VERTICES);
         for (v, a) in accum.iter().enumerate() {
             if a.is_empty() {
-                return Err(Error::parse(wheel, 0, format!("body vertex {v} has no skin weight")));
+                return Err(Error::parse(
+                    wheel,
+                    0,
+                    format!("body vertex {v} has no skin weight"),
+                ));
             }
             weights.push(top_influences(a.iter().map(|(&j, &w)| (j, w))));
         }
-        Ok(BodyModel { assets, rig, attach, weights })
+        Ok(BodyModel {
+            assets,
+            rig,
+            attach,
+            weights,
+        })
     }
 
     /// The body of one shape.
     pub fn body(&mut self, shape: &BodyShape) -> Result<Body> {
         if !shape.is_valid() {
-            return Err(Error::Invalid(format!("body shape parameters must lie in [0, 1]: {shape:?}")));
+            return Err(Error::Invalid(format!(
+                "body shape parameters must lie in [0, 1]: {shape:?}"
+            )));
         }
         let mut verts = self.assets.vertices.clone();
         for (name, w) in shape.target_weights() {
@@ -184,7 +226,10 @@ impl BodyModel {
             }
         }
         // MakeHuman faces +Z with its left at +X: turn to face −Z, put the soles on the floor.
-        let floor = verts[..BODY_VERTICES].iter().map(|v| v.y).fold(f32::MAX, f32::min);
+        let floor = verts[..BODY_VERTICES]
+            .iter()
+            .map(|v| v.y)
+            .fold(f32::MAX, f32::min);
         for v in &mut verts {
             *v = Vec3::new(-v.x, v.y - floor, -v.z);
         }
@@ -192,11 +237,15 @@ impl BodyModel {
             .rig
             .iter()
             .map(|b| {
-                let mean = b.head_vertices.iter().map(|&i| verts[i]).sum::<Vec3>() / b.head_vertices.len() as f32;
+                let mean = b.head_vertices.iter().map(|&i| verts[i]).sum::<Vec3>()
+                    / b.head_vertices.len() as f32;
                 RigidPose::new(mean, Quat::IDENTITY)
             })
             .collect();
-        let top = verts[..BODY_VERTICES].iter().map(|v| v.y).fold(f32::MIN, f32::max);
+        let top = verts[..BODY_VERTICES]
+            .iter()
+            .map(|v| v.y)
+            .fold(f32::MIN, f32::max);
         let head_joint = match self.attach[xrmbt_core::skeleton::Joint::Head.index()] {
             Attach::Joint(i) | Attach::Offset { joint: i, .. } => joints[i].position,
         };
@@ -250,7 +299,10 @@ impl Body {
         let m = self.skinning_transforms(pose);
         out.clear();
         out.extend(self.vertices.iter().zip(&self.weights).map(|(v, w)| {
-            w.iter().filter(|(_, x)| *x > 0.0).map(|&(j, x)| (m[j as usize].0 * *v + m[j as usize].1) * x).sum::<Vec3>()
+            w.iter()
+                .filter(|(_, x)| *x > 0.0)
+                .map(|&(j, x)| (m[j as usize].0 * *v + m[j as usize].1) * x)
+                .sum::<Vec3>()
         }));
     }
 
@@ -282,7 +334,10 @@ impl Body {
             cluster_of.push(id);
         }
         let vertices = sums.iter().map(|s| s.0 / s.2).collect();
-        let weights = sums.iter().map(|s| top_influences(s.1.iter().map(|(&j, &w)| (j, w)))).collect();
+        let weights = sums
+            .iter()
+            .map(|s| top_influences(s.1.iter().map(|(&j, &w)| (j, w))))
+            .collect();
         let mut seen = std::collections::HashSet::new();
         let triangles = self
             .triangles
@@ -295,6 +350,11 @@ impl Body {
                 seen.insert(k)
             })
             .collect();
-        Body { vertices, weights, triangles, ..self.clone() }
+        Body {
+            vertices,
+            weights,
+            triangles,
+            ..self.clone()
+        }
     }
 }

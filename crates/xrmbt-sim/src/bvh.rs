@@ -49,16 +49,26 @@ impl<'a> Tokens<'a> {
             .enumerate()
             .flat_map(|(i, l)| l.split_whitespace().map(move |w| (i + 1, w)))
             .collect();
-        Self { path, items, pos: 0 }
+        Self {
+            path,
+            items,
+            pos: 0,
+        }
     }
 
     fn line(&self) -> usize {
-        self.items.get(self.pos.min(self.items.len().saturating_sub(1))).map_or(0, |t| t.0)
+        self.items
+            .get(self.pos.min(self.items.len().saturating_sub(1)))
+            .map_or(0, |t| t.0)
     }
 
     fn next(&mut self, what: &str) -> Result<&'a str> {
         let t = self.items.get(self.pos).ok_or_else(|| {
-            Error::parse(self.path, self.line(), format!("file ends where {what} was expected (truncated?)"))
+            Error::parse(
+                self.path,
+                self.line(),
+                format!("file ends where {what} was expected (truncated?)"),
+            )
         })?;
         self.pos += 1;
         Ok(t.1)
@@ -70,7 +80,11 @@ impl<'a> Tokens<'a> {
         if got.eq_ignore_ascii_case(word) {
             Ok(())
         } else {
-            Err(Error::parse(self.path, line, format!("expected `{word}`, found `{got}`")))
+            Err(Error::parse(
+                self.path,
+                line,
+                format!("expected `{word}`, found `{got}`"),
+            ))
         }
     }
 
@@ -79,7 +93,11 @@ impl<'a> Tokens<'a> {
         let w = self.next(what)?;
         match w.parse::<f32>() {
             Ok(v) if v.is_finite() => Ok(v),
-            _ => Err(Error::parse(self.path, line, format!("{what}: `{w}` is not a finite number"))),
+            _ => Err(Error::parse(
+                self.path,
+                line,
+                format!("{what}: `{w}` is not a finite number"),
+            )),
         }
     }
 }
@@ -97,17 +115,29 @@ pub fn parse(path: &Path, text: &str) -> Result<Bvh> {
             "ROOT" | "JOINT" => {
                 let name = t.next("joint name")?.to_string();
                 if word.eq_ignore_ascii_case("ROOT") != stack.is_empty() {
-                    return Err(Error::parse(path, line, "ROOT must be the outermost joint, and only once"));
+                    return Err(Error::parse(
+                        path,
+                        line,
+                        "ROOT must be the outermost joint, and only once",
+                    ));
                 }
                 let parent = stack.last().copied().flatten();
                 t.expect("{")?;
                 t.expect("OFFSET")?;
-                let offset = Vec3::new(t.number("OFFSET x")?, t.number("OFFSET y")?, t.number("OFFSET z")?);
+                let offset = Vec3::new(
+                    t.number("OFFSET x")?,
+                    t.number("OFFSET y")?,
+                    t.number("OFFSET z")?,
+                );
                 t.expect("CHANNELS")?;
                 let cline = t.line();
                 let n = t.number("channel count")?;
-                if n < 0.0 || n > 6.0 || n.fract() != 0.0 {
-                    return Err(Error::parse(path, cline, format!("joint {name}: {n} channels (0–6 expected)")));
+                if !(0.0..=6.0).contains(&n) || n.fract() != 0.0 {
+                    return Err(Error::parse(
+                        path,
+                        cline,
+                        format!("joint {name}: {n} channels (0–6 expected)"),
+                    ));
                 }
                 let mut channels = Vec::new();
                 for _ in 0..n as usize {
@@ -119,10 +149,23 @@ pub fn parse(path: &Path, text: &str) -> Result<Bvh> {
                         "xrotation" => Channel::Rot(0),
                         "yrotation" => Channel::Rot(1),
                         "zrotation" => Channel::Rot(2),
-                        _ => return Err(Error::parse(path, cline, format!("joint {name}: unknown channel `{c}`"))),
+                        _ => {
+                            return Err(Error::parse(
+                                path,
+                                cline,
+                                format!("joint {name}: unknown channel `{c}`"),
+                            ))
+                        }
                     });
                 }
-                joints.push(BvhJoint { name, parent, offset, column: columns, channels, end_site: None });
+                joints.push(BvhJoint {
+                    name,
+                    parent,
+                    offset,
+                    column: columns,
+                    channels,
+                    end_site: None,
+                });
                 columns += n as usize;
                 stack.push(Some(joints.len() - 1));
             }
@@ -130,7 +173,11 @@ pub fn parse(path: &Path, text: &str) -> Result<Bvh> {
                 t.expect("Site")?;
                 t.expect("{")?;
                 t.expect("OFFSET")?;
-                let offset = Vec3::new(t.number("OFFSET x")?, t.number("OFFSET y")?, t.number("OFFSET z")?);
+                let offset = Vec3::new(
+                    t.number("OFFSET x")?,
+                    t.number("OFFSET y")?,
+                    t.number("OFFSET z")?,
+                );
                 t.expect("}")?;
                 match stack.last().copied().flatten() {
                     Some(j) => joints[j].end_site = Some(offset),
@@ -144,11 +191,21 @@ pub fn parse(path: &Path, text: &str) -> Result<Bvh> {
             }
             "MOTION" => {
                 if !stack.is_empty() {
-                    return Err(Error::parse(path, line, "MOTION before the hierarchy was closed"));
+                    return Err(Error::parse(
+                        path,
+                        line,
+                        "MOTION before the hierarchy was closed",
+                    ));
                 }
                 break;
             }
-            other => return Err(Error::parse(path, line, format!("unexpected `{other}` in the hierarchy"))),
+            other => {
+                return Err(Error::parse(
+                    path,
+                    line,
+                    format!("unexpected `{other}` in the hierarchy"),
+                ))
+            }
         }
     }
     if joints.is_empty() {
@@ -158,14 +215,22 @@ pub fn parse(path: &Path, text: &str) -> Result<Bvh> {
     let fline = t.line();
     let frames = t.number("frame count")?;
     if frames < 1.0 || frames.fract() != 0.0 {
-        return Err(Error::parse(path, fline, format!("frame count {frames} must be a positive integer")));
+        return Err(Error::parse(
+            path,
+            fline,
+            format!("frame count {frames} must be a positive integer"),
+        ));
     }
     t.expect("Frame")?;
     t.expect("Time:")?;
     let tline = t.line();
     let frame_time = t.number("frame time")?;
     if frame_time <= 0.0 {
-        return Err(Error::parse(path, tline, format!("frame time {frame_time} must be positive")));
+        return Err(Error::parse(
+            path,
+            tline,
+            format!("frame time {frame_time} must be positive"),
+        ));
     }
     // Frame lines: one per frame, exactly `columns` numbers each.
     let first_line = t.items.get(t.pos).map_or(usize::MAX, |x| x.0);
@@ -178,14 +243,23 @@ pub fn parse(path: &Path, text: &str) -> Result<Bvh> {
         for w in line.split_whitespace() {
             match w.parse::<f32>() {
                 Ok(v) if v.is_finite() => row.push(v),
-                _ => return Err(Error::parse(path, i + 1, format!("`{w}` is not a finite number"))),
+                _ => {
+                    return Err(Error::parse(
+                        path,
+                        i + 1,
+                        format!("`{w}` is not a finite number"),
+                    ))
+                }
             }
         }
         if row.len() != columns {
             return Err(Error::parse(
                 path,
                 i + 1,
-                format!("frame has {} values, the hierarchy declares {columns} channels", row.len()),
+                format!(
+                    "frame has {} values, the hierarchy declares {columns} channels",
+                    row.len()
+                ),
             ));
         }
         values.push(row);
@@ -194,10 +268,17 @@ pub fn parse(path: &Path, text: &str) -> Result<Bvh> {
         return Err(Error::parse(
             path,
             0,
-            format!("header says {frames} frames but the file has {} (truncated?)", values.len()),
+            format!(
+                "header says {frames} frames but the file has {} (truncated?)",
+                values.len()
+            ),
         ));
     }
-    Ok(Bvh { joints, frame_time, values })
+    Ok(Bvh {
+        joints,
+        frame_time,
+        values,
+    })
 }
 
 impl Bvh {
@@ -226,7 +307,10 @@ impl Bvh {
             out.push(match j.parent {
                 Some(p) => {
                     let parent = out[p];
-                    RigidPose::new(parent.position + parent.rotation * pos, (parent.rotation * rot).normalize())
+                    RigidPose::new(
+                        parent.position + parent.rotation * pos,
+                        (parent.rotation * rot).normalize(),
+                    )
                 }
                 None => RigidPose::new(pos, rot),
             });
@@ -259,9 +343,17 @@ fn detect_up(up: Vec3) -> Quat {
         }
     } else if a.z >= a.x {
         // Z-up (3ds Max, iClone): (x, y, z) → (x, z, −y), or flipped for −Z.
-        Quat::from_rotation_x(if up.z >= 0.0 { -std::f32::consts::FRAC_PI_2 } else { std::f32::consts::FRAC_PI_2 })
+        Quat::from_rotation_x(if up.z >= 0.0 {
+            -std::f32::consts::FRAC_PI_2
+        } else {
+            std::f32::consts::FRAC_PI_2
+        })
     } else {
-        Quat::from_rotation_z(if up.x >= 0.0 { std::f32::consts::FRAC_PI_2 } else { -std::f32::consts::FRAC_PI_2 })
+        Quat::from_rotation_z(if up.x >= 0.0 {
+            std::f32::consts::FRAC_PI_2
+        } else {
+            -std::f32::consts::FRAC_PI_2
+        })
     }
 }
 
@@ -271,30 +363,56 @@ pub fn to_source(path: &Path, bvh: &Bvh) -> Result<(SourceMotion, [Attach; NUM_J
     let attach = map_by_name(&names).map_err(|e| Error::parse(path, 0, e))?;
     let iclone = names.iter().any(|n| n.starts_with("CC_Base_"));
     if iclone && bvh.values.len() < 2 {
-        return Err(Error::parse(path, 0, "iClone file needs its T-pose frame and at least one motion frame"));
+        return Err(Error::parse(
+            path,
+            0,
+            "iClone file needs its T-pose frame and at least one motion frame",
+        ));
     }
-    let rest_raw = if iclone { bvh.pose(Some(&bvh.values[0])) } else { bvh.pose(None) };
+    let rest_raw = if iclone {
+        bvh.pose(Some(&bvh.values[0]))
+    } else {
+        bvh.pose(None)
+    };
     let idx = |j: Joint| match attach[j.index()] {
         Attach::Joint(i) | Attach::Offset { joint: i, .. } => i,
     };
-    let ankles = (rest_raw[idx(Joint::LAnkle)].position + rest_raw[idx(Joint::RAnkle)].position) / 2.0;
+    let ankles =
+        (rest_raw[idx(Joint::LAnkle)].position + rest_raw[idx(Joint::RAnkle)].position) / 2.0;
     let up_vec = rest_raw[idx(Joint::Head)].position - ankles;
     let scale = detect_scale(up_vec.length());
     let to_y_up = detect_up(up_vec);
     let convert = |pose: Vec<RigidPose>| -> Vec<RigidPose> {
         pose.into_iter()
-            .map(|p| RigidPose::new(to_y_up * (p.position * scale), (to_y_up * p.rotation).normalize()))
+            .map(|p| {
+                RigidPose::new(
+                    to_y_up * (p.position * scale),
+                    (to_y_up * p.rotation).normalize(),
+                )
+            })
             .collect()
     };
     let head = idx(Joint::Head);
-    let head_top = bvh.joints[head].end_site.filter(|e| e.length() > 1e-6).map(|e| {
-        let r = rest_raw[head];
-        to_y_up * ((r.position + r.rotation * e) * scale)
-    });
+    let head_top = bvh.joints[head]
+        .end_site
+        .filter(|e| e.length() > 1e-6)
+        .map(|e| {
+            let r = rest_raw[head];
+            to_y_up * ((r.position + r.rotation * e) * scale)
+        });
     let skip = usize::from(iclone);
-    let frames = bvh.values[skip..].iter().map(|row| convert(bvh.pose(Some(row)))).collect();
+    let frames = bvh.values[skip..]
+        .iter()
+        .map(|row| convert(bvh.pose(Some(row))))
+        .collect();
     Ok((
-        SourceMotion { names, fps: 1.0 / bvh.frame_time, rest: convert(rest_raw), frames, head_top },
+        SourceMotion {
+            names,
+            fps: 1.0 / bvh.frame_time,
+            rest: convert(rest_raw),
+            frames,
+            head_top,
+        },
         attach,
     ))
 }
@@ -350,11 +468,20 @@ Frame Time: 0.0083333
         let truncated = &TINY[..TINY.len() - 20];
         let e = parse(p, truncated).unwrap_err().to_string();
         assert!(e.contains("values") || e.contains("truncated"), "{e}");
-        let e = parse(p, &TINY.replace("1 90 0 90", "1 90 x 90")).unwrap_err().to_string();
-        assert!(e.contains("`x` is not a finite number") && e.contains("bad.bvh:20"), "{e}");
-        let e = parse(p, &TINY.replace("0 90 0 0 0 0 0 0 0", "0 90 0 0 0 0 0 0")).unwrap_err().to_string();
+        let e = parse(p, &TINY.replace("1 90 0 90", "1 90 x 90"))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("`x` is not a finite number") && e.contains("bad.bvh:20"),
+            "{e}"
+        );
+        let e = parse(p, &TINY.replace("0 90 0 0 0 0 0 0 0", "0 90 0 0 0 0 0 0"))
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("8 values") && e.contains("9 channels"), "{e}");
-        let e = parse(p, &TINY.replace("CHANNELS 3", "CHANNELS 9")).unwrap_err().to_string();
+        let e = parse(p, &TINY.replace("CHANNELS 3", "CHANNELS 9"))
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("9 channels"), "{e}");
         let e = parse(p, &TINY[..60]).unwrap_err().to_string();
         assert!(e.contains("truncated"), "{e}");

@@ -10,8 +10,7 @@
 use crate::body::{BodyModel, BodyShape};
 use crate::devices::DeviceConfig;
 use crate::motion::MotionClip;
-use crate::raster::DepthTarget;
-use crate::sensor::{Room, SensorConfig};
+use crate::sensor::{DepthSensor, Room, SensorConfig};
 use crate::{Error, Result};
 use std::io::Write;
 use std::path::Path;
@@ -43,7 +42,8 @@ pub const LAYOUT: [(&str, usize); 8] = [
     ("num_points", 1),
 ];
 
-pub const FRAME_FLOATS: usize = 21 + 54 + NUM_JOINTS * 6 + NUM_JOINTS * 3 + 7 + NUM_POINTS * 3 + NUM_POINTS + 1;
+pub const FRAME_FLOATS: usize =
+    21 + 54 + NUM_JOINTS * 6 + NUM_JOINTS * 3 + 7 + NUM_POINTS * 3 + NUM_POINTS + 1;
 
 #[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct Sequence {
@@ -80,9 +80,17 @@ pub fn simulate_sequence(
     let clip = clip.on_skeleton(&body.skeleton);
     let parts = body.vertex_joint();
     let center = clip.root.iter().sum::<Vec3>() / clip.frames() as f32;
-    let extent = clip.root.iter().map(|r| (*r - center).length()).fold(0.0, f32::max);
-    let room = Room::new(Vec3::new(center.x, 0.0, center.z), (extent + 1.5).max(2.5), 2.6);
-    let mut target = DepthTarget::new(sensor.intrinsics());
+    let extent = clip
+        .root
+        .iter()
+        .map(|r| (*r - center).length())
+        .fold(0.0, f32::max);
+    let room = Room::new(
+        Vec3::new(center.x, 0.0, center.z),
+        (extent + 1.5).max(2.5),
+        2.6,
+    );
+    let mut sensor = DepthSensor::new(*sensor);
     let mut skinned = Vec::new();
     let mut out = Vec::with_capacity(clip.frames() * FRAME_FLOATS);
     let mut previous = None;
@@ -94,7 +102,7 @@ pub fn simulate_sequence(
         let prev = previous.unwrap_or(tp);
         previous = Some(tp);
         let heading = HeadingFrame::from_head(tp.head.position, tp.head.rotation);
-        let sensed = sensor.simulate(&body, &skinned, &parts, &room, &d.headset, &mut target, rng);
+        let sensed = sensor.simulate(&body, &skinned, &parts, &room, &d.headset, rng);
         let start = out.len();
         for p in tp.points() {
             out.extend_from_slice(&p.position.to_array());
@@ -114,7 +122,12 @@ pub fn simulate_sequence(
             out.extend_from_slice(&sensed.points.get(k).map_or([0.0; 3], |p| p.to_array()));
         }
         for k in 0..NUM_POINTS {
-            out.push(sensed.labels.get(k).map_or(crate::sensor::BACKGROUND, |l| *l) as f32);
+            out.push(
+                sensed
+                    .labels
+                    .get(k)
+                    .map_or(crate::sensor::BACKGROUND, |l| *l) as f32,
+            );
         }
         out.push(sensed.points.len() as f32);
         debug_assert_eq!(out.len() - start, FRAME_FLOATS);
@@ -147,14 +160,15 @@ pub fn write_split(path: &Path, mut sequences: Vec<(Sequence, Vec<f32>)>) -> Res
         sequences: sequences.iter().map(|(s, _)| s.clone()).collect(),
     };
     let mut json = serde_json::to_vec(&header).map_err(|e| Error::Invalid(e.to_string()))?;
-    while (MAGIC.len() + 4 + json.len()) % 4 != 0 {
+    while !(MAGIC.len() + 4 + json.len()).is_multiple_of(4) {
         json.push(b' ');
     }
     let file = std::fs::File::create(path).map_err(|e| Error::io(path, e))?;
     let mut w = std::io::BufWriter::new(file);
     let io = |e| Error::io(path, e);
     w.write_all(MAGIC).map_err(io)?;
-    w.write_all(&(json.len() as u32).to_le_bytes()).map_err(io)?;
+    w.write_all(&(json.len() as u32).to_le_bytes())
+        .map_err(io)?;
     w.write_all(&json).map_err(io)?;
     for (_, data) in &sequences {
         for v in data {
@@ -172,15 +186,36 @@ pub fn read_split(path: &Path) -> Result<(Header, Vec<f32>)> {
         return Err(Error::parse(path, 0, "not an xr-mbt dataset (bad magic)"));
     }
     let n = u32::from_le_bytes(bytes[8..12].try_into().expect("4 bytes")) as usize;
-    let body = bytes.get(12 + n..).ok_or_else(|| Error::parse(path, 0, "header runs past the end of the file"))?;
-    let header: Header = serde_json::from_slice(&bytes[12..12 + n]).map_err(|e| Error::parse(path, 0, e.to_string()))?;
+    let body = bytes
+        .get(12 + n..)
+        .ok_or_else(|| Error::parse(path, 0, "header runs past the end of the file"))?;
+    let header: Header = serde_json::from_slice(&bytes[12..12 + n])
+        .map_err(|e| Error::parse(path, 0, e.to_string()))?;
     if header.version != VERSION || header.frame_floats != FRAME_FLOATS {
-        return Err(Error::parse(path, 0, format!("dataset version {} / {} floats per frame not supported", header.version, header.frame_floats)));
+        return Err(Error::parse(
+            path,
+            0,
+            format!(
+                "dataset version {} / {} floats per frame not supported",
+                header.version, header.frame_floats
+            ),
+        ));
     }
     let total: usize = header.sequences.iter().map(|s| s.frames).sum();
     if body.len() != total * FRAME_FLOATS * 4 {
-        return Err(Error::parse(path, 0, format!("expected {} frames of data, file is {} bytes (truncated?)", total, body.len())));
+        return Err(Error::parse(
+            path,
+            0,
+            format!(
+                "expected {} frames of data, file is {} bytes (truncated?)",
+                total,
+                body.len()
+            ),
+        ));
     }
-    let values = body.chunks_exact(4).map(|c| f32::from_le_bytes(c.try_into().expect("4 bytes"))).collect();
+    let values = body
+        .chunks_exact(4)
+        .map(|c| f32::from_le_bytes(c.try_into().expect("4 bytes")))
+        .collect();
     Ok((header, values))
 }

@@ -27,13 +27,23 @@ const JOINTS: [(&str, Option<usize>, [f32; 3], Dof); 15] = [
     ("right_hip", Some(0), [0.0, 0.0, 0.084887], Dof::Spherical),
     ("right_knee", Some(3), [0.0, -0.421546, 0.0], Dof::Revolute),
     ("right_ankle", Some(4), [0.0, -0.40987, 0.0], Dof::Spherical),
-    ("right_shoulder", Some(1), [-0.02405, 0.2435, 0.18311], Dof::Spherical),
+    (
+        "right_shoulder",
+        Some(1),
+        [-0.02405, 0.2435, 0.18311],
+        Dof::Spherical,
+    ),
     ("right_elbow", Some(6), [0.0, -0.274788, 0.0], Dof::Revolute),
     ("right_wrist", Some(7), [0.0, -0.258947, 0.0], Dof::Fixed),
     ("left_hip", Some(0), [0.0, 0.0, -0.084887], Dof::Spherical),
     ("left_knee", Some(9), [0.0, -0.421546, 0.0], Dof::Revolute),
     ("left_ankle", Some(10), [0.0, -0.40987, 0.0], Dof::Spherical),
-    ("left_shoulder", Some(1), [-0.02405, 0.2435, -0.18311], Dof::Spherical),
+    (
+        "left_shoulder",
+        Some(1),
+        [-0.02405, 0.2435, -0.18311],
+        Dof::Spherical,
+    ),
     ("left_elbow", Some(12), [0.0, -0.274788, 0.0], Dof::Revolute),
     ("left_wrist", Some(13), [0.0, -0.258947, 0.0], Dof::Fixed),
 ];
@@ -49,7 +59,10 @@ const HEAD_TOP_ABOVE_NECK: f32 = 0.175 + 0.1025;
 /// foot box (centre 0.045 m forward of the ankle, 0.177 m long), the head joint at the skull base.
 fn attachment() -> [Attach; NUM_JOINTS] {
     use Attach::{Joint as J, Offset as O};
-    let o = |joint: usize, x: f32, y: f32, z: f32| O { joint, rest_offset: Vec3::new(x, y, z) };
+    let o = |joint: usize, x: f32, y: f32, z: f32| O {
+        joint,
+        rest_offset: Vec3::new(x, y, z),
+    };
     [
         J(0),
         J(9),
@@ -97,7 +110,10 @@ fn pose(values: Option<&[f64]>) -> Vec<RigidPose> {
         };
         out.push(match parent {
             None => match values {
-                Some(v) => RigidPose::new(Vec3::new(v[1] as f32, v[2] as f32, v[3] as f32), wxyz(&v[4..8])),
+                Some(v) => RigidPose::new(
+                    Vec3::new(v[1] as f32, v[2] as f32, v[3] as f32),
+                    wxyz(&v[4..8]),
+                ),
                 None => RigidPose::new(Vec3::new(0.0, 0.9, 0.0), Quat::IDENTITY),
             },
             Some(p) => {
@@ -113,8 +129,8 @@ fn pose(values: Option<&[f64]>) -> Vec<RigidPose> {
 }
 
 pub fn parse(path: &Path, text: &str) -> Result<Vec<Vec<f64>>> {
-    let json: serde_json::Value =
-        serde_json::from_str(text).map_err(|e| Error::parse(path, e.line(), format!("not valid JSON: {e}")))?;
+    let json: serde_json::Value = serde_json::from_str(text)
+        .map_err(|e| Error::parse(path, e.line(), format!("not valid JSON: {e}")))?;
     let frames = json
         .get("Frames")
         .and_then(|f| f.as_array())
@@ -126,20 +142,29 @@ pub fn parse(path: &Path, text: &str) -> Result<Vec<Vec<f64>>> {
         .iter()
         .enumerate()
         .map(|(i, f)| {
-            let row = f.as_array().ok_or_else(|| Error::parse(path, 0, format!("frame {i} is not an array")))?;
+            let row = f
+                .as_array()
+                .ok_or_else(|| Error::parse(path, 0, format!("frame {i} is not an array")))?;
             if row.len() != FRAME_VALUES {
                 return Err(Error::parse(
                     path,
                     0,
-                    format!("frame {i} has {} values, the humanoid3d layout has {FRAME_VALUES}", row.len()),
+                    format!(
+                        "frame {i} has {} values, the humanoid3d layout has {FRAME_VALUES}",
+                        row.len()
+                    ),
                 ));
             }
             row.iter()
                 .enumerate()
                 .map(|(k, v)| {
-                    v.as_f64()
-                        .filter(|x| x.is_finite())
-                        .ok_or_else(|| Error::parse(path, 0, format!("frame {i} value {k} is not a finite number")))
+                    v.as_f64().filter(|x| x.is_finite()).ok_or_else(|| {
+                        Error::parse(
+                            path,
+                            0,
+                            format!("frame {i} value {k} is not a finite number"),
+                        )
+                    })
                 })
                 .collect()
         })
@@ -151,7 +176,11 @@ pub fn load(path: &Path) -> Result<MotionClip> {
     let frames = parse(path, &text)?;
     let dt = frames[0][0];
     if !(dt > 1e-4 && dt < 1.0) {
-        return Err(Error::parse(path, 0, format!("frame duration {dt} s is out of range")));
+        return Err(Error::parse(
+            path,
+            0,
+            format!("frame duration {dt} s is out of range"),
+        ));
     }
     let rest = pose(None);
     let neck = rest[2];
@@ -173,9 +202,18 @@ mod tests {
     #[test]
     fn malformed_files_are_clear_errors() {
         let p = Path::new("humanoid3d_x.txt");
-        assert!(parse(p, "{\"Frames\": [[1, 2]]}").unwrap_err().to_string().contains("2 values"));
-        assert!(parse(p, "{\"Frames\": []}").unwrap_err().to_string().contains("empty"));
-        assert!(parse(p, "{\"Frames\": [[").unwrap_err().to_string().contains("JSON"));
+        assert!(parse(p, "{\"Frames\": [[1, 2]]}")
+            .unwrap_err()
+            .to_string()
+            .contains("2 values"));
+        assert!(parse(p, "{\"Frames\": []}")
+            .unwrap_err()
+            .to_string()
+            .contains("empty"));
+        assert!(parse(p, "{\"Frames\": [[")
+            .unwrap_err()
+            .to_string()
+            .contains("JSON"));
         let mut row = vec!["0.1"; FRAME_VALUES];
         row[7] = "\"a\"";
         let text = format!("{{\"Frames\": [[{}]]}}", row.join(","));

@@ -25,8 +25,14 @@ impl Default for DeviceConfig {
         let half_turn = std::f32::consts::FRAC_PI_2;
         Self {
             head_to_headset: RigidPose::new(Vec3::new(0.0, 0.08, -0.09), Quat::IDENTITY),
-            left_wrist_to_grip: RigidPose::new(Vec3::new(-0.08, -0.01, 0.0), Quat::from_rotation_y(half_turn)),
-            right_wrist_to_grip: RigidPose::new(Vec3::new(0.08, -0.01, 0.0), Quat::from_rotation_y(-half_turn)),
+            left_wrist_to_grip: RigidPose::new(
+                Vec3::new(-0.08, -0.01, 0.0),
+                Quat::from_rotation_y(half_turn),
+            ),
+            right_wrist_to_grip: RigidPose::new(
+                Vec3::new(0.08, -0.01, 0.0),
+                Quat::from_rotation_y(-half_turn),
+            ),
             position_noise: 0.002,
             rotation_noise: 0.5f32.to_radians(),
         }
@@ -45,7 +51,10 @@ impl DeviceConfig {
     fn jitter(&self, p: RigidPose, rng: &mut Rng) -> RigidPose {
         let dp = Vec3::new(rng.normal(), rng.normal(), rng.normal()) * self.position_noise;
         let dr = Vec3::new(rng.normal(), rng.normal(), rng.normal()) * self.rotation_noise;
-        RigidPose::new(p.position + dp, (p.rotation * xrmbt_core::rotation::quat_from_axis_angle(dr)).normalize())
+        RigidPose::new(
+            p.position + dp,
+            (p.rotation * xrmbt_core::rotation::quat_from_axis_angle(dr)).normalize(),
+        )
     }
 
     /// Device poses of a body pose; `rng = None` gives the noise-free poses.

@@ -18,7 +18,10 @@ fn find_descriptions(path: &Path) -> Option<std::path::PathBuf> {
     if let Ok(p) = std::env::var("XRMBT_CMU_DESCRIPTIONS") {
         return Some(p.into());
     }
-    path.ancestors().skip(1).map(|d| d.join("cmu_descriptions.csv")).find(|p| p.is_file())
+    path.ancestors()
+        .skip(1)
+        .map(|d| d.join("cmu_descriptions.csv"))
+        .find(|p| p.is_file())
 }
 
 /// One CSV field list, honouring double quotes.
@@ -41,24 +44,39 @@ fn cmu_description(csv: &Path, subject: u32, trial: u32) -> Option<String> {
     let text = std::fs::read_to_string(csv).ok()?;
     text.lines().skip(1).find_map(|line| {
         let f = csv_fields(line);
-        let (s, t) = (f.first()?.trim().parse::<u32>().ok()?, f.get(1)?.trim().parse::<u32>().ok()?);
+        let (s, t) = (
+            f.first()?.trim().parse::<u32>().ok()?,
+            f.get(1)?.trim().parse::<u32>().ok()?,
+        );
         (s == subject && t == trial).then(|| f.get(2).cloned().unwrap_or_default())
     })
 }
 
 pub fn label_for(path: &Path) -> ClipInfo {
-    let stem = path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+    let stem = path
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default();
     if let Some(name) = stem.strip_prefix("humanoid3d_") {
-        return ClipInfo { subject: "deepmimic".into(), description: name.replace('_', " ") };
+        return ClipInfo {
+            subject: "deepmimic".into(),
+            description: name.replace('_', " "),
+        };
     }
     match cmu_ids(&stem) {
         Some((s, t)) => {
             let description = find_descriptions(path)
                 .and_then(|csv| cmu_description(&csv, s, t))
                 .unwrap_or_else(|| "unknown".into());
-            ClipInfo { subject: format!("cmu_{s:02}"), description }
+            ClipInfo {
+                subject: format!("cmu_{s:02}"),
+                description,
+            }
         }
-        None => ClipInfo { subject: stem.clone(), description: "unknown".into() },
+        None => ClipInfo {
+            subject: stem.clone(),
+            description: "unknown".into(),
+        },
     }
 }
 
@@ -100,10 +118,16 @@ mod tests {
         assert_eq!(action_class("stealthy walk"), "walking");
         assert_eq!(action_class("basketball - forward dribble"), "sports");
         assert_eq!(action_class("dance - small jetes, pirouette"), "dance");
-        assert_eq!(action_class("playground - forward jumps, turn around"), "jumping");
+        assert_eq!(
+            action_class("playground - forward jumps, turn around"),
+            "jumping"
+        );
         assert_eq!(action_class("run/jog"), "running");
         assert_eq!(action_class("getup facedown"), "acrobatics");
-        assert_eq!(csv_fields(r#"1,2,"a, b",120"#), vec!["1", "2", "a, b", "120"]);
+        assert_eq!(
+            csv_fields(r#"1,2,"a, b",120"#),
+            vec!["1", "2", "a, b", "120"]
+        );
         assert_eq!(cmu_ids("005_12"), Some((5, 12)));
         assert_eq!(cmu_ids("humanoid3d_walk"), None);
     }

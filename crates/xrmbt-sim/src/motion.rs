@@ -65,7 +65,10 @@ impl MotionClip {
         }
         let info = labels::label_for(path);
         let mut clip = MotionClip {
-            name: path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default(),
+            name: path
+                .file_stem()
+                .map(|s| s.to_string_lossy().into_owned())
+                .unwrap_or_default(),
             subject: info.subject,
             description: info.description.clone(),
             action: labels::action_class(&info.description).to_string(),
@@ -126,7 +129,11 @@ impl MotionClip {
         let mut m = self.clone();
         m.skeleton = self.skeleton.mirrored();
         m.head_top = Vec3::new(-self.head_top.x, self.head_top.y, self.head_top.z);
-        m.root = self.root.iter().map(|r| Vec3::new(-r.x, r.y, r.z)).collect();
+        m.root = self
+            .root
+            .iter()
+            .map(|r| Vec3::new(-r.x, r.y, r.z))
+            .collect();
         m.local = self.local.iter().map(mirror_local_rotations).collect();
         m.mirrored = !self.mirrored;
         m.name = format!("{}_mirror", self.name);
@@ -163,7 +170,11 @@ pub fn repair_glitches(clip: &mut MotionClip) -> usize {
                 .fold(0.0, f32::max);
             if jump > GLITCH_SPEED_MPS {
                 found = true;
-                for b in bad.iter_mut().take((t + MARGIN).min(n - 1) + 1).skip(t.saturating_sub(MARGIN)) {
+                for b in bad
+                    .iter_mut()
+                    .take((t + MARGIN).min(n - 1) + 1)
+                    .skip(t.saturating_sub(MARGIN))
+                {
                     *b = true;
                 }
             }
@@ -191,7 +202,9 @@ pub fn repair_glitches(clip: &mut MotionClip) -> usize {
                     (None, None) => return 0,
                 };
                 clip.root[k] = clip.root[a].lerp(clip.root[b], w);
-                clip.local[k] = std::array::from_fn(|j| clip.local[a][j].slerp(clip.local[b][j], w).normalize());
+                clip.local[k] = std::array::from_fn(|j| {
+                    clip.local[a][j].slerp(clip.local[b][j], w).normalize()
+                });
             }
         }
     }
@@ -221,14 +234,19 @@ pub fn resample(
         let j = (i + 1).min(root.len() - 1);
         let a = (f - i as f64) as f32;
         out_root.push(root[i].lerp(root[j], a));
-        out_local.push(std::array::from_fn(|n| local[i][n].slerp(local[j][n], a).normalize()));
+        out_local.push(std::array::from_fn(|n| {
+            local[i][n].slerp(local[j][n], a).normalize()
+        }));
     }
     (out_root, out_local)
 }
 
 /// Load any supported clip: `.amc` (with the `.asf` beside it), `.bvh`, DeepMimic `.txt`/`.json`.
 pub fn load_clip(path: &Path) -> Result<MotionClip> {
-    let ext = path.extension().map(|e| e.to_string_lossy().to_ascii_lowercase()).unwrap_or_default();
+    let ext = path
+        .extension()
+        .map(|e| e.to_string_lossy().to_ascii_lowercase())
+        .unwrap_or_default();
     match ext.as_str() {
         "amc" => crate::asf::load(path),
         "bvh" => crate::bvh::load(path),
@@ -251,8 +269,13 @@ pub fn find_clips(dir: &Path) -> Result<Vec<std::path::PathBuf>> {
             if path.is_dir() {
                 stack.push(path);
             } else {
-                let ext = path.extension().map(|e| e.to_string_lossy().to_ascii_lowercase());
-                let stem = path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+                let ext = path
+                    .extension()
+                    .map(|e| e.to_string_lossy().to_ascii_lowercase());
+                let stem = path
+                    .file_stem()
+                    .map(|s| s.to_string_lossy().into_owned())
+                    .unwrap_or_default();
                 match ext.as_deref() {
                     Some("amc") | Some("bvh") => out.push(path),
                     Some("txt") | Some("json") if stem.starts_with("humanoid3d_") => out.push(path),
@@ -272,8 +295,9 @@ mod tests {
     #[test]
     fn resampling_halves_120_fps_and_interpolates_30_fps() {
         let root: Vec<Vec3> = (0..5).map(|i| Vec3::new(i as f32, 0.0, 0.0)).collect();
-        let local: Vec<[Quat; NUM_JOINTS]> =
-            (0..5).map(|i| [Quat::from_rotation_y(0.1 * i as f32); NUM_JOINTS]).collect();
+        let local: Vec<[Quat; NUM_JOINTS]> = (0..5)
+            .map(|i| [Quat::from_rotation_y(0.1 * i as f32); NUM_JOINTS])
+            .collect();
         let (r, l) = resample(&root, &local, 120.0, 60.0);
         assert_eq!(r.len(), 3);
         assert_eq!(r[1].x, 2.0);
@@ -309,24 +333,32 @@ impl MotionClip {
         let poses: Vec<Pose> = (0..self.frames()).map(|t| self.pose(t)).collect();
         let mut lowest_foot: Vec<f32> = poses
             .iter()
-            .map(|p| p.positions[Joint::LFoot.index()].y.min(p.positions[Joint::RFoot.index()].y))
+            .map(|p| {
+                p.positions[Joint::LFoot.index()]
+                    .y
+                    .min(p.positions[Joint::RFoot.index()].y)
+            })
             .collect();
         lowest_foot.sort_by(f32::total_cmp);
         let median = lowest_foot[lowest_foot.len() / 2];
         let mut max_speed = 0.0f32;
         for w in poses.windows(2) {
             for j in 0..NUM_JOINTS {
-                max_speed = max_speed.max((w[1].positions[j] - w[0].positions[j]).length() * self.fps);
+                max_speed =
+                    max_speed.max((w[1].positions[j] - w[0].positions[j]).length() * self.fps);
             }
         }
         let mut cv_max = 0.0f32;
         for j in 1..NUM_JOINTS {
             let parent = xrmbt_core::PARENTS[j].expect("non-root");
-            let lengths: Vec<f64> =
-                poses.iter().map(|p| (p.positions[j] - p.positions[parent]).length() as f64).collect();
+            let lengths: Vec<f64> = poses
+                .iter()
+                .map(|p| (p.positions[j] - p.positions[parent]).length() as f64)
+                .collect();
             let mean = lengths.iter().sum::<f64>() / lengths.len() as f64;
             if mean > 1e-4 {
-                let var = lengths.iter().map(|l| (l - mean).powi(2)).sum::<f64>() / lengths.len() as f64;
+                let var =
+                    lengths.iter().map(|l| (l - mean).powi(2)).sum::<f64>() / lengths.len() as f64;
                 cv_max = cv_max.max((var.sqrt() / mean) as f32);
             }
         }

@@ -17,7 +17,12 @@ pub struct DepthTarget {
 impl DepthTarget {
     pub fn new(intrinsics: Intrinsics) -> Self {
         let n = intrinsics.width * intrinsics.height;
-        Self { intrinsics, depth: vec![f32::INFINITY; n], id: vec![u32::MAX; n], bary: vec![[0.0; 3]; n] }
+        Self {
+            intrinsics,
+            depth: vec![f32::INFINITY; n],
+            id: vec![u32::MAX; n],
+            bary: vec![[0.0; 3]; n],
+        }
     }
 
     pub fn clear(&mut self) {
@@ -40,10 +45,30 @@ impl DepthTarget {
         if area.abs() < 1e-9 {
             return;
         }
-        let min_x = p.iter().map(|q| q.0).fold(f32::MAX, f32::min).floor().max(0.0) as usize;
-        let max_x = p.iter().map(|q| q.0).fold(f32::MIN, f32::max).ceil().min(k.width as f32) as usize;
-        let min_y = p.iter().map(|q| q.1).fold(f32::MAX, f32::min).floor().max(0.0) as usize;
-        let max_y = p.iter().map(|q| q.1).fold(f32::MIN, f32::max).ceil().min(k.height as f32) as usize;
+        let min_x = p
+            .iter()
+            .map(|q| q.0)
+            .fold(f32::MAX, f32::min)
+            .floor()
+            .max(0.0) as usize;
+        let max_x = p
+            .iter()
+            .map(|q| q.0)
+            .fold(f32::MIN, f32::max)
+            .ceil()
+            .min(k.width as f32) as usize;
+        let min_y = p
+            .iter()
+            .map(|q| q.1)
+            .fold(f32::MAX, f32::min)
+            .floor()
+            .max(0.0) as usize;
+        let max_y = p
+            .iter()
+            .map(|q| q.1)
+            .fold(f32::MIN, f32::max)
+            .ceil()
+            .min(k.height as f32) as usize;
         // Perspective-correct depth: interpolate 1/d in screen space.
         let inv = [1.0 / p[0].2, 1.0 / p[1].2, 1.0 / p[2].2];
         for y in min_y..max_y {
@@ -78,7 +103,13 @@ mod tests {
     fn nearer_triangle_wins_and_depth_is_exact_on_a_plane() {
         let k = Intrinsics::from_fov(64, 64, 1.2, 1.2);
         let mut t = DepthTarget::new(k);
-        let quad = |z: f32| [Vec3::new(-5.0, -5.0, z), Vec3::new(5.0, -5.0, z), Vec3::new(0.0, 5.0, z)];
+        let quad = |z: f32| {
+            [
+                Vec3::new(-5.0, -5.0, z),
+                Vec3::new(5.0, -5.0, z),
+                Vec3::new(0.0, 5.0, z),
+            ]
+        };
         t.triangle(quad(-3.0), 0.1, 1);
         t.triangle(quad(-2.0), 0.1, 2);
         t.triangle(quad(-4.0), 0.1, 3);

@@ -52,7 +52,9 @@ impl Attach {
     fn local_offset(&self, motion: &SourceMotion) -> Vec3 {
         match *self {
             Attach::Joint(_) => Vec3::ZERO,
-            Attach::Offset { joint, rest_offset } => motion.rest[joint].rotation.inverse() * rest_offset,
+            Attach::Offset { joint, rest_offset } => {
+                motion.rest[joint].rotation.inverse() * rest_offset
+            }
         }
     }
 }
@@ -71,25 +73,120 @@ pub struct Retargeted {
 /// Mixamo's Spine/Spine1/Spine2.
 const NAME_CANDIDATES: [&[&str]; NUM_JOINTS] = [
     &["hips", "hip", "pelvis", "root"],
-    &["lfemur", "leftupleg", "lthigh", "leftthigh", "lefthip", "lhip", "lupleg"],
-    &["rfemur", "rightupleg", "rthigh", "rightthigh", "righthip", "rhip", "rupleg"],
+    &[
+        "lfemur",
+        "leftupleg",
+        "lthigh",
+        "leftthigh",
+        "lefthip",
+        "lhip",
+        "lupleg",
+    ],
+    &[
+        "rfemur",
+        "rightupleg",
+        "rthigh",
+        "rightthigh",
+        "righthip",
+        "rhip",
+        "rupleg",
+    ],
     &["lowerback", "waist", "spine", "abdomen"],
-    &["ltibia", "leftleg", "lcalf", "leftknee", "lknee", "leftshin", "lshin", "leftlowerleg"],
-    &["rtibia", "rightleg", "rcalf", "rightknee", "rknee", "rightshin", "rshin", "rightlowerleg"],
+    &[
+        "ltibia",
+        "leftleg",
+        "lcalf",
+        "leftknee",
+        "lknee",
+        "leftshin",
+        "lshin",
+        "leftlowerleg",
+    ],
+    &[
+        "rtibia",
+        "rightleg",
+        "rcalf",
+        "rightknee",
+        "rknee",
+        "rightshin",
+        "rshin",
+        "rightlowerleg",
+    ],
     &["upperback", "spine01", "spine", "spine1", "chest"],
     &["lfoot", "leftfoot", "leftankle", "lankle"],
     &["rfoot", "rightfoot", "rightankle", "rankle"],
-    &["thorax", "spine02", "spine1", "spine2", "upperchest", "chest"],
-    &["ltoes", "ltoebase", "lefttoebase", "lefttoe", "lefttoes", "ltoe"],
-    &["rtoes", "rtoebase", "righttoebase", "righttoe", "righttoes", "rtoe"],
+    &[
+        "thorax",
+        "spine02",
+        "spine1",
+        "spine2",
+        "upperchest",
+        "chest",
+    ],
+    &[
+        "ltoes",
+        "ltoebase",
+        "lefttoebase",
+        "lefttoe",
+        "lefttoes",
+        "ltoe",
+    ],
+    &[
+        "rtoes",
+        "rtoebase",
+        "righttoebase",
+        "righttoe",
+        "righttoes",
+        "rtoe",
+    ],
     &["lowerneck", "necktwist01", "neck", "neck1"],
-    &["lclavicle", "leftclavicle", "leftshoulder", "lcollar", "leftcollar"],
-    &["rclavicle", "rightclavicle", "rightshoulder", "rcollar", "rightcollar"],
+    &[
+        "lclavicle",
+        "leftclavicle",
+        "leftshoulder",
+        "lcollar",
+        "leftcollar",
+    ],
+    &[
+        "rclavicle",
+        "rightclavicle",
+        "rightshoulder",
+        "rcollar",
+        "rightcollar",
+    ],
     &["head"],
-    &["lhumerus", "lupperarm", "leftarm", "leftupperarm", "lshoulder", "lshldr"],
-    &["rhumerus", "rupperarm", "rightarm", "rightupperarm", "rshoulder", "rshldr"],
-    &["lradius", "lforearm", "leftforearm", "leftelbow", "lelbow", "leftlowerarm"],
-    &["rradius", "rforearm", "rightforearm", "rightelbow", "relbow", "rightlowerarm"],
+    &[
+        "lhumerus",
+        "lupperarm",
+        "leftarm",
+        "leftupperarm",
+        "lshoulder",
+        "lshldr",
+    ],
+    &[
+        "rhumerus",
+        "rupperarm",
+        "rightarm",
+        "rightupperarm",
+        "rshoulder",
+        "rshldr",
+    ],
+    &[
+        "lradius",
+        "lforearm",
+        "leftforearm",
+        "leftelbow",
+        "lelbow",
+        "leftlowerarm",
+    ],
+    &[
+        "rradius",
+        "rforearm",
+        "rightforearm",
+        "rightelbow",
+        "relbow",
+        "rightlowerarm",
+    ],
     &["lwrist", "lhand", "lefthand", "leftwrist"],
     &["rwrist", "rhand", "righthand", "rightwrist"],
 ];
@@ -98,7 +195,15 @@ const NAME_CANDIDATES: [&[&str]; NUM_JOINTS] = [
 pub fn normalise_name(name: &str) -> String {
     let lower = name.to_ascii_lowercase();
     let mut s = lower.as_str();
-    for prefix in ["cc_base_", "mixamorig:", "mixamorig_", "mixamorig", "bip01_", "bip01 ", "bip001 "] {
+    for prefix in [
+        "cc_base_",
+        "mixamorig:",
+        "mixamorig_",
+        "mixamorig",
+        "bip01_",
+        "bip01 ",
+        "bip001 ",
+    ] {
         if let Some(rest) = s.strip_prefix(prefix) {
             s = rest;
         }
@@ -157,7 +262,9 @@ pub fn retarget(motion: &SourceMotion, attach: &[Attach; NUM_JOINTS]) -> Result<
     }
     let n_src = motion.rest.len();
     if attach.iter().any(|a| a.joint() >= n_src) || motion.frames.iter().any(|f| f.len() != n_src) {
-        return Err(Error::Invalid("source frames and joint mapping disagree".into()));
+        return Err(Error::Invalid(
+            "source frames and joint mapping disagree".into(),
+        ));
     }
     let offsets: [Vec3; NUM_JOINTS] = std::array::from_fn(|j| attach[j].local_offset(motion));
     let place = |pose: &[RigidPose], j: usize| -> RigidPose {
@@ -179,7 +286,9 @@ pub fn retarget(motion: &SourceMotion, attach: &[Attach; NUM_JOINTS]) -> Result<
             _ => swing[PARENTS[j].unwrap_or(0)],
         };
     }
-    let mut skeleton = Skeleton { offsets: [Vec3::ZERO; NUM_JOINTS] };
+    let mut skeleton = Skeleton {
+        offsets: [Vec3::ZERO; NUM_JOINTS],
+    };
     for j in 1..NUM_JOINTS {
         let parent = PARENTS[j].expect("non-root");
         skeleton.offsets[j] = swing[parent].inverse() * (rest_pos[j] - rest_pos[parent]);
@@ -190,7 +299,8 @@ pub fn retarget(motion: &SourceMotion, attach: &[Attach; NUM_JOINTS]) -> Result<
         None => Vec3::new(0.0, 0.12, 0.0),
     };
     // Bring the source joint frames to canonical: Gc = G · G_rest⁻¹ · S.
-    let to_canonical: [Quat; NUM_JOINTS] = std::array::from_fn(|j| rest_rot[j].inverse() * swing[j]);
+    let to_canonical: [Quat; NUM_JOINTS] =
+        std::array::from_fn(|j| rest_rot[j].inverse() * swing[j]);
 
     let mut root = Vec::with_capacity(motion.frames.len());
     let mut local = Vec::with_capacity(motion.frames.len());
@@ -212,9 +322,17 @@ pub fn retarget(motion: &SourceMotion, attach: &[Attach; NUM_JOINTS]) -> Result<
         && local.iter().all(|f| f.iter().all(|q| q.is_finite()))
         && skeleton.is_finite();
     if !all_finite {
-        return Err(Error::Invalid("retargeting produced non-finite values".into()));
+        return Err(Error::Invalid(
+            "retargeting produced non-finite values".into(),
+        ));
     }
-    Ok(Retargeted { skeleton, head_top, root, local, fps: motion.fps })
+    Ok(Retargeted {
+        skeleton,
+        head_top,
+        root,
+        local,
+        fps: motion.fps,
+    })
 }
 
 #[cfg(test)]
@@ -247,9 +365,15 @@ mod tests {
 
     #[test]
     fn unmappable_skeleton_lists_the_missing_joints() {
-        let names: Vec<String> = ["Hips", "Spine", "Head", "Tail"].iter().map(|s| s.to_string()).collect();
+        let names: Vec<String> = ["Hips", "Spine", "Head", "Tail"]
+            .iter()
+            .map(|s| s.to_string())
+            .collect();
         let err = map_by_name(&names).unwrap_err();
-        assert!(err.contains("l_hip") && err.contains("r_wrist") && err.contains("Tail"), "{err}");
+        assert!(
+            err.contains("l_hip") && err.contains("r_wrist") && err.contains("Tail"),
+            "{err}"
+        );
         assert!(!err.contains("[pelvis"), "{err}");
     }
 
@@ -277,10 +401,15 @@ mod tests {
         let pose = skeleton.forward(Vec3::new(0.0, 1.0, 0.0), &truth_turned);
         let frame_of = |j: usize| Quat::from_rotation_z(0.1 * j as f32);
         let src = SourceMotion {
-            names: xrmbt_core::JOINT_NAMES.iter().map(|s| s.to_string()).collect(),
+            names: xrmbt_core::JOINT_NAMES
+                .iter()
+                .map(|s| s.to_string())
+                .collect(),
             fps: 60.0,
             rest: (0..NUM_JOINTS)
-                .map(|j| RigidPose::new(rest_pose.positions[j], rest_pose.rotations[j] * frame_of(j)))
+                .map(|j| {
+                    RigidPose::new(rest_pose.positions[j], rest_pose.rotations[j] * frame_of(j))
+                })
                 .collect(),
             frames: vec![(0..NUM_JOINTS)
                 .map(|j| RigidPose::new(pose.positions[j], pose.rotations[j] * frame_of(j)))
@@ -292,7 +421,10 @@ mod tests {
         let got = out.skeleton.forward(out.root[0], &out.local[0]);
         let want = skeleton.forward(Vec3::new(0.0, 1.0, 0.0), &truth);
         for j in 0..NUM_JOINTS {
-            assert!((got.positions[j] - want.positions[j]).length() < 1e-4, "joint {j}");
+            assert!(
+                (got.positions[j] - want.positions[j]).length() < 1e-4,
+                "joint {j}"
+            );
         }
         for (a, b) in out.skeleton.offsets.iter().zip(skeleton.offsets.iter()) {
             assert!((*a - *b).length() < 1e-4, "{a} vs {b}");

@@ -77,7 +77,8 @@ pub struct SensorFrame {
     pub sensor: Option<RigidPose>,
     /// View depth per pixel, 0 = no reading (rendered mode only).
     pub depth: Vec<f32>,
-    /// All back-projected (noisy) points and their labels.
+    /// The back-projected (noisy) points near the user (within the body filter's radius plus
+    /// 2.5 outlier σ) and their labels.
     pub all_points: Vec<Vec3>,
     pub all_labels: Vec<u8>,
     /// The P sampled points (world) and their labels; empty when there was not enough body.
@@ -104,7 +105,12 @@ impl Room {
         for i in 0..n {
             for k in 0..n {
                 let (x, z) = (x0 + i as f32 * tile, z0 + k as f32 * tile);
-                quad(Vec3::new(x, 0.0, z), Vec3::new(x + tile, 0.0, z), Vec3::new(x + tile, 0.0, z + tile), Vec3::new(x, 0.0, z + tile));
+                quad(
+                    Vec3::new(x, 0.0, z),
+                    Vec3::new(x + tile, 0.0, z),
+                    Vec3::new(x + tile, 0.0, z + tile),
+                    Vec3::new(x, 0.0, z + tile),
+                );
             }
         }
         let rows = (height / tile).ceil() as usize;
@@ -115,9 +121,15 @@ impl Room {
                 let s = 2.0 * half_size;
                 for (p, q) in [
                     (Vec3::new(x0 + a, 0.0, z0), Vec3::new(x0 + b, 0.0, z0)),
-                    (Vec3::new(x0 + a, 0.0, z0 + s), Vec3::new(x0 + b, 0.0, z0 + s)),
+                    (
+                        Vec3::new(x0 + a, 0.0, z0 + s),
+                        Vec3::new(x0 + b, 0.0, z0 + s),
+                    ),
                     (Vec3::new(x0, 0.0, z0 + a), Vec3::new(x0, 0.0, z0 + b)),
-                    (Vec3::new(x0 + s, 0.0, z0 + a), Vec3::new(x0 + s, 0.0, z0 + b)),
+                    (
+                        Vec3::new(x0 + s, 0.0, z0 + a),
+                        Vec3::new(x0 + s, 0.0, z0 + b),
+                    ),
                 ] {
                     let up = |v: Vec3, y: f32| Vec3::new(v.x, y, v.z);
                     quad(up(p, y0), up(q, y0), up(q, y1), up(p, y1));
@@ -135,54 +147,94 @@ impl SensorConfig {
 
     /// The sensor pose for a headset pose.
     pub fn sensor_pose(&self, headset: &RigidPose) -> RigidPose {
-        headset.compose(&RigidPose::new(Vec3::ZERO, Quat::from_rotation_x(-self.tilt)))
+        headset.compose(&RigidPose::new(
+            Vec3::ZERO,
+            Quat::from_rotation_x(-self.tilt),
+        ))
+    }
+}
+
+/// A depth sensor: its configuration and its z-buffer, reused from frame to frame.
+pub struct DepthSensor {
+    pub config: SensorConfig,
+    target: DepthTarget,
+}
+
+impl DepthSensor {
+    pub fn new(config: SensorConfig) -> Self {
+        Self {
+            target: DepthTarget::new(config.intrinsics()),
+            config,
+        }
     }
 
     /// Simulate one frame. `skinned` are the body's vertices in this pose; `part` the
     /// dominant joint of each vertex.
     pub fn simulate(
-        &self,
+        &mut self,
         body: &Body,
         skinned: &[Vec3],
         part: &[u8],
         room: &Room,
         headset: &RigidPose,
-        target: &mut DepthTarget,
         rng: &mut Rng,
     ) -> SensorFrame {
-        let sensor = self.sensor_pose(headset);
-        let mut frame = SensorFrame { sensor: Some(sensor), ..Default::default() };
-        match self.mode {
+        let target = &mut self.target;
+        let cfg = &self.config;
+        let sensor = cfg.sensor_pose(headset);
+        let mut frame = SensorFrame {
+            sensor: Some(sensor),
+            ..Default::default()
+        };
+        match cfg.mode {
             DepthMode::Rendered => {
                 target.clear();
                 let view = sensor.inverse();
                 for (t, tri) in body.triangles.iter().enumerate() {
                     let v = tri.map(|i| view.position + view.rotation * skinned[i as usize]);
-                    target.triangle(v, self.near, t as u32);
+                    target.triangle(v, cfg.near, t as u32);
                 }
                 let room_id = body.triangles.len() as u32;
                 for tri in &room.triangles {
-                    target.triangle(tri.map(|p| view.position + view.rotation * p), self.near, room_id);
+                    target.triangle(
+                        tri.map(|p| view.position + view.rotation * p),
+                        cfg.near,
+                        room_id,
+                    );
                 }
                 let k = target.intrinsics;
+                let reach = cfg.filter.radius + 2.5 * cfg.outlier_noise;
                 frame.depth = vec![0.0; k.width * k.height];
                 for v in 0..k.height {
                     for u in 0..k.width {
                         let i = v * k.width + u;
                         let d = target.depth[i];
-                        if !(d >= self.near && d <= self.far) {
+                        if !(d >= cfg.near && d <= cfg.far) {
                             continue;
                         }
                         frame.depth[i] = d;
+                        let p = sensor.position + sensor.rotation * k.unproject(u, v, d);
+                        // Points this far outside the body filter's column cannot come back
+                        // into it even as 20 cm outliers (2.5 σ): skip their noise and labels.
+                        let (dx, dz) = (p.x - headset.position.x, p.z - headset.position.z);
+                        if dx * dx + dz * dz > reach * reach {
+                            continue;
+                        }
                         let label = if target.id[i] < room_id {
                             let tri = body.triangles[target.id[i] as usize];
                             let b = target.bary[i];
-                            let best = if b[0] >= b[1] && b[0] >= b[2] { 0 } else if b[1] >= b[2] { 1 } else { 2 };
+                            let best = if b[0] >= b[1] && b[0] >= b[2] {
+                                0
+                            } else if b[1] >= b[2] {
+                                1
+                            } else {
+                                2
+                            };
                             part[tri[best] as usize]
                         } else {
                             BACKGROUND
                         };
-                        frame.all_points.push(sensor.position + sensor.rotation * k.unproject(u, v, d));
+                        frame.all_points.push(p);
                         frame.all_labels.push(label);
                     }
                 }
@@ -214,7 +266,13 @@ impl SensorConfig {
                     }
                     let [a, b, c] = tri.map(|i| skinned[i as usize]);
                     frame.all_points.push(a + (b - a) * r1 + (c - a) * r2);
-                    let best = if 1.0 - r1 - r2 >= r1.max(r2) { 0 } else if r1 >= r2 { 1 } else { 2 };
+                    let best = if 1.0 - r1 - r2 >= r1.max(r2) {
+                        0
+                    } else if r1 >= r2 {
+                        1
+                    } else {
+                        2
+                    };
                     frame.all_labels.push(part[tri[best] as usize]);
                 }
             }
@@ -222,17 +280,23 @@ impl SensorConfig {
         // Sensor noise on every point, a few gross outliers; an outlier that ends up farther
         // than `background_distance` from where it was on the body is background.
         for (p, l) in frame.all_points.iter_mut().zip(frame.all_labels.iter_mut()) {
-            let sigma = if rng.uniform() < self.outlier_rate { self.outlier_noise } else { self.noise };
+            let sigma = if rng.uniform() < cfg.outlier_rate {
+                cfg.outlier_noise
+            } else {
+                cfg.noise
+            };
             let d = Vec3::new(rng.normal(), rng.normal(), rng.normal()) * sigma;
             *p += d;
-            if d.length() > self.background_distance {
+            if d.length() > cfg.background_distance {
                 *l = BACKGROUND;
             }
         }
         let mut keep = Vec::new();
-        self.filter.apply(&frame.all_points, headset.position, &mut keep);
-        if keep.len() >= self.min_points {
-            let picked = sample_by_depth(&frame.all_points, &keep, sensor.position, NUM_POINTS, rng);
+        cfg.filter
+            .apply(&frame.all_points, headset.position, &mut keep);
+        if keep.len() >= cfg.min_points {
+            let picked =
+                sample_by_depth(&frame.all_points, &keep, sensor.position, NUM_POINTS, rng);
             frame.points = picked.iter().map(|&i| frame.all_points[i]).collect();
             frame.labels = picked.iter().map(|&i| frame.all_labels[i]).collect();
         }

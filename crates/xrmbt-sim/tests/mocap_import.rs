@@ -1,20 +1,10 @@
 //! Imports every clip of the shared motion-capture set and checks it against the
 //! acceptance ranges. Skips (with a message) where `../shared/data/mocap` is absent.
 
-use std::path::PathBuf;
-use xrmbt_sim::motion::{find_clips, load_clip};
+mod common;
 
-pub fn mocap_dir() -> Option<PathBuf> {
-    let dir = std::env::var("XRMBT_MOCAP_DIR")
-        .map(PathBuf::from)
-        .unwrap_or_else(|_| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/mocap"));
-    if dir.is_dir() {
-        Some(dir)
-    } else {
-        eprintln!("SKIPPED: no motion capture at {} (set XRMBT_MOCAP_DIR)", dir.display());
-        None
-    }
-}
+use common::mocap_dir;
+use xrmbt_sim::motion::{find_clips, load_clip};
 
 #[test]
 fn every_clip_is_a_plausible_subject_on_the_floor() {
@@ -28,18 +18,40 @@ fn every_clip_is_a_plausible_subject_on_the_floor() {
         formats.insert(s.format);
         let name = path.display();
         assert_eq!(s.fps, 60.0);
-        assert!((1.45..=2.05).contains(&s.height_m), "{name}: height {}", s.height_m);
-        assert!(s.bone_length_cv_max < 0.01, "{name}: bone CV {}", s.bone_length_cv_max);
-        assert!(s.max_joint_speed_mps < 20.0, "{name}: speed {}", s.max_joint_speed_mps);
+        assert!(
+            (1.45..=2.05).contains(&s.height_m),
+            "{name}: height {}",
+            s.height_m
+        );
+        assert!(
+            s.bone_length_cv_max < 0.01,
+            "{name}: bone CV {}",
+            s.bone_length_cv_max
+        );
+        assert!(
+            s.max_joint_speed_mps < 20.0,
+            "{name}: speed {}",
+            s.max_joint_speed_mps
+        );
         assert!(s.action != "other" || !s.description.is_empty());
         if s.action == "walking" {
-            assert!((0.0..=6.0).contains(&s.foot_floor_median_cm), "{name}: feet {}", s.foot_floor_median_cm);
+            assert!(
+                (0.0..=6.0).contains(&s.foot_floor_median_cm),
+                "{name}: feet {}",
+                s.foot_floor_median_cm
+            );
         }
         // Facing: in the first frame the subject's left hip is at −X relative to the right
         // hip once turned by the pelvis yaw — i.e. the rest convention held through import.
         let rest = clip.skeleton.rest_positions(Default::default());
-        assert!(rest[1].x < rest[2].x && rest[16].x < rest[17].x, "{name}: left/right");
-        assert!(rest[15].y > rest[12].y && rest[12].y > rest[0].y, "{name}: upright");
+        assert!(
+            rest[1].x < rest[2].x && rest[16].x < rest[17].x,
+            "{name}: left/right"
+        );
+        assert!(
+            rest[15].y > rest[12].y && rest[12].y > rest[0].y,
+            "{name}: upright"
+        );
     }
     assert_eq!(formats.len(), 3);
 }

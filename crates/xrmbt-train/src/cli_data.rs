@@ -3,14 +3,13 @@
 use crate::render::{depth_panel, third_person, Image, ViewCamera};
 use std::path::Path;
 use xrmbt_core::glam::Vec3;
+use xrmbt_core::skeleton::LOWER_BODY;
 use xrmbt_core::Rng;
 use xrmbt_sim::anny::find_wheel;
 use xrmbt_sim::body::{Body, BodyModel, BodyShape};
 use xrmbt_sim::devices::DeviceConfig;
 use xrmbt_sim::motion::{find_clips, load_clip};
-use xrmbt_sim::raster::DepthTarget;
-use xrmbt_core::skeleton::LOWER_BODY;
-use xrmbt_sim::sensor::{Room, SensorConfig, SensorFrame};
+use xrmbt_sim::sensor::{DepthSensor, Room, SensorConfig, SensorFrame};
 
 /// Value of `--name VALUE` in `args`.
 pub fn flag<'a>(args: &[&'a str], name: &str) -> Option<&'a str> {
@@ -19,7 +18,10 @@ pub fn flag<'a>(args: &[&'a str], name: &str) -> Option<&'a str> {
 
 pub fn inspect(file: &str) -> Result<(), String> {
     let clip = load_clip(Path::new(file)).map_err(|e| e.to_string())?;
-    println!("{}", serde_json::to_string_pretty(&clip.stats()).map_err(|e| e.to_string())?);
+    println!(
+        "{}",
+        serde_json::to_string_pretty(&clip.stats()).map_err(|e| e.to_string())?
+    );
     Ok(())
 }
 
@@ -61,7 +63,11 @@ pub fn table(args: &[&str]) -> Result<(), String> {
             if ok { "yes" } else { "**no**" }
         ));
     }
-    out.push_str(&format!("\n{} clips, {} outside the acceptance ranges.\n", clips.len(), failures));
+    out.push_str(&format!(
+        "\n{} clips, {} outside the acceptance ranges.\n",
+        clips.len(),
+        failures
+    ));
     match flag(args, "--out") {
         Some(p) => std::fs::write(p, &out).map_err(|e| format!("{p}: {e}"))?,
         None => print!("{out}"),
@@ -83,19 +89,38 @@ pub struct Scene {
 impl Scene {
     pub fn new(clip_path: &Path, body_seed: Option<u64>) -> Result<Scene, String> {
         let clip = load_clip(clip_path).map_err(|e| e.to_string())?;
-        let wheel = find_wheel().ok_or("no Anny wheel: run scripts/fetch-anny.sh (or set XRMBT_ANNY_WHEEL)")?;
+        let wheel = find_wheel()
+            .ok_or("no Anny wheel: run scripts/fetch-anny.sh (or set XRMBT_ANNY_WHEEL)")?;
         let mut model = BodyModel::load(&wheel).map_err(|e| e.to_string())?;
         let shape = match body_seed {
             Some(seed) => BodyShape::random_adult(&mut Rng::new(seed)),
             None => BodyShape::AVERAGE,
         };
-        let body = model.body(&shape).map_err(|e| e.to_string())?.decimated(0.015);
+        let body = model
+            .body(&shape)
+            .map_err(|e| e.to_string())?
+            .decimated(0.015);
         let clip = clip.on_skeleton(&body.skeleton);
         let parts = body.vertex_joint();
         let center = clip.root.iter().sum::<Vec3>() / clip.frames() as f32;
-        let extent = clip.root.iter().map(|r| (*r - center).length()).fold(0.0, f32::max);
-        let room = Room::new(Vec3::new(center.x, 0.0, center.z), (extent + 1.5).max(2.5), 2.6);
-        Ok(Scene { clip, body, parts, room, devices: DeviceConfig::default(), sensor: SensorConfig::default() })
+        let extent = clip
+            .root
+            .iter()
+            .map(|r| (*r - center).length())
+            .fold(0.0, f32::max);
+        let room = Room::new(
+            Vec3::new(center.x, 0.0, center.z),
+            (extent + 1.5).max(2.5),
+            2.6,
+        );
+        Ok(Scene {
+            clip,
+            body,
+            parts,
+            room,
+            devices: DeviceConfig::default(),
+            sensor: SensorConfig::default(),
+        })
     }
 
     /// The frame where the headset looks down the most (legs in view).
@@ -117,9 +142,14 @@ impl Scene {
         self.body.skin(&pose, &mut skinned);
         let mut rng = Rng::new(seed);
         let devices = self.devices.devices(&pose, Some(&mut rng));
-        let mut target = DepthTarget::new(self.sensor.intrinsics());
-        let sensed =
-            self.sensor.simulate(&self.body, &skinned, &self.parts, &self.room, &devices.headset, &mut target, &mut rng);
+        let sensed = DepthSensor::new(self.sensor).simulate(
+            &self.body,
+            &skinned,
+            &self.parts,
+            &self.room,
+            &devices.headset,
+            &mut rng,
+        );
         (skinned, sensed)
     }
 
@@ -129,7 +159,13 @@ impl Scene {
             .step_by(10)
             .map(|t| {
                 let (_, f) = self.simulate(t, 7);
-                (t, f.labels.iter().filter(|l| LOWER_BODY.contains(&(**l as usize))).count())
+                (
+                    t,
+                    f.labels
+                        .iter()
+                        .filter(|l| LOWER_BODY.contains(&(**l as usize)))
+                        .count(),
+                )
             })
             .max_by_key(|x| x.1)
             .map_or(0, |x| x.0)
@@ -137,7 +173,10 @@ impl Scene {
 
     pub fn picture(&self, frame: usize, seed: u64) -> Result<Image, String> {
         if frame >= self.clip.frames() {
-            return Err(format!("frame {frame} is past the clip's {} frames", self.clip.frames()));
+            return Err(format!(
+                "frame {frame} is past the clip's {} frames",
+                self.clip.frames()
+            ));
         }
         let pose = self.clip.pose(frame);
         let (skinned, sensed) = self.simulate(frame, seed);
@@ -153,14 +192,24 @@ impl Scene {
 }
 
 pub fn render(args: &[&str]) -> Result<(), String> {
-    let file = args.first().filter(|a| !a.starts_with("--")).ok_or("data render needs a clip file")?;
+    let file = args
+        .first()
+        .filter(|a| !a.starts_with("--"))
+        .ok_or("data render needs a clip file")?;
     let out = flag(args, "--out").ok_or("data render needs --out OUT.png")?;
-    let seed = flag(args, "--body-seed").map(|s| s.parse::<u64>().map_err(|_| format!("--body-seed: `{s}` is not a number"))).transpose()?;
+    let seed = flag(args, "--body-seed")
+        .map(|s| {
+            s.parse::<u64>()
+                .map_err(|_| format!("--body-seed: `{s}` is not a number"))
+        })
+        .transpose()?;
     let scene = Scene::new(Path::new(file), seed)?;
     let frame = match flag(args, "--frame") {
         None | Some("down") => scene.most_downward_frame(),
         Some("legs") => scene.most_legs_frame(),
-        Some(n) => n.parse::<usize>().map_err(|_| format!("--frame: `{n}` is not a frame number"))?,
+        Some(n) => n
+            .parse::<usize>()
+            .map_err(|_| format!("--frame: `{n}` is not a frame number"))?,
     };
     scene.picture(frame, 7)?.save_png(Path::new(out))?;
     eprintln!("wrote {out} (frame {frame} of {})", scene.clip.frames());
@@ -169,17 +218,27 @@ pub fn render(args: &[&str]) -> Result<(), String> {
 
 pub fn build(args: &[&str]) -> Result<(), String> {
     use xrmbt_sim::dataset::{simulate_sequence, write_split, FRAME_FLOATS};
-    let dir = args.first().filter(|a| !a.starts_with("--")).ok_or("data build needs a mocap folder")?;
+    let dir = args
+        .first()
+        .filter(|a| !a.starts_with("--"))
+        .ok_or("data build needs a mocap folder")?;
     let out = Path::new(flag(args, "--out").ok_or("data build needs --out OUT_DIR")?);
     let parse = |name: &str, default: u64| -> Result<u64, String> {
-        flag(args, name).map_or(Ok(default), |v| v.parse().map_err(|_| format!("{name}: `{v}` is not a number")))
+        flag(args, name).map_or(Ok(default), |v| {
+            v.parse()
+                .map_err(|_| format!("{name}: `{v}` is not a number"))
+        })
     };
     let shapes = parse("--shapes", 1)? as usize;
     let seed = parse("--seed", 1)?;
     let threads = parse("--threads", 2)?.max(1) as usize;
-    let val: Vec<String> =
-        flag(args, "--val-subjects").unwrap_or("cmu_02,cmu_07").split(',').map(str::to_string).collect();
-    let wheel = find_wheel().ok_or("no Anny wheel: run scripts/fetch-anny.sh (or set XRMBT_ANNY_WHEEL)")?;
+    let val: Vec<String> = flag(args, "--val-subjects")
+        .unwrap_or("cmu_02,cmu_07")
+        .split(',')
+        .map(str::to_string)
+        .collect();
+    let wheel =
+        find_wheel().ok_or("no Anny wheel: run scripts/fetch-anny.sh (or set XRMBT_ANNY_WHEEL)")?;
     std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
     let paths = find_clips(Path::new(dir)).map_err(|e| e.to_string())?;
     if paths.is_empty() {
@@ -187,8 +246,13 @@ pub fn build(args: &[&str]) -> Result<(), String> {
     }
     let started = std::time::Instant::now();
     // Jobs: every clip, as captured and mirrored, on `shapes` random bodies each.
-    let jobs: Vec<(usize, bool, usize)> =
-        (0..paths.len()).flat_map(|c| [false, true].into_iter().flat_map(move |m| (0..shapes).map(move |k| (c, m, k)))).collect();
+    let jobs: Vec<(usize, bool, usize)> = (0..paths.len())
+        .flat_map(|c| {
+            [false, true]
+                .into_iter()
+                .flat_map(move |m| (0..shapes).map(move |k| (c, m, k)))
+        })
+        .collect();
     let next = std::sync::atomic::AtomicUsize::new(0);
     let done = std::sync::atomic::AtomicUsize::new(0);
     let results = std::sync::Mutex::new(Vec::new());
@@ -200,13 +264,19 @@ pub fn build(args: &[&str]) -> Result<(), String> {
                     let (sensor, devices) = (SensorConfig::default(), DeviceConfig::default());
                     loop {
                         let i = next.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
-                        let Some(&(c, mirrored, k)) = jobs.get(i) else { return Ok(()) };
+                        let Some(&(c, mirrored, k)) = jobs.get(i) else {
+                            return Ok(());
+                        };
                         let clip = load_clip(&paths[c]).map_err(|e| e.to_string())?;
                         let clip = if mirrored { clip.mirrored() } else { clip };
-                        let mut rng = Rng::new(seed.wrapping_mul(1_000_003) ^ (i as u64).wrapping_mul(0x9E37_79B9));
+                        let mut rng = Rng::new(
+                            seed.wrapping_mul(1_000_003) ^ (i as u64).wrapping_mul(0x9E37_79B9),
+                        );
                         let shape = BodyShape::random_adult(&mut rng);
-                        let seq = simulate_sequence(&clip, &mut model, &shape, &sensor, &devices, &mut rng)
-                            .map_err(|e| e.to_string())?;
+                        let seq = simulate_sequence(
+                            &clip, &mut model, &shape, &sensor, &devices, &mut rng,
+                        )
+                        .map_err(|e| e.to_string())?;
                         let n = done.fetch_add(1, std::sync::atomic::Ordering::SeqCst) + 1;
                         let elapsed = started.elapsed().as_secs_f32();
                         eprintln!(
@@ -217,20 +287,26 @@ pub fn build(args: &[&str]) -> Result<(), String> {
                             elapsed,
                             elapsed / n as f32 * (jobs.len() - n) as f32
                         );
-                        results.lock().expect("no poisoned lock").push(((c, mirrored, k), seq));
+                        results
+                            .lock()
+                            .expect("no poisoned lock")
+                            .push(((c, mirrored, k), seq));
                     }
                 })
             })
             .collect();
         for w in workers {
-            w.join().map_err(|_| "a build worker panicked".to_string())??;
+            w.join()
+                .map_err(|_| "a build worker panicked".to_string())??;
         }
         Ok(())
     })?;
     let mut results = results.into_inner().expect("no poisoned lock");
     results.sort_by_key(|r| r.0);
-    let (val_seqs, train_seqs): (Vec<_>, Vec<_>) =
-        results.into_iter().map(|r| r.1).partition(|(s, _)| val.contains(&s.subject));
+    let (val_seqs, train_seqs): (Vec<_>, Vec<_>) = results
+        .into_iter()
+        .map(|r| r.1)
+        .partition(|(s, _)| val.contains(&s.subject));
     let subjects = |v: &[(xrmbt_sim::dataset::Sequence, Vec<f32>)]| {
         let mut s: Vec<String> = v.iter().map(|x| x.0.subject.clone()).collect();
         s.sort();
@@ -238,9 +314,13 @@ pub fn build(args: &[&str]) -> Result<(), String> {
         s
     };
     let split = serde_json::json!({ "train": subjects(&train_seqs), "val": subjects(&val_seqs), "seed": seed, "shapes_per_clip": shapes, "mirrored": true });
-    std::fs::write(out.join("split.json"), serde_json::to_string_pretty(&split).map_err(|e| e.to_string())?)
-        .map_err(|e| e.to_string())?;
-    let train_frames = write_split(&out.join("train.bin"), train_seqs).map_err(|e| e.to_string())?;
+    std::fs::write(
+        out.join("split.json"),
+        serde_json::to_string_pretty(&split).map_err(|e| e.to_string())?,
+    )
+    .map_err(|e| e.to_string())?;
+    let train_frames =
+        write_split(&out.join("train.bin"), train_seqs).map_err(|e| e.to_string())?;
     let val_frames = write_split(&out.join("val.bin"), val_seqs).map_err(|e| e.to_string())?;
     let bytes = (train_frames + val_frames) * FRAME_FLOATS * 4;
     eprintln!(

@@ -15,7 +15,12 @@ const USAGE: &str = "usage:
 
 fn main() -> ExitCode {
     let args: Vec<String> = std::env::args().skip(1).collect();
-    let result = match args.iter().map(String::as_str).collect::<Vec<_>>().as_slice() {
+    let result = match args
+        .iter()
+        .map(String::as_str)
+        .collect::<Vec<_>>()
+        .as_slice()
+    {
         ["data", "inspect", file] => cli_data::inspect(file),
         ["data", "render", rest @ ..] => cli_data::render(rest),
         ["data", "table", rest @ ..] => cli_data::table(rest),

@@ -18,7 +18,11 @@ pub struct Image {
 
 impl Image {
     pub fn new(width: usize, height: usize, fill: [u8; 3]) -> Self {
-        Self { width, height, rgb: vec![fill; width * height] }
+        Self {
+            width,
+            height,
+            rgb: vec![fill; width * height],
+        }
     }
 
     pub fn put(&mut self, x: i32, y: i32, c: [u8; 3]) {
@@ -51,14 +55,22 @@ impl Image {
     pub fn blit(&mut self, other: &Image, x: usize, y: usize) {
         for r in 0..other.height {
             for c in 0..other.width {
-                self.put((x + c) as i32, (y + r) as i32, other.rgb[r * other.width + c]);
+                self.put(
+                    (x + c) as i32,
+                    (y + r) as i32,
+                    other.rgb[r * other.width + c],
+                );
             }
         }
     }
 
     pub fn save_png(&self, path: &Path) -> Result<(), String> {
         let file = std::fs::File::create(path).map_err(|e| format!("{}: {e}", path.display()))?;
-        let mut enc = png::Encoder::new(std::io::BufWriter::new(file), self.width as u32, self.height as u32);
+        let mut enc = png::Encoder::new(
+            std::io::BufWriter::new(file),
+            self.width as u32,
+            self.height as u32,
+        );
         enc.set_color(png::ColorType::Rgb);
         enc.set_depth(png::BitDepth::Eight);
         let mut w = enc.write_header().map_err(|e| e.to_string())?;
@@ -108,17 +120,24 @@ impl ViewCamera {
     /// Looking at `target` from `distance` in front of a subject facing `yaw` (radians about +Y), at
     /// `height` metres.
     pub fn orbit(target: Vec3, yaw: f32, distance: f32, height: f32, size: usize) -> Self {
-        let eye = target + Quat::from_rotation_y(yaw) * Vec3::new(0.0, 0.0, -distance) + Vec3::Y * (height - target.y);
+        let eye = target
+            + Quat::from_rotation_y(yaw) * Vec3::new(0.0, 0.0, -distance)
+            + Vec3::Y * (height - target.y);
         let forward = (target - eye).normalize();
         let right = forward.cross(Vec3::Y).normalize();
         let up = right.cross(forward);
         let rot = Quat::from_mat3(&xrmbt_core::glam::Mat3::from_cols(right, up, -forward));
-        ViewCamera { pose: RigidPose::new(eye, rot), intrinsics: Intrinsics::from_fov(size, size, 0.75, 0.75) }
+        ViewCamera {
+            pose: RigidPose::new(eye, rot),
+            intrinsics: Intrinsics::from_fov(size, size, 0.75, 0.75),
+        }
     }
 
     pub fn project(&self, p: Vec3) -> Option<(f32, f32)> {
         let v = self.pose.inverse();
-        self.intrinsics.project(v.position + v.rotation * p).map(|(x, y, _)| (x, y))
+        self.intrinsics
+            .project(v.position + v.rotation * p)
+            .map(|(x, y, _)| (x, y))
     }
 }
 
@@ -135,7 +154,11 @@ pub fn third_person(
     let mut target = DepthTarget::new(k);
     let view = cam.pose.inverse();
     for (t, tri) in body.triangles.iter().enumerate() {
-        target.triangle(tri.map(|i| view.position + view.rotation * skinned[i as usize]), 0.05, t as u32);
+        target.triangle(
+            tri.map(|i| view.position + view.rotation * skinned[i as usize]),
+            0.05,
+            t as u32,
+        );
     }
     let mut img = Image::new(k.width, k.height, [52, 56, 64]);
     // Floor grid.
@@ -143,8 +166,14 @@ pub fn third_person(
     for i in -6..=6 {
         let o = i as f32 * 0.5;
         for (a, b) in [
-            (Vec3::new(c.x + o, 0.0, c.z - 3.0), Vec3::new(c.x + o, 0.0, c.z + 3.0)),
-            (Vec3::new(c.x - 3.0, 0.0, c.z + o), Vec3::new(c.x + 3.0, 0.0, c.z + o)),
+            (
+                Vec3::new(c.x + o, 0.0, c.z - 3.0),
+                Vec3::new(c.x + o, 0.0, c.z + 3.0),
+            ),
+            (
+                Vec3::new(c.x - 3.0, 0.0, c.z + o),
+                Vec3::new(c.x + 3.0, 0.0, c.z + o),
+            ),
         ] {
             if let (Some(pa), Some(pb)) = (cam.project(a), cam.project(b)) {
                 img.line(pa, pb, [80, 86, 96]);
@@ -159,11 +188,18 @@ pub fn third_person(
         let [a, b, c] = body.triangles[id as usize].map(|v| skinned[v as usize]);
         let n = (b - a).cross(c - a).normalize_or_zero();
         let shade = 0.25 + 0.7 * n.dot(light).abs();
-        img.rgb[i] = [(205.0 * shade) as u8, (180.0 * shade) as u8, (160.0 * shade) as u8];
+        img.rgb[i] = [
+            (205.0 * shade) as u8,
+            (180.0 * shade) as u8,
+            (160.0 * shade) as u8,
+        ];
     }
     for j in 1..NUM_JOINTS {
         let p = PARENTS[j].expect("non-root");
-        if let (Some(a), Some(b)) = (cam.project(pose.positions[p]), cam.project(pose.positions[j])) {
+        if let (Some(a), Some(b)) = (
+            cam.project(pose.positions[p]),
+            cam.project(pose.positions[j]),
+        ) {
             img.line(a, b, [40, 40, 40]);
         }
     }
@@ -174,11 +210,19 @@ pub fn third_person(
     }
     if let Some(s) = frame.sensor {
         let far = 1.8;
-        let (hx, hy) = ((sensor.fov_x / 2.0).tan() * far, (sensor.fov_y / 2.0).tan() * far);
-        let corners = [(-hx, -hy), (hx, -hy), (hx, hy), (-hx, hy)].map(|(x, y)| s.position + s.rotation * Vec3::new(x, y, -far));
+        let (hx, hy) = (
+            (sensor.fov_x / 2.0).tan() * far,
+            (sensor.fov_y / 2.0).tan() * far,
+        );
+        let corners = [(-hx, -hy), (hx, -hy), (hx, hy), (-hx, hy)]
+            .map(|(x, y)| s.position + s.rotation * Vec3::new(x, y, -far));
         let apex = cam.project(s.position);
         for i in 0..4 {
-            if let (Some(a), Some(b), Some(c)) = (apex, cam.project(corners[i]), cam.project(corners[(i + 1) % 4])) {
+            if let (Some(a), Some(b), Some(c)) = (
+                apex,
+                cam.project(corners[i]),
+                cam.project(corners[(i + 1) % 4]),
+            ) {
                 img.line(a, b, [255, 255, 255]);
                 img.line(b, c, [255, 255, 255]);
             }
@@ -202,7 +246,8 @@ pub fn depth_panel(sensor: &SensorConfig, frame: &SensorFrame, size: usize) -> I
             let (u, v) = (x * k.width / size, y * k.height / size);
             let d = frame.depth.get(v * k.width + u).copied().unwrap_or(0.0);
             if d > 0.0 {
-                let g = (255.0 * (1.0 - (d - sensor.near) / (sensor.far - sensor.near))).clamp(20.0, 255.0) as u8;
+                let g = (255.0 * (1.0 - (d - sensor.near) / (sensor.far - sensor.near)))
+                    .clamp(20.0, 255.0) as u8;
                 img.rgb[y * size + x] = [g, g, g];
             }
         }
@@ -213,7 +258,16 @@ pub fn depth_panel(sensor: &SensorConfig, frame: &SensorFrame, size: usize) -> I
         for (p, &l) in frame.points.iter().zip(&frame.labels) {
             if let Some((u, v, _)) = k.project(view.position + view.rotation * *p) {
                 img.dot(u * scale, v * scale, 4, [0, 0, 0]);
-                img.dot(u * scale, v * scale, 3, if l == BACKGROUND { [255, 0, 0] } else { label_color(l) });
+                img.dot(
+                    u * scale,
+                    v * scale,
+                    3,
+                    if l == BACKGROUND {
+                        [255, 0, 0]
+                    } else {
+                        label_color(l)
+                    },
+                );
             }
         }
     }
