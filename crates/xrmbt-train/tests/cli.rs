@@ -1,0 +1,131 @@
+//! The `xrmbt` command line as a user (and the checks) call it.
+
+use std::path::PathBuf;
+use std::process::Command;
+
+fn xrmbt(args: &[&str]) -> (bool, String, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_xrmbt"))
+        .args(args)
+        .output()
+        .unwrap();
+    (
+        out.status.success(),
+        String::from_utf8_lossy(&out.stdout).into(),
+        String::from_utf8_lossy(&out.stderr).into(),
+    )
+}
+
+fn mocap() -> Option<PathBuf> {
+    let dir = std::env::var("XRMBT_MOCAP_DIR")
+        .map(PathBuf::from)
+        .unwrap_or_else(|_| {
+            PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/mocap")
+        });
+    if dir.is_dir() {
+        Some(dir)
+    } else {
+        eprintln!("SKIPPED: no motion capture at {}", dir.display());
+        None
+    }
+}
+
+#[test]
+fn malformed_input_is_a_clear_error_not_a_panic() {
+    let dir = std::env::temp_dir().join(format!("xrmbt-cli-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let cases = [
+        (
+            "cut.bvh",
+            "HIERARCHY\nROOT Hips\n{\n  OFFSET 0 0 0\n  CHANNELS 6 Xposition",
+            "truncated",
+        ),
+        (
+            "humanoid3d_bad.txt",
+            "{\"Frames\": [[0.03, 1, 2]]}",
+            "3 values",
+        ),
+        ("x.amc", "1\nroot 0 0 0 0 0 0\n", "no .asf"),
+        ("clip.fbx", "", "unknown motion format"),
+    ];
+    for (name, text, expect) in cases {
+        let path = dir.join(name);
+        std::fs::write(&path, text).unwrap();
+        let (ok, _, err) = xrmbt(&["data", "inspect", path.to_str().unwrap()]);
+        assert!(!ok, "{name} should fail");
+        assert!(err.contains(expect) && err.contains(name), "{name}: {err}");
+        assert!(!err.contains("panicked"), "{name}: {err}");
+    }
+    let (ok, _, err) = xrmbt(&["data", "inspect", "/no/such/file.bvh"]);
+    assert!(!ok && err.contains("No such file"), "{err}");
+    let (ok, _, err) = xrmbt(&["data", "frobnicate"]);
+    assert!(!ok && err.contains("usage"), "{err}");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn inspect_prints_the_checks_as_json() {
+    let Some(m) = mocap() else { return };
+    for clip in [
+        "deepmimic/humanoid3d_walk.txt",
+        "cmu_asfamc/02/02_01.amc",
+        "cmu_bvh_iclone/007/007_01.bvh",
+    ] {
+        let (ok, out, err) = xrmbt(&["data", "inspect", m.join(clip).to_str().unwrap()]);
+        assert!(ok, "{err}");
+        let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+        for key in [
+            "frames",
+            "fps",
+            "duration_s",
+            "height_m",
+            "foot_floor_median_cm",
+            "max_joint_speed_mps",
+            "bone_length_cv_max",
+            "action",
+        ] {
+            assert!(v.get(key).is_some(), "{clip}: no {key} in {out}");
+        }
+        assert_eq!(v["joints"], 22);
+        assert_eq!(v["action"], "walking");
+        assert_eq!(v["fps"], 60.0);
+    }
+}
+
+#[test]
+fn render_writes_a_two_panel_png() {
+    let Some(m) = mocap() else { return };
+    if xrmbt_sim::anny::find_wheel().is_none() {
+        eprintln!("SKIPPED: no Anny wheel");
+        return;
+    }
+    let out = std::env::temp_dir().join(format!("xrmbt-render-{}.png", std::process::id()));
+    let clip = m.join("deepmimic/humanoid3d_kick.txt");
+    let (ok, _, err) = xrmbt(&[
+        "data",
+        "render",
+        clip.to_str().unwrap(),
+        "--frame",
+        "40",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(ok, "{err}");
+    let bytes = std::fs::read(&out).unwrap();
+    std::fs::remove_file(&out).ok();
+    assert_eq!(&bytes[1..4], b"PNG");
+    let (w, h) = (
+        u32::from_be_bytes(bytes[16..20].try_into().unwrap()),
+        u32::from_be_bytes(bytes[20..24].try_into().unwrap()),
+    );
+    assert_eq!((w, h), (1280, 640));
+    let (ok, _, err) = xrmbt(&[
+        "data",
+        "render",
+        clip.to_str().unwrap(),
+        "--frame",
+        "9999",
+        "--out",
+        "/tmp/x.png",
+    ]);
+    assert!(!ok && err.contains("past the clip"), "{err}");
+}
