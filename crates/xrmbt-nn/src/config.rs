@@ -1,0 +1,191 @@
+//! One config struct per network, serialised in the model's JSON.
+
+use serde::{Deserialize, Serialize};
+use xrmbt_core::features::FEATURE_DIM;
+use xrmbt_core::points::NUM_POINTS;
+use xrmbt_core::skeleton::NUM_JOINTS;
+
+/// 22 joints × 6D.
+pub const MOTION_DIM: usize = NUM_JOINTS * 6;
+/// 22 joints + background.
+pub const NUM_CLASSES: usize = NUM_JOINTS + 1;
+
+/// AGRoL's DiffMLP: input and sparse projections, concatenated, `blocks` × [LN → time mix →
+/// SiLU → residual; LN → linear → SiLU → residual] with a timestep embedding in every block.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SynthesisConfig {
+    pub latent: usize,
+    pub blocks: usize,
+    /// Frames per window (60 fps).
+    pub window: usize,
+    /// Steps of the cosine noise schedule.
+    pub diffusion_steps: usize,
+    /// Respaced DDIM steps at sampling.
+    pub sampling_steps: usize,
+    /// `false`: AGRoL's deterministic regression "MLP" (one pass, no noisy motion input).
+    pub diffusion: bool,
+}
+
+impl SynthesisConfig {
+    /// The paper's configuration (≈ 7.5 M parameters).
+    pub fn paper() -> Self {
+        Self {
+            latent: 512,
+            blocks: 12,
+            window: 196,
+            diffusion_steps: 1000,
+            sampling_steps: 5,
+            diffusion: true,
+        }
+    }
+
+    /// AGRoL's deterministic MLP baseline at the paper's size.
+    pub fn regression() -> Self {
+        Self {
+            diffusion: false,
+            sampling_steps: 1,
+            ..Self::paper()
+        }
+    }
+
+    pub fn num_parameters(&self) -> usize {
+        let (d, w) = (self.latent, self.window);
+        let block = 2 * (d * d + d) + (w * w + w) + 4 * d;
+        (MOTION_DIM * d + d)
+            + (FEATURE_DIM * d + d)
+            + (2 * d * d + d)
+            + self.blocks * block
+            + (d * MOTION_DIM + MOTION_DIM)
+    }
+
+    pub fn validate(&self) -> Result<(), String> {
+        if self.latent == 0 || self.blocks == 0 || self.window < 2 {
+            return Err(format!(
+                "synthesis config needs latent, blocks > 0 and window ≥ 2: {self:?}"
+            ));
+        }
+        if self.diffusion
+            && (self.sampling_steps == 0 || self.sampling_steps > self.diffusion_steps)
+        {
+            return Err(format!(
+                "synthesis sampling_steps must be in 1..={}",
+                self.diffusion_steps
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// The semantic point cloud network: a PointNet encoder (shared per-point MLP, max-pool) and a
+/// per-point decoder over [local feature ‖ mean global feature of the window ‖ 3-point skip].
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SpcConfig {
+    pub points: usize,
+    /// Per-point encoder widths after the 3 input coordinates; the second-to-last is the local
+    /// feature, the last the global one.
+    pub encoder: Vec<usize>,
+    /// Decoder hidden widths; then 23 logits.
+    pub decoder: Vec<usize>,
+    /// Output feature f_t for MPE.
+    pub feature: usize,
+    /// Frames whose global features are averaged for the decoder (including the current one).
+    pub temporal_frames: usize,
+}
+
+impl Default for SpcConfig {
+    fn default() -> Self {
+        Self {
+            points: NUM_POINTS,
+            encoder: vec![64, 128, 256],
+            decoder: vec![128, 64],
+            feature: 128,
+            temporal_frames: 8,
+        }
+    }
+}
+
+impl SpcConfig {
+    pub fn local_dim(&self) -> usize {
+        self.encoder[self.encoder.len() - 2]
+    }
+
+    pub fn global_dim(&self) -> usize {
+        self.encoder[self.encoder.len() - 1]
+    }
+
+    pub fn validate(&self) -> Result<(), String> {
+        if self.encoder.len() < 2
+            || self.decoder.is_empty()
+            || self.points == 0
+            || self.temporal_frames == 0
+        {
+            return Err(format!(
+                "SPC config needs ≥ 2 encoder and ≥ 1 decoder layers: {self:?}"
+            ));
+        }
+        if self.encoder.iter().chain(&self.decoder).any(|&w| w == 0) || self.feature == 0 {
+            return Err("SPC layer widths must be positive".into());
+        }
+        Ok(())
+    }
+}
+
+/// MPE: z = y + M(x, y, f) over the window, with the DiffMLP block structure (no timestep).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct MpeConfig {
+    pub latent: usize,
+    pub blocks: usize,
+    pub window: usize,
+    /// Width of the SPC feature it consumes.
+    pub feature: usize,
+}
+
+impl Default for MpeConfig {
+    fn default() -> Self {
+        Self {
+            latent: 512,
+            blocks: 6,
+            window: 41,
+            feature: 128,
+        }
+    }
+}
+
+impl MpeConfig {
+    /// Per-frame input: 3-point features, synthesis pose, SPC feature, depth-present flag.
+    pub fn input_dim(&self) -> usize {
+        FEATURE_DIM + MOTION_DIM + self.feature + 1
+    }
+
+    pub fn validate(&self) -> Result<(), String> {
+        if self.latent == 0 || self.blocks == 0 || self.window < 1 || self.feature == 0 {
+            return Err(format!("MPE config needs positive sizes: {self:?}"));
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn paper_configuration_has_agrols_size() {
+        let n = SynthesisConfig::paper().num_parameters();
+        assert!((7_300_000..7_700_000).contains(&n), "{n}");
+        assert!(SynthesisConfig::paper().validate().is_ok());
+        assert!(SynthesisConfig {
+            window: 1,
+            ..SynthesisConfig::paper()
+        }
+        .validate()
+        .is_err());
+        assert!(SpcConfig::default().validate().is_ok());
+        assert!(SpcConfig {
+            encoder: vec![64],
+            ..Default::default()
+        }
+        .validate()
+        .is_err());
+    }
+}

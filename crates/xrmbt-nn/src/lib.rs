@@ -1,0 +1,18 @@
+//! The three XR-MBT networks for inference — AGRoL's DiffMLP synthesis with its DDIM sampler,
+//! the SPC PointNet encoder–decoder and the residual MPE — with their configs, safetensors
+//! weights and CPU kernels. Pure Rust, builds for wasm32; the WebGPU kernels join here.
+//!
+//! Weight layout: a linear layer `name` is `name.weight` `[in, out]` (so `y = x · W + b` on
+//! row-major activations) and `name.bias` `[out]`; a time-mixing layer is `[W_out, W_in]`;
+//! a layer norm is `name.gamma`, `name.beta`.
+
+pub mod config;
+pub mod cpu;
+pub mod layers;
+pub mod mpe;
+pub mod spc;
+pub mod synthesis;
+pub mod weights;
+
+pub use config::{MpeConfig, SpcConfig, SynthesisConfig};
+pub use weights::{Weights, WeightsError};

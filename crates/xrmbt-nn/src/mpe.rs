@@ -1,0 +1,132 @@
+//! Multi-modal pose estimation: z = y + M(x, y, f) over the window, with the block structure of
+//! AGRoL's MLP (time mixing lets it smooth; a per-frame MLP jitters more, as the paper notes).
+
+use crate::config::{MpeConfig, MOTION_DIM};
+use crate::cpu;
+use crate::layers::{Linear, MlpBlock};
+use crate::weights::{Weights, WeightsError};
+
+pub struct Mpe {
+    pub config: MpeConfig,
+    input: Linear,
+    blocks: Vec<MlpBlock>,
+    output: Linear,
+}
+
+pub struct MpeScratch {
+    h: Vec<f32>,
+    a: Vec<f32>,
+    b: Vec<f32>,
+    e: Vec<f32>,
+}
+
+impl Mpe {
+    pub fn parameter_shapes(c: &MpeConfig) -> Vec<(String, Vec<usize>)> {
+        let mut s = Linear::shapes("input", c.input_dim(), c.latent);
+        for i in 0..c.blocks {
+            s.extend(MlpBlock::shapes(
+                &format!("blocks.{i}"),
+                c.latent,
+                c.window,
+                false,
+            ));
+        }
+        s.extend(Linear::shapes("output", c.latent, MOTION_DIM));
+        s
+    }
+
+    pub fn load(config: &MpeConfig, w: &Weights) -> Result<Self, WeightsError> {
+        config.validate().map_err(WeightsError::Format)?;
+        Ok(Self {
+            input: Linear::load(w, "input", config.input_dim(), config.latent)?,
+            blocks: (0..config.blocks)
+                .map(|i| {
+                    MlpBlock::load(
+                        w,
+                        &format!("blocks.{i}"),
+                        config.latent,
+                        config.window,
+                        false,
+                    )
+                })
+                .collect::<Result<_, _>>()?,
+            output: Linear::load(w, "output", config.latent, MOTION_DIM)?,
+            config: config.clone(),
+        })
+    }
+
+    pub fn scratch(&self) -> MpeScratch {
+        let n = self.config.window * self.config.latent;
+        MpeScratch {
+            h: vec![0.0; n],
+            a: vec![0.0; n],
+            b: vec![0.0; n],
+            e: vec![0.0; self.config.latent],
+        }
+    }
+
+    /// `input` `[W × input_dim]` (x ‖ y ‖ f ‖ depth flag per frame), `y` `[W × 132]`;
+    /// writes z `[W × 132]`.
+    pub fn forward(&self, input: &[f32], y: &[f32], s: &mut MpeScratch, z: &mut [f32]) {
+        let w = self.config.window;
+        self.input.forward(input, w, &mut s.h);
+        for block in &self.blocks {
+            block.forward(&mut s.h, None, &mut s.a, &mut s.b, &mut s.e);
+        }
+        self.output.forward(&s.h, w, z);
+        cpu::add_inplace(z, &y[..w * MOTION_DIM]);
+    }
+
+    pub fn num_parameters(&self) -> usize {
+        Self::parameter_shapes(&self.config)
+            .iter()
+            .map(|(_, s)| s.iter().product::<usize>())
+            .sum()
+    }
+
+    pub fn macs_per_window(&self) -> usize {
+        let (w, d) = (self.config.window, self.config.latent);
+        w * (self.config.input_dim() * d + d * MOTION_DIM)
+            + self.config.blocks * (w * w * d + w * d * d)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use xrmbt_core::Rng;
+
+    #[test]
+    fn residual_output_and_default_size() {
+        let c = MpeConfig {
+            latent: 16,
+            blocks: 2,
+            window: 5,
+            feature: 8,
+        };
+        let mut w = Weights::random(&Mpe::parameter_shapes(&c), &mut Rng::new(1));
+        // With a zero output layer, z = y exactly: the network is a residual on the synthesis.
+        let (ws, _) = w.tensors.get_mut("output.weight").unwrap();
+        let n: usize = ws.iter().product();
+        w.insert("output.weight", vec![16, MOTION_DIM], vec![0.0; n]);
+        w.insert("output.bias", vec![MOTION_DIM], vec![0.0; MOTION_DIM]);
+        let net = Mpe::load(&c, &w).unwrap();
+        let mut rng = Rng::new(2);
+        let input: Vec<f32> = (0..c.window * c.input_dim())
+            .map(|_| rng.normal())
+            .collect();
+        let y: Vec<f32> = (0..c.window * MOTION_DIM).map(|_| rng.normal()).collect();
+        let mut z = vec![0.0; y.len()];
+        net.forward(&input, &y, &mut net.scratch(), &mut z);
+        assert_eq!(z, y);
+        let default = Mpe::parameter_shapes(&MpeConfig::default());
+        let total: usize = default
+            .iter()
+            .map(|(_, s)| s.iter().product::<usize>())
+            .sum();
+        assert!(
+            (1_500_000..2_500_000).contains(&total),
+            "MPE has {total} parameters"
+        );
+    }
+}
