@@ -2,6 +2,7 @@
 //! evaluation join here).
 
 mod cli_data;
+mod model;
 mod render;
 
 use std::process::ExitCode;
