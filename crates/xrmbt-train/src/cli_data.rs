@@ -333,7 +333,3 @@ pub fn build(args: &[&str]) -> Result<(), String> {
     );
     Ok(())
 }
-
-pub fn demo(_args: &[&str]) -> Result<(), String> {
-    Err("not yet".into())
-}

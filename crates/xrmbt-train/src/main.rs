@@ -4,6 +4,8 @@
 mod cli_data;
 mod model;
 mod render;
+mod train;
+mod windows;
 
 use std::process::ExitCode;
 
@@ -12,7 +14,9 @@ const USAGE: &str = "usage:
   xrmbt data render FILE --frame N --out OUT.png [--body-seed S]
   xrmbt data table DIR [--out docs/DATA-table.md]  the checks of every clip under DIR
   xrmbt data build DIR --out OUT_DIR [--shapes K] [--seed S] [--val-subjects a,b]
-  xrmbt demo --out OUT_DIR                      render a demo from a bundled/registry clip";
+  xrmbt train synthesis --data DATASET --out RUN [--preset realtime|paper|regression]
+        [--latent D] [--blocks N] [--window W] [--sampling-steps K] [--batch B] [--iters N]
+        [--minutes M] [--lr 3e-4] [--seed S]     pre-train AGRoL's DiffMLP (resumes RUN)";
 
 fn main() -> ExitCode {
     let args: Vec<String> = std::env::args().skip(1).collect();
@@ -26,7 +30,7 @@ fn main() -> ExitCode {
         ["data", "render", rest @ ..] => cli_data::render(rest),
         ["data", "table", rest @ ..] => cli_data::table(rest),
         ["data", "build", rest @ ..] => cli_data::build(rest),
-        ["demo", rest @ ..] => cli_data::demo(rest),
+        ["train", "synthesis", rest @ ..] => train::synthesis(rest),
         ["--help"] | ["-h"] | ["help"] => {
             println!("{USAGE}");
             Ok(())

@@ -1,0 +1,266 @@
+//! `xrmbt train synthesis`: pre-training AGRoL's DiffMLP on the simulated dataset, with
+//! checkpoints (model + Adam state, resumed automatically), a progress line with loss and ETA,
+//! a CSV log, a PNG of the curves and the exported weights for the runtime.
+
+use crate::cli_data::flag;
+use crate::model::synthesis::SynthesisNet;
+use crate::render::Image;
+use crate::windows::{Batch, Split};
+use burn::module::Module;
+use burn::optim::{AdamConfig, GradientsParams};
+use burn::prelude::*;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+use xrmbt_core::features::FEATURE_DIM;
+use xrmbt_core::Rng;
+use xrmbt_nn::config::MOTION_DIM;
+use xrmbt_nn::synthesis::cosine_alphas_cumprod;
+use xrmbt_nn::SynthesisConfig;
+
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
+pub struct RunConfig {
+    pub model: SynthesisConfig,
+    pub batch: usize,
+    pub iterations: usize,
+    pub learning_rate: f64,
+    pub seed: u64,
+    pub data: PathBuf,
+}
+
+#[derive(Clone, Debug, Default, serde::Serialize, serde::Deserialize)]
+struct RunState {
+    step: usize,
+    elapsed_s: f64,
+}
+
+fn preset(name: &str) -> Result<SynthesisConfig, String> {
+    match name {
+        "paper" => Ok(SynthesisConfig::paper()),
+        "regression" => Ok(SynthesisConfig::regression()),
+        "realtime" => Ok(SynthesisConfig { latent: 256, blocks: 6, window: 41, sampling_steps: 2, ..SynthesisConfig::paper() }),
+        other => Err(format!("unknown preset `{other}` (paper, regression, realtime)")),
+    }
+}
+
+fn number<T: std::str::FromStr>(args: &[&str], name: &str, default: T) -> Result<T, String> {
+    flag(args, name).map_or(Ok(default), |v| v.parse().map_err(|_| format!("{name}: `{v}` is not a valid number")))
+}
+
+fn to_tensor(v: Vec<f32>, shape: [usize; 3], device: &Device) -> Tensor<3> {
+    Tensor::from_data(TensorData::new(v, shape), device)
+}
+
+/// Noisy inputs, targets and timestep embeddings for one batch.
+fn diffusion_inputs(
+    batch: &Batch,
+    c: &SynthesisConfig,
+    alphas: &[f64],
+    rng: &mut Rng,
+    device: &Device,
+) -> (Tensor<3>, Tensor<3>, Tensor<3>, Tensor<2>) {
+    let (b, w) = (batch.size, batch.window);
+    let per = w * MOTION_DIM;
+    let mut x_t = vec![0.0f32; b * per];
+    let mut steps = vec![0usize; b];
+    if c.diffusion {
+        for i in 0..b {
+            let t = rng.below(c.diffusion_steps);
+            steps[i] = t;
+            let (sa, sb) = (alphas[t].sqrt() as f32, (1.0 - alphas[t]).sqrt() as f32);
+            for k in 0..per {
+                x_t[i * per + k] = sa * batch.motion[i * per + k] + sb * rng.normal();
+            }
+        }
+    }
+    (
+        to_tensor(x_t, [b, w, MOTION_DIM], device),
+        to_tensor(batch.sparse.clone(), [b, w, FEATURE_DIM], device),
+        to_tensor(batch.motion.clone(), [b, w, MOTION_DIM], device),
+        SynthesisNet::embed_timesteps(&steps, c.latent, device),
+    )
+}
+
+fn mse(pred: Tensor<3>, target: Tensor<3>) -> Tensor<1> {
+    (pred - target).powi_scalar(2).mean()
+}
+
+fn scalar(t: Tensor<1>) -> f32 {
+    crate::model::layers::values(t)[0]
+}
+
+pub fn synthesis(args: &[&str]) -> Result<(), String> {
+    let out = PathBuf::from(flag(args, "--out").ok_or("train synthesis needs --out RUN_DIR")?);
+    std::fs::create_dir_all(out.join("checkpoint")).map_err(|e| e.to_string())?;
+    let config_path = out.join("run.json");
+    let config: RunConfig = if config_path.is_file() && flag(args, "--preset").is_none() {
+        // Resuming: the run's own configuration wins; only the iteration budget may grow.
+        let mut c: RunConfig = serde_json::from_str(&std::fs::read_to_string(&config_path).map_err(|e| e.to_string())?)
+            .map_err(|e| format!("{}: {e}", config_path.display()))?;
+        c.iterations = number(args, "--iters", c.iterations)?;
+        c
+    } else {
+        let mut model = preset(flag(args, "--preset").unwrap_or("realtime"))?;
+        model.latent = number(args, "--latent", model.latent)?;
+        model.blocks = number(args, "--blocks", model.blocks)?;
+        model.window = number(args, "--window", model.window)?;
+        model.sampling_steps = number(args, "--sampling-steps", model.sampling_steps)?;
+        model.validate()?;
+        RunConfig {
+            model,
+            batch: number(args, "--batch", 64)?,
+            iterations: number(args, "--iters", 2000)?,
+            learning_rate: number(args, "--lr", 3e-4)?,
+            seed: number(args, "--seed", 1)?,
+            data: PathBuf::from(flag(args, "--data").ok_or("train synthesis needs --data DATASET_DIR")?),
+        }
+    };
+    std::fs::write(&config_path, serde_json::to_string_pretty(&config).map_err(|e| e.to_string())?)
+        .map_err(|e| e.to_string())?;
+    let minutes: f64 = number(args, "--minutes", f64::INFINITY)?;
+    let eval_every: usize = number(args, "--eval-every", 100)?;
+    let checkpoint_every: usize = number(args, "--checkpoint-every", 200)?;
+    let c = &config.model;
+
+    let train = Split::open(&config.data.join("train.bin"))?;
+    let val = Split::open(&config.data.join("val.bin"))?;
+    let starts = train.window_starts(c.window);
+    let val_starts: Vec<usize> = {
+        let all = val.window_starts(c.window);
+        let n = all.len().min(256);
+        (0..n).map(|i| all[i * all.len() / n.max(1)]).collect()
+    };
+    if starts.is_empty() || val_starts.is_empty() {
+        return Err(format!("no windows of {} frames in {}", c.window, config.data.display()));
+    }
+    eprintln!(
+        "synthesis {}×{} W{} ({} parameters): {} train windows, {} val windows",
+        c.blocks,
+        c.latent,
+        c.window,
+        c.num_parameters(),
+        starts.len(),
+        val_starts.len()
+    );
+
+    let device = Device::flex().autodiff();
+    let ckpt = out.join("checkpoint");
+    let state_path = ckpt.join("state.json");
+    let mut state: RunState = std::fs::read_to_string(&state_path)
+        .ok()
+        .and_then(|s| serde_json::from_str(&s).ok())
+        .unwrap_or_default();
+    let mut model = SynthesisNet::new(c, &device);
+    let mut optim = AdamConfig::new().init();
+    if state.step > 0 {
+        model = model.try_load_file(ckpt.join("model.bpk")).map_err(|e| format!("resume: {e}"))?;
+        optim = optim.load(ckpt.join("optim.bpk")).map_err(|e| format!("resume: {e}"))?;
+        eprintln!("resumed at step {}", state.step);
+    }
+    let alphas = cosine_alphas_cumprod(c.diffusion_steps);
+    let log_path = out.join("log.csv");
+    let mut log = std::fs::OpenOptions::new().create(true).append(true).open(&log_path).map_err(|e| e.to_string())?;
+    if state.step == 0 {
+        writeln!(log, "step,train_loss,val_loss,elapsed_s").map_err(|e| e.to_string())?;
+    }
+    let started = Instant::now();
+    let base_elapsed = state.elapsed_s;
+    let mut running = 0.0f64;
+    let mut running_n = 0usize;
+    let first_step = state.step;
+    let save = |model: &SynthesisNet, optim: &burn::optim::ModuleOptimizer, state: &RunState| -> Result<(), String> {
+        model.clone().save_file(ckpt.join("model.bpk")).map_err(|e| e.to_string())?;
+        optim.save(ckpt.join("optim.bpk")).map_err(|e| e.to_string())?;
+        std::fs::write(&state_path, serde_json::to_string(state).map_err(|e| e.to_string())?).map_err(|e| e.to_string())?;
+        export(&out, c, model)?;
+        plot(&log_path, &out.join("curves.png"))
+    };
+    while state.step < config.iterations {
+        // Each step draws from its own stream, so a resumed run sees the batches it would have.
+        let mut rng = Rng::new(config.seed ^ (state.step as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15));
+        let batch = train.random_batch(&starts, config.batch, c.window, &mut rng);
+        let (x_t, sparse, target, emb) = diffusion_inputs(&batch, c, &alphas, &mut rng, &device);
+        let loss = mse(model.forward(x_t, sparse, emb), target);
+        running += scalar(loss.clone()) as f64;
+        running_n += 1;
+        let grads = GradientsParams::from_grads(loss.backward(), &model);
+        model = optim.step(config.learning_rate, model, grads);
+        state.step += 1;
+        state.elapsed_s = base_elapsed + started.elapsed().as_secs_f64();
+
+        let done = state.step >= config.iterations || started.elapsed().as_secs_f64() > minutes * 60.0;
+        if state.step % 10 == 0 || done {
+            let per = started.elapsed().as_secs_f64() / (state.step - first_step).max(1) as f64;
+            let eta = per * (config.iterations - state.step) as f64;
+            eprintln!(
+                "step {:>6}/{}  loss {:.5}  {:.2} s/step  elapsed {:>6.0} s  ETA {:>6.0} s",
+                state.step,
+                config.iterations,
+                running / running_n.max(1) as f64,
+                per,
+                state.elapsed_s,
+                eta.min(minutes * 60.0 - started.elapsed().as_secs_f64()).max(0.0)
+            );
+        }
+        if state.step % eval_every == 0 || done {
+            let mut vrng = Rng::new(12345);
+            let mut total = 0.0f64;
+            let mut n = 0;
+            for chunk in val_starts.chunks(config.batch) {
+                let vb = val.batch(chunk, c.window);
+                let (x_t, sparse, target, emb) = diffusion_inputs(&vb, c, &alphas, &mut vrng, &device);
+                total += scalar(mse(model.forward(x_t, sparse, emb), target)) as f64 * chunk.len() as f64;
+                n += chunk.len();
+            }
+            let train_loss = running / running_n.max(1) as f64;
+            writeln!(log, "{},{:.6},{:.6},{:.1}", state.step, train_loss, total / n as f64, state.elapsed_s)
+                .map_err(|e| e.to_string())?;
+            running = 0.0;
+            running_n = 0;
+        }
+        if state.step % checkpoint_every == 0 || done {
+            save(&model, &optim, &state)?;
+        }
+        if done {
+            break;
+        }
+    }
+    eprintln!("done: step {}, weights in {}", state.step, out.join("synthesis.safetensors").display());
+    Ok(())
+}
+
+/// Weights + config the runtime loads.
+fn export(out: &Path, c: &SynthesisConfig, model: &SynthesisNet) -> Result<(), String> {
+    let bytes = model.to_weights().to_safetensors().map_err(|e| e.to_string())?;
+    std::fs::write(out.join("synthesis.safetensors"), bytes).map_err(|e| e.to_string())?;
+    std::fs::write(out.join("synthesis.json"), serde_json::to_string_pretty(c).map_err(|e| e.to_string())?)
+        .map_err(|e| e.to_string())
+}
+
+/// Train and validation loss against step, log scale, on a 800 × 400 PNG.
+fn plot(log: &Path, png: &Path) -> Result<(), String> {
+    let text = std::fs::read_to_string(log).map_err(|e| e.to_string())?;
+    let rows: Vec<[f64; 3]> = text
+        .lines()
+        .skip(1)
+        .filter_map(|l| {
+            let f: Vec<f64> = l.split(',').filter_map(|x| x.parse().ok()).collect();
+            (f.len() >= 3).then(|| [f[0], f[1], f[2]])
+        })
+        .collect();
+    let mut img = Image::new(800, 400, [255, 255, 255]);
+    if rows.len() >= 2 {
+        let max_step = rows.last().map_or(1.0, |r| r[0]).max(1.0);
+        let ys: Vec<f64> = rows.iter().flat_map(|r| [r[1], r[2]]).filter(|v| *v > 0.0).map(f64::log10).collect();
+        let (lo, hi) = ys.iter().fold((f64::MAX, f64::MIN), |(a, b), &v| (a.min(v), b.max(v)));
+        let span = (hi - lo).max(1e-3);
+        let to_px = |s: f64, v: f64| ((40.0 + s / max_step * 740.0) as f32, (380.0 - (v.max(1e-12).log10() - lo) / span * 360.0) as f32);
+        img.line((40.0, 380.0), (780.0, 380.0), [0, 0, 0]);
+        img.line((40.0, 20.0), (40.0, 380.0), [0, 0, 0]);
+        for w in rows.windows(2) {
+            img.line(to_px(w[0][0], w[0][1]), to_px(w[1][0], w[1][1]), [30, 90, 230]);
+            img.line(to_px(w[0][0], w[0][2]), to_px(w[1][0], w[1][2]), [230, 60, 30]);
+        }
+    }
+    img.save_png(png)
+}

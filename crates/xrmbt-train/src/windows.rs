@@ -1,0 +1,109 @@
+//! Training windows from a dataset split: W consecutive frames of one sequence, expressed in
+//! the heading frame of the window's last frame (what the runtime sees at that frame).
+
+use xrmbt_core::features::{three_point_features, RigidPose, ThreePoint, FEATURE_DIM};
+use xrmbt_core::glam::{Quat, Vec3};
+use xrmbt_core::heading::HeadingFrame;
+use xrmbt_core::rotation::{quat_from_6d, quat_to_6d};
+use xrmbt_core::skeleton::NUM_JOINTS;
+use xrmbt_core::Rng;
+use xrmbt_nn::config::MOTION_DIM;
+use xrmbt_sim::dataset::{read_split, FRAME_FLOATS, LAYOUT};
+
+pub struct Split {
+    values: Vec<f32>,
+    /// (first frame, frame count) of every sequence.
+    ranges: Vec<(usize, usize)>,
+}
+
+fn offset_of(name: &str) -> usize {
+    let mut o = 0;
+    for (n, len) in LAYOUT {
+        if n == name {
+            return o;
+        }
+        o += len;
+    }
+    unreachable!("no dataset field {name}")
+}
+
+/// A batch of windows, row-major: `[B × W × …]`.
+pub struct Batch {
+    pub size: usize,
+    pub window: usize,
+    pub sparse: Vec<f32>,
+    pub motion: Vec<f32>,
+    pub positions: Vec<f32>,
+}
+
+impl Split {
+    pub fn open(path: &std::path::Path) -> Result<Self, String> {
+        let (header, values) = read_split(path).map_err(|e| e.to_string())?;
+        let ranges = header.sequences.iter().map(|s| (s.start, s.frames)).collect();
+        Ok(Self { values, ranges })
+    }
+
+    fn frame(&self, i: usize) -> &[f32] {
+        &self.values[i * FRAME_FLOATS..(i + 1) * FRAME_FLOATS]
+    }
+
+    fn three_point(&self, i: usize) -> ThreePoint {
+        let f = &self.frame(i)[offset_of("three_point_world")..];
+        let pose = |k: usize| {
+            let p = &f[k * 7..k * 7 + 7];
+            RigidPose::new(Vec3::new(p[0], p[1], p[2]), Quat::from_xyzw(p[3], p[4], p[5], p[6]))
+        };
+        ThreePoint { head: pose(0), left: pose(1), right: pose(2) }
+    }
+
+    /// All window start frames for windows of `w` frames (sequences shorter than `w` are skipped).
+    pub fn window_starts(&self, w: usize) -> Vec<usize> {
+        self.ranges.iter().flat_map(|&(s, n)| (s..(s + n + 1).saturating_sub(w)).filter(move |_| n >= w)).collect()
+    }
+
+    /// Write the window starting at `start` into `out` at row `b`.
+    fn fill(&self, start: usize, w: usize, b: usize, out: &mut Batch) {
+        let last = self.three_point(start + w - 1);
+        let heading = HeadingFrame::from_head(last.head.position, last.head.rotation);
+        let seq_start = self.ranges.iter().find(|&&(s, n)| start >= s && start < s + n).map_or(start, |r| r.0);
+        let (rot, pos) = (offset_of("local_rot6d"), offset_of("joint_positions"));
+        for k in 0..w {
+            let i = start + k;
+            let prev = if i > seq_start { self.three_point(i - 1) } else { self.three_point(i) };
+            let feats = three_point_features(&prev, &self.three_point(i), &heading);
+            let row = b * w + k;
+            out.sparse[row * FEATURE_DIM..(row + 1) * FEATURE_DIM].copy_from_slice(&feats);
+            let f = self.frame(i);
+            let m = &mut out.motion[row * MOTION_DIM..(row + 1) * MOTION_DIM];
+            m.copy_from_slice(&f[rot..rot + MOTION_DIM]);
+            // The pelvis rotation is global: turn it into the heading frame.
+            let root = heading.rotation_to_local(quat_from_6d(&f[rot..rot + 6]));
+            m[..6].copy_from_slice(&quat_to_6d(root));
+            for j in 0..NUM_JOINTS {
+                let p = Vec3::from_slice(&f[pos + 3 * j..]);
+                let q = heading.point_to_local(p);
+                out.positions[row * NUM_JOINTS * 3 + 3 * j..][..3].copy_from_slice(&q.to_array());
+            }
+        }
+    }
+
+    pub fn batch(&self, starts: &[usize], w: usize) -> Batch {
+        let n = starts.len();
+        let mut out = Batch {
+            size: n,
+            window: w,
+            sparse: vec![0.0; n * w * FEATURE_DIM],
+            motion: vec![0.0; n * w * MOTION_DIM],
+            positions: vec![0.0; n * w * NUM_JOINTS * 3],
+        };
+        for (b, &s) in starts.iter().enumerate() {
+            self.fill(s, w, b, &mut out);
+        }
+        out
+    }
+
+    pub fn random_batch(&self, starts: &[usize], size: usize, w: usize, rng: &mut Rng) -> Batch {
+        let picks: Vec<usize> = (0..size).map(|_| starts[rng.below(starts.len())]).collect();
+        self.batch(&picks, w)
+    }
+}
