@@ -38,13 +38,24 @@ fn preset(name: &str) -> Result<SynthesisConfig, String> {
     match name {
         "paper" => Ok(SynthesisConfig::paper()),
         "regression" => Ok(SynthesisConfig::regression()),
-        "realtime" => Ok(SynthesisConfig { latent: 256, blocks: 6, window: 41, sampling_steps: 2, ..SynthesisConfig::paper() }),
-        other => Err(format!("unknown preset `{other}` (paper, regression, realtime)")),
+        "realtime" => Ok(SynthesisConfig {
+            latent: 256,
+            blocks: 6,
+            window: 41,
+            sampling_steps: 2,
+            ..SynthesisConfig::paper()
+        }),
+        other => Err(format!(
+            "unknown preset `{other}` (paper, regression, realtime)"
+        )),
     }
 }
 
 fn number<T: std::str::FromStr>(args: &[&str], name: &str, default: T) -> Result<T, String> {
-    flag(args, name).map_or(Ok(default), |v| v.parse().map_err(|_| format!("{name}: `{v}` is not a valid number")))
+    flag(args, name).map_or(Ok(default), |v| {
+        v.parse()
+            .map_err(|_| format!("{name}: `{v}` is not a valid number"))
+    })
 }
 
 fn to_tensor(v: Vec<f32>, shape: [usize; 3], device: &Device) -> Tensor<3> {
@@ -95,8 +106,10 @@ pub fn synthesis(args: &[&str]) -> Result<(), String> {
     let config_path = out.join("run.json");
     let config: RunConfig = if config_path.is_file() && flag(args, "--preset").is_none() {
         // Resuming: the run's own configuration wins; only the iteration budget may grow.
-        let mut c: RunConfig = serde_json::from_str(&std::fs::read_to_string(&config_path).map_err(|e| e.to_string())?)
-            .map_err(|e| format!("{}: {e}", config_path.display()))?;
+        let mut c: RunConfig = serde_json::from_str(
+            &std::fs::read_to_string(&config_path).map_err(|e| e.to_string())?,
+        )
+        .map_err(|e| format!("{}: {e}", config_path.display()))?;
         c.iterations = number(args, "--iters", c.iterations)?;
         c
     } else {
@@ -112,14 +125,25 @@ pub fn synthesis(args: &[&str]) -> Result<(), String> {
             iterations: number(args, "--iters", 2000)?,
             learning_rate: number(args, "--lr", 3e-4)?,
             seed: number(args, "--seed", 1)?,
-            data: PathBuf::from(flag(args, "--data").ok_or("train synthesis needs --data DATASET_DIR")?),
+            data: PathBuf::from(
+                flag(args, "--data").ok_or("train synthesis needs --data DATASET_DIR")?,
+            ),
         }
     };
-    std::fs::write(&config_path, serde_json::to_string_pretty(&config).map_err(|e| e.to_string())?)
-        .map_err(|e| e.to_string())?;
+    std::fs::write(
+        &config_path,
+        serde_json::to_string_pretty(&config).map_err(|e| e.to_string())?,
+    )
+    .map_err(|e| e.to_string())?;
     let minutes: f64 = number(args, "--minutes", f64::INFINITY)?;
     let eval_every: usize = number(args, "--eval-every", 100)?;
     let checkpoint_every: usize = number(args, "--checkpoint-every", 200)?;
+    if eval_every == 0 || checkpoint_every == 0 || config.batch == 0 {
+        return Err("--batch, --eval-every and --checkpoint-every must be at least 1".into());
+    }
+    if !(config.learning_rate > 0.0 && config.learning_rate.is_finite()) {
+        return Err(format!("--lr must be a positive number, got {}", config.learning_rate));
+    }
     let c = &config.model;
 
     let train = Split::open(&config.data.join("train.bin"))?;
@@ -131,7 +155,11 @@ pub fn synthesis(args: &[&str]) -> Result<(), String> {
         (0..n).map(|i| all[i * all.len() / n.max(1)]).collect()
     };
     if starts.is_empty() || val_starts.is_empty() {
-        return Err(format!("no windows of {} frames in {}", c.window, config.data.display()));
+        return Err(format!(
+            "no windows of {} frames in {}",
+            c.window,
+            config.data.display()
+        ));
     }
     eprintln!(
         "synthesis {}×{} W{} ({} parameters): {} train windows, {} val windows",
@@ -153,13 +181,21 @@ pub fn synthesis(args: &[&str]) -> Result<(), String> {
     let mut model = SynthesisNet::new(c, &device);
     let mut optim = AdamConfig::new().init();
     if state.step > 0 {
-        model = model.try_load_file(ckpt.join("model.bpk")).map_err(|e| format!("resume: {e}"))?;
-        optim = optim.load(ckpt.join("optim.bpk")).map_err(|e| format!("resume: {e}"))?;
+        model = model
+            .try_load_file(ckpt.join("model.bpk"))
+            .map_err(|e| format!("resume: {e}"))?;
+        optim = optim
+            .load(ckpt.join("optim.bpk"))
+            .map_err(|e| format!("resume: {e}"))?;
         eprintln!("resumed at step {}", state.step);
     }
     let alphas = cosine_alphas_cumprod(c.diffusion_steps);
     let log_path = out.join("log.csv");
-    let mut log = std::fs::OpenOptions::new().create(true).append(true).open(&log_path).map_err(|e| e.to_string())?;
+    let mut log = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(&log_path)
+        .map_err(|e| e.to_string())?;
     if state.step == 0 {
         writeln!(log, "step,train_loss,val_loss,elapsed_s").map_err(|e| e.to_string())?;
     }
@@ -168,16 +204,29 @@ pub fn synthesis(args: &[&str]) -> Result<(), String> {
     let mut running = 0.0f64;
     let mut running_n = 0usize;
     let first_step = state.step;
-    let save = |model: &SynthesisNet, optim: &burn::optim::ModuleOptimizer, state: &RunState| -> Result<(), String> {
-        model.clone().save_file(ckpt.join("model.bpk")).map_err(|e| e.to_string())?;
-        optim.save(ckpt.join("optim.bpk")).map_err(|e| e.to_string())?;
-        std::fs::write(&state_path, serde_json::to_string(state).map_err(|e| e.to_string())?).map_err(|e| e.to_string())?;
+    let save = |model: &SynthesisNet,
+                optim: &burn::optim::ModuleOptimizer,
+                state: &RunState|
+     -> Result<(), String> {
+        model
+            .clone()
+            .save_file(ckpt.join("model.bpk"))
+            .map_err(|e| e.to_string())?;
+        optim
+            .save(ckpt.join("optim.bpk"))
+            .map_err(|e| e.to_string())?;
+        std::fs::write(
+            &state_path,
+            serde_json::to_string(state).map_err(|e| e.to_string())?,
+        )
+        .map_err(|e| e.to_string())?;
         export(&out, c, model)?;
         plot(&log_path, &out.join("curves.png"))
     };
     while state.step < config.iterations {
         // Each step draws from its own stream, so a resumed run sees the batches it would have.
-        let mut rng = Rng::new(config.seed ^ (state.step as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15));
+        let mut rng =
+            Rng::new(config.seed ^ (state.step as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15));
         let batch = train.random_batch(&starts, config.batch, c.window, &mut rng);
         let (x_t, sparse, target, emb) = diffusion_inputs(&batch, c, &alphas, &mut rng, &device);
         let loss = mse(model.forward(x_t, sparse, emb), target);
@@ -188,8 +237,9 @@ pub fn synthesis(args: &[&str]) -> Result<(), String> {
         state.step += 1;
         state.elapsed_s = base_elapsed + started.elapsed().as_secs_f64();
 
-        let done = state.step >= config.iterations || started.elapsed().as_secs_f64() > minutes * 60.0;
-        if state.step % 10 == 0 || done {
+        let done =
+            state.step >= config.iterations || started.elapsed().as_secs_f64() > minutes * 60.0;
+        if state.step.is_multiple_of(10) || done {
             let per = started.elapsed().as_secs_f64() / (state.step - first_step).max(1) as f64;
             let eta = per * (config.iterations - state.step) as f64;
             eprintln!(
@@ -199,42 +249,62 @@ pub fn synthesis(args: &[&str]) -> Result<(), String> {
                 running / running_n.max(1) as f64,
                 per,
                 state.elapsed_s,
-                eta.min(minutes * 60.0 - started.elapsed().as_secs_f64()).max(0.0)
+                eta.min(minutes * 60.0 - started.elapsed().as_secs_f64())
+                    .max(0.0)
             );
         }
-        if state.step % eval_every == 0 || done {
+        if state.step.is_multiple_of(eval_every) || done {
             let mut vrng = Rng::new(12345);
             let mut total = 0.0f64;
             let mut n = 0;
             for chunk in val_starts.chunks(config.batch) {
                 let vb = val.batch(chunk, c.window);
-                let (x_t, sparse, target, emb) = diffusion_inputs(&vb, c, &alphas, &mut vrng, &device);
-                total += scalar(mse(model.forward(x_t, sparse, emb), target)) as f64 * chunk.len() as f64;
+                let (x_t, sparse, target, emb) =
+                    diffusion_inputs(&vb, c, &alphas, &mut vrng, &device);
+                total += scalar(mse(model.forward(x_t, sparse, emb), target)) as f64
+                    * chunk.len() as f64;
                 n += chunk.len();
             }
             let train_loss = running / running_n.max(1) as f64;
-            writeln!(log, "{},{:.6},{:.6},{:.1}", state.step, train_loss, total / n as f64, state.elapsed_s)
-                .map_err(|e| e.to_string())?;
+            writeln!(
+                log,
+                "{},{:.6},{:.6},{:.1}",
+                state.step,
+                train_loss,
+                total / n as f64,
+                state.elapsed_s
+            )
+            .map_err(|e| e.to_string())?;
             running = 0.0;
             running_n = 0;
         }
-        if state.step % checkpoint_every == 0 || done {
+        if state.step.is_multiple_of(checkpoint_every) || done {
             save(&model, &optim, &state)?;
         }
         if done {
             break;
         }
     }
-    eprintln!("done: step {}, weights in {}", state.step, out.join("synthesis.safetensors").display());
+    eprintln!(
+        "done: step {}, weights in {}",
+        state.step,
+        out.join("synthesis.safetensors").display()
+    );
     Ok(())
 }
 
 /// Weights + config the runtime loads.
 fn export(out: &Path, c: &SynthesisConfig, model: &SynthesisNet) -> Result<(), String> {
-    let bytes = model.to_weights().to_safetensors().map_err(|e| e.to_string())?;
+    let bytes = model
+        .to_weights()
+        .to_safetensors()
+        .map_err(|e| e.to_string())?;
     std::fs::write(out.join("synthesis.safetensors"), bytes).map_err(|e| e.to_string())?;
-    std::fs::write(out.join("synthesis.json"), serde_json::to_string_pretty(c).map_err(|e| e.to_string())?)
-        .map_err(|e| e.to_string())
+    std::fs::write(
+        out.join("synthesis.json"),
+        serde_json::to_string_pretty(c).map_err(|e| e.to_string())?,
+    )
+    .map_err(|e| e.to_string())
 }
 
 /// Train and validation loss against step, log scale, on a 800 × 400 PNG.
@@ -251,16 +321,92 @@ fn plot(log: &Path, png: &Path) -> Result<(), String> {
     let mut img = Image::new(800, 400, [255, 255, 255]);
     if rows.len() >= 2 {
         let max_step = rows.last().map_or(1.0, |r| r[0]).max(1.0);
-        let ys: Vec<f64> = rows.iter().flat_map(|r| [r[1], r[2]]).filter(|v| *v > 0.0).map(f64::log10).collect();
-        let (lo, hi) = ys.iter().fold((f64::MAX, f64::MIN), |(a, b), &v| (a.min(v), b.max(v)));
+        let ys: Vec<f64> = rows
+            .iter()
+            .flat_map(|r| [r[1], r[2]])
+            .filter(|v| *v > 0.0)
+            .map(f64::log10)
+            .collect();
+        let (lo, hi) = ys
+            .iter()
+            .fold((f64::MAX, f64::MIN), |(a, b), &v| (a.min(v), b.max(v)));
         let span = (hi - lo).max(1e-3);
-        let to_px = |s: f64, v: f64| ((40.0 + s / max_step * 740.0) as f32, (380.0 - (v.max(1e-12).log10() - lo) / span * 360.0) as f32);
+        let to_px = |s: f64, v: f64| {
+            (
+                (40.0 + s / max_step * 740.0) as f32,
+                (380.0 - (v.max(1e-12).log10() - lo) / span * 360.0) as f32,
+            )
+        };
         img.line((40.0, 380.0), (780.0, 380.0), [0, 0, 0]);
         img.line((40.0, 20.0), (40.0, 380.0), [0, 0, 0]);
         for w in rows.windows(2) {
-            img.line(to_px(w[0][0], w[0][1]), to_px(w[1][0], w[1][1]), [30, 90, 230]);
-            img.line(to_px(w[0][0], w[0][2]), to_px(w[1][0], w[1][2]), [230, 60, 30]);
+            img.line(
+                to_px(w[0][0], w[0][1]),
+                to_px(w[1][0], w[1][1]),
+                [30, 90, 230],
+            );
+            img.line(
+                to_px(w[0][0], w[0][2]),
+                to_px(w[1][0], w[1][2]),
+                [230, 60, 30],
+            );
         }
     }
     img.save_png(png)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A tiny run on a learnable mapping: the loss must go down.
+    #[test]
+    fn tiny_training_run_reduces_the_loss() {
+        let device = Device::flex().autodiff();
+        let c = SynthesisConfig {
+            latent: 32,
+            blocks: 2,
+            window: 8,
+            diffusion_steps: 1000,
+            sampling_steps: 1,
+            diffusion: true,
+        };
+        let mut rng = Rng::new(3);
+        let (b, w) = (8, c.window);
+        let sparse: Vec<f32> = (0..b * w * FEATURE_DIM).map(|_| rng.normal()).collect();
+        // Target motion: a fixed linear function of the sparse input.
+        let mix: Vec<f32> = (0..FEATURE_DIM * MOTION_DIM)
+            .map(|_| rng.normal() * 0.1)
+            .collect();
+        let mut motion = vec![0.0f32; b * w * MOTION_DIM];
+        for r in 0..b * w {
+            for o in 0..MOTION_DIM {
+                motion[r * MOTION_DIM + o] = (0..FEATURE_DIM)
+                    .map(|i| sparse[r * FEATURE_DIM + i] * mix[i * MOTION_DIM + o])
+                    .sum();
+            }
+        }
+        let batch = Batch {
+            size: b,
+            window: w,
+            sparse,
+            motion,
+            positions: vec![0.0; b * w * 66],
+        };
+        let alphas = cosine_alphas_cumprod(c.diffusion_steps);
+        let mut model = SynthesisNet::new(&c, &device);
+        let mut optim = AdamConfig::new().init();
+        let mut losses = Vec::new();
+        for step in 0..200 {
+            let mut r = Rng::new(step);
+            let (x_t, s, target, emb) = diffusion_inputs(&batch, &c, &alphas, &mut r, &device);
+            let loss = mse(model.forward(x_t, s, emb), target);
+            losses.push(scalar(loss.clone()));
+            let grads = GradientsParams::from_grads(loss.backward(), &model);
+            model = optim.step(1e-3, model, grads);
+        }
+        let first: f32 = losses[..5].iter().sum::<f32>() / 5.0;
+        let last: f32 = losses[losses.len() - 5..].iter().sum::<f32>() / 5.0;
+        assert!(last < 0.5 * first, "loss went from {first} to {last}");
+    }
 }

@@ -39,7 +39,11 @@ pub struct Batch {
 impl Split {
     pub fn open(path: &std::path::Path) -> Result<Self, String> {
         let (header, values) = read_split(path).map_err(|e| e.to_string())?;
-        let ranges = header.sequences.iter().map(|s| (s.start, s.frames)).collect();
+        let ranges = header
+            .sequences
+            .iter()
+            .map(|s| (s.start, s.frames))
+            .collect();
         Ok(Self { values, ranges })
     }
 
@@ -51,25 +55,43 @@ impl Split {
         let f = &self.frame(i)[offset_of("three_point_world")..];
         let pose = |k: usize| {
             let p = &f[k * 7..k * 7 + 7];
-            RigidPose::new(Vec3::new(p[0], p[1], p[2]), Quat::from_xyzw(p[3], p[4], p[5], p[6]))
+            RigidPose::new(
+                Vec3::new(p[0], p[1], p[2]),
+                Quat::from_xyzw(p[3], p[4], p[5], p[6]),
+            )
         };
-        ThreePoint { head: pose(0), left: pose(1), right: pose(2) }
+        ThreePoint {
+            head: pose(0),
+            left: pose(1),
+            right: pose(2),
+        }
     }
 
     /// All window start frames for windows of `w` frames (sequences shorter than `w` are skipped).
     pub fn window_starts(&self, w: usize) -> Vec<usize> {
-        self.ranges.iter().flat_map(|&(s, n)| (s..(s + n + 1).saturating_sub(w)).filter(move |_| n >= w)).collect()
+        self.ranges
+            .iter()
+            .flat_map(|&(s, n)| (s..(s + n + 1).saturating_sub(w)).filter(move |_| n >= w))
+            .collect()
     }
 
     /// Write the window starting at `start` into `out` at row `b`.
     fn fill(&self, start: usize, w: usize, b: usize, out: &mut Batch) {
         let last = self.three_point(start + w - 1);
         let heading = HeadingFrame::from_head(last.head.position, last.head.rotation);
-        let seq_start = self.ranges.iter().find(|&&(s, n)| start >= s && start < s + n).map_or(start, |r| r.0);
+        let seq_start = self
+            .ranges
+            .iter()
+            .find(|&&(s, n)| start >= s && start < s + n)
+            .map_or(start, |r| r.0);
         let (rot, pos) = (offset_of("local_rot6d"), offset_of("joint_positions"));
         for k in 0..w {
             let i = start + k;
-            let prev = if i > seq_start { self.three_point(i - 1) } else { self.three_point(i) };
+            let prev = if i > seq_start {
+                self.three_point(i - 1)
+            } else {
+                self.three_point(i)
+            };
             let feats = three_point_features(&prev, &self.three_point(i), &heading);
             let row = b * w + k;
             out.sparse[row * FEATURE_DIM..(row + 1) * FEATURE_DIM].copy_from_slice(&feats);
@@ -105,5 +127,72 @@ impl Split {
     pub fn random_batch(&self, starts: &[usize], size: usize, w: usize, rng: &mut Rng) -> Batch {
         let picks: Vec<usize> = (0..size).map(|_| starts[rng.below(starts.len())]).collect();
         self.batch(&picks, w)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use xrmbt_core::skeleton::Skeleton;
+    use xrmbt_sim::body::{BodyModel, BodyShape};
+    use xrmbt_sim::dataset::{simulate_sequence, write_split};
+
+    /// Windows are expressed under the last frame's head and FK of their rotations reproduces
+    /// their joint positions (so the pelvis rotation was turned with everything else).
+    #[test]
+    fn windows_are_heading_normalised_and_consistent() {
+        let mocap =
+            std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/mocap");
+        let (Some(wheel), true) = (xrmbt_sim::anny::find_wheel(), mocap.is_dir()) else {
+            eprintln!("SKIPPED: needs ../shared/data/mocap and the Anny wheel");
+            return;
+        };
+        let clip = xrmbt_sim::load_clip(&mocap.join("deepmimic/humanoid3d_walk.txt")).unwrap();
+        let mut model = BodyModel::load(&wheel).unwrap();
+        let mut rng = Rng::new(1);
+        let seq = simulate_sequence(
+            &clip,
+            &mut model,
+            &BodyShape::AVERAGE,
+            &Default::default(),
+            &Default::default(),
+            &mut rng,
+        )
+        .unwrap();
+        let skeleton = Skeleton {
+            offsets: std::array::from_fn(|j| Vec3::from_array(seq.0.skeleton[j])),
+        };
+        let path = std::env::temp_dir().join(format!("xrmbt-windows-{}.bin", std::process::id()));
+        write_split(&path, vec![seq]).unwrap();
+        let split = Split::open(&path).unwrap();
+        std::fs::remove_file(&path).ok();
+        let w = 20;
+        let starts = split.window_starts(w);
+        assert_eq!(starts.len(), clip.frames() - w + 1);
+        let b = split.batch(&[starts[0], starts[starts.len() / 2]], w);
+        for k in 0..2 {
+            let last = (k * w + w - 1) * FEATURE_DIM;
+            let head = &b.sparse[last + 36..last + 39];
+            assert!(
+                head[0].abs() < 1e-4 && head[2].abs() < 1e-4,
+                "head at {head:?}"
+            );
+            let rot = quat_from_6d(&b.sparse[last..last + 6]);
+            assert!(xrmbt_core::rotation::yaw_of(rot).abs() < 1e-3);
+            for f in 0..w {
+                let row = k * w + f;
+                let m = &b.motion[row * MOTION_DIM..(row + 1) * MOTION_DIM];
+                let local: [Quat; NUM_JOINTS] =
+                    std::array::from_fn(|j| quat_from_6d(&m[6 * j..6 * j + 6]));
+                let p = &b.positions[row * NUM_JOINTS * 3..(row + 1) * NUM_JOINTS * 3];
+                let pose = skeleton.forward(Vec3::from_slice(p), &local);
+                for j in 0..NUM_JOINTS {
+                    assert!(
+                        (pose.positions[j] - Vec3::from_slice(&p[3 * j..])).length() < 1e-3,
+                        "joint {j}"
+                    );
+                }
+            }
+        }
     }
 }
