@@ -2,4 +2,6 @@
 //! that [`to_weights`](synthesis::SynthesisNet::to_weights) exports what the runtime loads.
 
 pub mod layers;
+pub mod mpe;
+pub mod spc;
 pub mod synthesis;
