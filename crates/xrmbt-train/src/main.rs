@@ -1,11 +1,6 @@
-//! `xrmbt`: the project's command line (data building and inspection; training and
-//! evaluation join here).
+//! `xrmbt`: the project's command line.
 
-mod cli_data;
-mod model;
-mod render;
-mod train;
-mod windows;
+use xrmbt_train::{cli_data, train};
 
 use std::process::ExitCode;
 

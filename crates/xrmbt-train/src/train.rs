@@ -3,6 +3,7 @@
 //! a CSV log, a PNG of the curves and the exported weights for the runtime.
 
 use crate::cli_data::flag;
+use crate::model::losses::mse;
 use crate::model::synthesis::SynthesisNet;
 use crate::render::Image;
 use crate::windows::{Batch, Split};
@@ -92,10 +93,6 @@ fn diffusion_inputs(
     )
 }
 
-fn mse(pred: Tensor<3>, target: Tensor<3>) -> Tensor<1> {
-    (pred - target).powi_scalar(2).mean()
-}
-
 fn scalar(t: Tensor<1>) -> f32 {
     crate::model::layers::values(t)[0]
 }
@@ -142,7 +139,10 @@ pub fn synthesis(args: &[&str]) -> Result<(), String> {
         return Err("--batch, --eval-every and --checkpoint-every must be at least 1".into());
     }
     if !(config.learning_rate > 0.0 && config.learning_rate.is_finite()) {
-        return Err(format!("--lr must be a positive number, got {}", config.learning_rate));
+        return Err(format!(
+            "--lr must be a positive number, got {}",
+            config.learning_rate
+        ));
     }
     let c = &config.model;
 

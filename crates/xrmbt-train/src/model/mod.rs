@@ -2,6 +2,7 @@
 //! that [`to_weights`](synthesis::SynthesisNet::to_weights) exports what the runtime loads.
 
 pub mod layers;
+pub mod losses;
 pub mod mpe;
 pub mod spc;
 pub mod synthesis;

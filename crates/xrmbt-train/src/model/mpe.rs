@@ -18,7 +18,9 @@ impl MpeNet {
     pub fn new(c: &MpeConfig, device: &Device) -> Self {
         Self {
             input: LinearConfig::new(c.input_dim(), c.latent).init(device),
-            blocks: (0..c.blocks).map(|_| MlpBlock::new(c.latent, c.window, false, device)).collect(),
+            blocks: (0..c.blocks)
+                .map(|_| MlpBlock::new(c.latent, c.window, false, device))
+                .collect(),
             output: LinearConfig::new(c.latent, MOTION_DIM).init(device),
         }
     }
@@ -53,19 +55,36 @@ mod tests {
     #[test]
     fn cpu_inference_matches_the_training_forward() {
         let device = Device::flex();
-        let c = MpeConfig { latent: 32, blocks: 2, window: 6, feature: 8 };
+        let c = MpeConfig {
+            latent: 32,
+            blocks: 2,
+            window: 6,
+            feature: 8,
+        };
         let net = MpeNet::new(&c, &device);
         let cpu = Mpe::load(&c, &net.to_weights()).unwrap();
         let mut rng = Rng::new(5);
-        let input: Vec<f32> = (0..c.window * c.input_dim()).map(|_| rng.normal()).collect();
+        let input: Vec<f32> = (0..c.window * c.input_dim())
+            .map(|_| rng.normal())
+            .collect();
         let y: Vec<f32> = (0..c.window * MOTION_DIM).map(|_| rng.normal()).collect();
         let z = values(net.forward(
-            Tensor::from_data(TensorData::new(input.clone(), [1, c.window, c.input_dim()]), &device),
-            Tensor::from_data(TensorData::new(y.clone(), [1, c.window, MOTION_DIM]), &device),
+            Tensor::from_data(
+                TensorData::new(input.clone(), [1, c.window, c.input_dim()]),
+                &device,
+            ),
+            Tensor::from_data(
+                TensorData::new(y.clone(), [1, c.window, MOTION_DIM]),
+                &device,
+            ),
         ));
         let mut out = vec![0.0; y.len()];
         cpu.forward(&input, &y, &mut cpu.scratch(), &mut out);
-        let max = z.iter().zip(&out).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max);
+        let max = z
+            .iter()
+            .zip(&out)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f32::max);
         assert!(max < 1e-4, "max difference {max}");
     }
 }

@@ -78,15 +78,23 @@ impl SpcNet {
             }
         }
         let avg: Tensor<2> = Tensor::from_data(TensorData::new(avg, [w, w]), &device);
-        let mean = avg.unsqueeze_dim::<3>(0).repeat_dim(0, b).matmul(global.clone());
+        let mean = avg
+            .unsqueeze_dim::<3>(0)
+            .repeat_dim(0, b)
+            .matmul(global.clone());
         let l = c.local_dim();
-        let per_frame = Tensor::cat(vec![mean, three_point], 2).reshape([b * w, 1, g + FEATURE_DIM]).repeat_dim(1, p);
+        let per_frame = Tensor::cat(vec![mean, three_point], 2)
+            .reshape([b * w, 1, g + FEATURE_DIM])
+            .repeat_dim(1, p);
         let mut d = Tensor::cat(vec![local.reshape([b * w, p, l]), per_frame], 2);
         for layer in &self.decoder {
             d = relu(layer.forward(d));
         }
         let logits = self.logits.forward(d).reshape([b, w, p, NUM_CLASSES]);
-        SpcOutput { logits, feature: self.feature.forward(global) }
+        SpcOutput {
+            logits,
+            feature: self.feature.forward(global),
+        }
     }
 
     pub fn to_weights(&self) -> Weights {
@@ -115,7 +123,13 @@ mod tests {
     #[test]
     fn cpu_inference_matches_the_training_forward() {
         let device = Device::flex();
-        let c = SpcConfig { points: 10, encoder: vec![16, 32, 48], decoder: vec![24, 12], feature: 8, temporal_frames: 3 };
+        let c = SpcConfig {
+            points: 10,
+            encoder: vec![16, 32, 48],
+            decoder: vec![24, 12],
+            feature: 8,
+            temporal_frames: 3,
+        };
         let net = SpcNet::new(&c, &device);
         let cpu = Spc::load(&c, &net.to_weights()).unwrap();
         let (w, p) = (5, c.points);
@@ -132,18 +146,35 @@ mod tests {
         let mut globals: Vec<Vec<f32>> = Vec::new();
         let mut max_diff = 0.0f32;
         for t in 0..w {
-            globals.push(cpu.encode(&pts[t * p * 3..(t + 1) * p * 3], &mut s).to_vec());
+            globals.push(
+                cpu.encode(&pts[t * p * 3..(t + 1) * p * 3], &mut s)
+                    .to_vec(),
+            );
             let recent = &globals[(t + 1).saturating_sub(c.temporal_frames)..];
-            let mean: Vec<f32> =
-                (0..c.global_dim()).map(|k| recent.iter().map(|g| g[k]).sum::<f32>() / recent.len() as f32).collect();
+            let mean: Vec<f32> = (0..c.global_dim())
+                .map(|k| recent.iter().map(|g| g[k]).sum::<f32>() / recent.len() as f32)
+                .collect();
             let mut lg = vec![0.0; p * NUM_CLASSES];
-            cpu.decode(&mean, &tp[t * FEATURE_DIM..(t + 1) * FEATURE_DIM], &mut s, &mut lg);
+            cpu.decode(
+                &mean,
+                &tp[t * FEATURE_DIM..(t + 1) * FEATURE_DIM],
+                &mut s,
+                &mut lg,
+            );
             let want = &logits[t * p * NUM_CLASSES..(t + 1) * p * NUM_CLASSES];
-            max_diff = lg.iter().zip(want).map(|(a, b)| (a - b).abs()).fold(max_diff, f32::max);
+            max_diff = lg
+                .iter()
+                .zip(want)
+                .map(|(a, b)| (a - b).abs())
+                .fold(max_diff, f32::max);
             let mut f = vec![0.0; c.feature];
             cpu.feature(globals.last().unwrap(), &mut f);
             let want = &feature[t * c.feature..(t + 1) * c.feature];
-            max_diff = f.iter().zip(want).map(|(a, b)| (a - b).abs()).fold(max_diff, f32::max);
+            max_diff = f
+                .iter()
+                .zip(want)
+                .map(|(a, b)| (a - b).abs())
+                .fold(max_diff, f32::max);
         }
         assert!(max_diff < 1e-4, "max difference {max_diff}");
     }

@@ -1,0 +1,8 @@
+//! The `xrmbt` command line's library: data commands, inspection pictures, the networks in
+//! burn for training, losses, training windows and loops.
+
+pub mod cli_data;
+pub mod model;
+pub mod render;
+pub mod train;
+pub mod windows;
