@@ -4,5 +4,6 @@
 pub mod cli_data;
 pub mod model;
 pub mod render;
+pub mod spc_mpe;
 pub mod train;
 pub mod windows;

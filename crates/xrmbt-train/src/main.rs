@@ -1,6 +1,6 @@
 //! `xrmbt`: the project's command line.
 
-use xrmbt_train::{cli_data, train};
+use xrmbt_train::{cli_data, spc_mpe, train};
 
 use std::process::ExitCode;
 
@@ -11,7 +11,10 @@ const USAGE: &str = "usage:
   xrmbt data build DIR --out OUT_DIR [--shapes K] [--seed S] [--val-subjects a,b]
   xrmbt train synthesis --data DATASET --out RUN [--preset realtime|paper|regression]
         [--latent D] [--blocks N] [--window W] [--sampling-steps K] [--batch B] [--iters N]
-        [--minutes M] [--lr 3e-4] [--seed S]     pre-train AGRoL's DiffMLP (resumes RUN)";
+        [--minutes M] [--lr 3e-4] [--seed S]     pre-train AGRoL's DiffMLP (resumes RUN)
+  xrmbt train spc-mpe --data DATASET --synthesis SYNTH_RUN --out RUN [--batch B] [--iters N]
+        [--minutes M] [--pos-weight 0.01] [--ce-weight 0.1] [--spc-weight 0.01]
+                                               SPC + MPE on the frozen synthesis (resumes RUN)";
 
 fn main() -> ExitCode {
     let args: Vec<String> = std::env::args().skip(1).collect();
@@ -26,6 +29,7 @@ fn main() -> ExitCode {
         ["data", "table", rest @ ..] => cli_data::table(rest),
         ["data", "build", rest @ ..] => cli_data::build(rest),
         ["train", "synthesis", rest @ ..] => train::synthesis(rest),
+        ["train", "spc-mpe", rest @ ..] => spc_mpe::train(rest),
         ["--help"] | ["-h"] | ["help"] => {
             println!("{USAGE}");
             Ok(())

@@ -17,7 +17,7 @@ use xrmbt_core::features::FEATURE_DIM;
 use xrmbt_core::Rng;
 use xrmbt_nn::config::MOTION_DIM;
 use xrmbt_nn::synthesis::cosine_alphas_cumprod;
-use xrmbt_nn::SynthesisConfig;
+use xrmbt_nn::{SynthesisConfig, Weights};
 
 #[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct RunConfig {
@@ -52,7 +52,7 @@ fn preset(name: &str) -> Result<SynthesisConfig, String> {
     }
 }
 
-fn number<T: std::str::FromStr>(args: &[&str], name: &str, default: T) -> Result<T, String> {
+pub fn number<T: std::str::FromStr>(args: &[&str], name: &str, default: T) -> Result<T, String> {
     flag(args, name).map_or(Ok(default), |v| {
         v.parse()
             .map_err(|_| format!("{name}: `{v}` is not a valid number"))
@@ -138,7 +138,10 @@ pub fn synthesis(args: &[&str]) -> Result<(), String> {
     if eval_every == 0 || checkpoint_every == 0 || config.batch == 0 {
         return Err("--batch, --eval-every and --checkpoint-every must be at least 1".into());
     }
-    if !(config.learning_rate > 0.0 && config.learning_rate.is_finite()) {
+    if config.learning_rate.is_nan()
+        || config.learning_rate <= 0.0
+        || config.learning_rate.is_infinite()
+    {
         return Err(format!(
             "--lr must be a positive number, got {}",
             config.learning_rate
@@ -220,7 +223,7 @@ pub fn synthesis(args: &[&str]) -> Result<(), String> {
             serde_json::to_string(state).map_err(|e| e.to_string())?,
         )
         .map_err(|e| e.to_string())?;
-        export(&out, c, model)?;
+        export_network(&out, "synthesis", &model.to_weights(), c)?;
         plot(&log_path, &out.join("curves.png"))
     };
     while state.step < config.iterations {
@@ -293,22 +296,21 @@ pub fn synthesis(args: &[&str]) -> Result<(), String> {
     Ok(())
 }
 
-/// Weights + config the runtime loads.
-fn export(out: &Path, c: &SynthesisConfig, model: &SynthesisNet) -> Result<(), String> {
-    let bytes = model
-        .to_weights()
-        .to_safetensors()
-        .map_err(|e| e.to_string())?;
-    std::fs::write(out.join("synthesis.safetensors"), bytes).map_err(|e| e.to_string())?;
-    std::fs::write(
-        out.join("synthesis.json"),
-        serde_json::to_string_pretty(c).map_err(|e| e.to_string())?,
-    )
-    .map_err(|e| e.to_string())
+/// `NAME.safetensors` + `NAME.json` (its config), what the runtime loads.
+pub fn export_network(
+    out: &Path,
+    name: &str,
+    weights: &Weights,
+    config: &impl serde::Serialize,
+) -> Result<(), String> {
+    let bytes = weights.to_safetensors().map_err(|e| e.to_string())?;
+    std::fs::write(out.join(format!("{name}.safetensors")), bytes).map_err(|e| e.to_string())?;
+    let json = serde_json::to_string_pretty(config).map_err(|e| e.to_string())?;
+    std::fs::write(out.join(format!("{name}.json")), json).map_err(|e| e.to_string())
 }
 
 /// Train and validation loss against step, log scale, on a 800 × 400 PNG.
-fn plot(log: &Path, png: &Path) -> Result<(), String> {
+pub fn plot(log: &Path, png: &Path) -> Result<(), String> {
     let text = std::fs::read_to_string(log).map_err(|e| e.to_string())?;
     let rows: Vec<[f64; 3]> = text
         .lines()

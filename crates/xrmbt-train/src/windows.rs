@@ -4,16 +4,19 @@
 use xrmbt_core::features::{three_point_features, RigidPose, ThreePoint, FEATURE_DIM};
 use xrmbt_core::glam::{Quat, Vec3};
 use xrmbt_core::heading::HeadingFrame;
+use xrmbt_core::points::NUM_POINTS;
 use xrmbt_core::rotation::{quat_from_6d, quat_to_6d};
 use xrmbt_core::skeleton::NUM_JOINTS;
 use xrmbt_core::Rng;
-use xrmbt_nn::config::MOTION_DIM;
+use xrmbt_nn::config::{MOTION_DIM, NUM_CLASSES};
 use xrmbt_sim::dataset::{read_split, FRAME_FLOATS, LAYOUT};
 
 pub struct Split {
     values: Vec<f32>,
     /// (first frame, frame count) of every sequence.
     ranges: Vec<(usize, usize)>,
+    /// Bone offsets (22 × 3) of every sequence's body.
+    skeletons: Vec<Vec<f32>>,
 }
 
 fn offset_of(name: &str) -> usize {
@@ -28,6 +31,21 @@ fn offset_of(name: &str) -> usize {
 }
 
 /// A batch of windows, row-major: `[B × W × …]`.
+/// A batch of windows with depth, row-major; points are in the window's heading frame
+/// (`points`) and relative to the sensor in that frame (`points_rel`, the network input).
+pub struct DepthBatch {
+    pub base: Batch,
+    pub points_rel: Vec<f32>,
+    pub points: Vec<f32>,
+    pub one_hot: Vec<f32>,
+    /// 1 where the frame had depth.
+    pub mask: Vec<f32>,
+    /// `[B × 22 × 3]` bone offsets of each window's body.
+    pub offsets: Vec<f32>,
+    /// Observed head joint per frame, heading frame.
+    pub head: Vec<f32>,
+}
+
 pub struct Batch {
     pub size: usize,
     pub window: usize,
@@ -44,7 +62,16 @@ impl Split {
             .iter()
             .map(|s| (s.start, s.frames))
             .collect();
-        Ok(Self { values, ranges })
+        let skeletons = header
+            .sequences
+            .iter()
+            .map(|s| s.skeleton.iter().flatten().copied().collect())
+            .collect();
+        Ok(Self {
+            values,
+            ranges,
+            skeletons,
+        })
     }
 
     fn frame(&self, i: usize) -> &[f32] {
@@ -122,6 +149,61 @@ impl Split {
             self.fill(s, w, b, &mut out);
         }
         out
+    }
+
+    fn sequence_of(&self, frame: usize) -> usize {
+        self.ranges
+            .iter()
+            .position(|&(s, n)| frame >= s && frame < s + n)
+            .unwrap_or(0)
+    }
+
+    /// Windows with their depth: points, labels, depth mask, body offsets, observed head.
+    pub fn depth_batch(&self, starts: &[usize], w: usize) -> DepthBatch {
+        let n = starts.len();
+        let base = self.batch(starts, w);
+        let p = NUM_POINTS;
+        let mut d = DepthBatch {
+            points_rel: vec![0.0; n * w * p * 3],
+            points: vec![0.0; n * w * p * 3],
+            one_hot: vec![0.0; n * w * p * NUM_CLASSES],
+            mask: vec![0.0; n * w],
+            offsets: Vec::with_capacity(n * NUM_JOINTS * 3),
+            head: vec![0.0; n * w * 3],
+            base,
+        };
+        let (pts, lab, cnt, sen) = (
+            offset_of("points"),
+            offset_of("labels"),
+            offset_of("num_points"),
+            offset_of("sensor_pose"),
+        );
+        for (b, &start) in starts.iter().enumerate() {
+            d.offsets
+                .extend_from_slice(&self.skeletons[self.sequence_of(start)]);
+            let last = self.three_point(start + w - 1);
+            let heading = HeadingFrame::from_head(last.head.position, last.head.rotation);
+            for k in 0..w {
+                let row = b * w + k;
+                let f = self.frame(start + k);
+                let head = heading.point_to_local(self.three_point(start + k).head.position);
+                d.head[row * 3..row * 3 + 3].copy_from_slice(&head.to_array());
+                if f[cnt] < 1.0 {
+                    continue;
+                }
+                d.mask[row] = 1.0;
+                let sensor = heading.point_to_local(Vec3::from_slice(&f[sen..]));
+                for i in 0..p {
+                    let q = heading.point_to_local(Vec3::from_slice(&f[pts + 3 * i..]));
+                    d.points[(row * p + i) * 3..][..3].copy_from_slice(&q.to_array());
+                    d.points_rel[(row * p + i) * 3..][..3]
+                        .copy_from_slice(&(q - sensor).to_array());
+                    let l = (f[lab + i] as usize).min(NUM_CLASSES - 1);
+                    d.one_hot[(row * p + i) * NUM_CLASSES + l] = 1.0;
+                }
+            }
+        }
+        d
     }
 
     pub fn random_batch(&self, starts: &[usize], size: usize, w: usize, rng: &mut Rng) -> Batch {

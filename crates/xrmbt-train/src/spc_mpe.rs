@@ -1,0 +1,420 @@
+//! `xrmbt train spc-mpe`: SPC and MPE trained jointly on top of the frozen synthesis network,
+//! with a fresh synthesis sample per batch (its diffusion noise makes MPE robust), Adam, and the
+//! paper's loss: L = L_rot + 0.01 L_pos + 0.1 L_ce + 0.01 L_spc.
+
+use crate::cli_data::flag;
+use crate::model::layers::values;
+use crate::model::losses::{cross_entropy, forward_kinematics, mse, position_loss, spc_loss};
+use crate::model::mpe::MpeNet;
+use crate::model::spc::SpcNet;
+use crate::train::{export_network, number, plot};
+use crate::windows::{DepthBatch, Split};
+use burn::module::Module;
+use burn::optim::{AdamConfig, GradientsParams};
+use burn::prelude::*;
+use burn::tensor::activation::softmax;
+use std::io::Write;
+use std::path::PathBuf;
+use std::time::Instant;
+use xrmbt_core::features::FEATURE_DIM;
+use xrmbt_core::points::NUM_POINTS;
+use xrmbt_core::skeleton::NUM_JOINTS;
+use xrmbt_core::Rng;
+use xrmbt_nn::config::{MOTION_DIM, NUM_CLASSES};
+use xrmbt_nn::synthesis::Synthesis;
+use xrmbt_nn::{MpeConfig, SpcConfig, SynthesisConfig, Weights};
+
+#[derive(Module, Debug)]
+pub struct SpcMpe {
+    pub spc: SpcNet,
+    pub mpe: MpeNet,
+}
+
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
+pub struct LossWeights {
+    pub rot: f32,
+    pub pos: f32,
+    pub ce: f32,
+    pub spc: f32,
+}
+
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
+pub struct SpcMpeRun {
+    pub spc: SpcConfig,
+    pub mpe: MpeConfig,
+    pub synthesis: PathBuf,
+    pub data: PathBuf,
+    pub batch: usize,
+    pub iterations: usize,
+    pub learning_rate: f64,
+    pub seed: u64,
+    pub weights: LossWeights,
+}
+
+#[derive(Clone, Debug, Default, serde::Serialize, serde::Deserialize)]
+struct RunState {
+    step: usize,
+    elapsed_s: f64,
+}
+
+/// The loss terms of one batch (tensors, so the total can be back-propagated).
+pub struct Terms {
+    pub rot: Tensor<1>,
+    pub pos: Tensor<1>,
+    pub ce: Tensor<1>,
+    pub spc: Tensor<1>,
+}
+
+impl Terms {
+    pub fn total(&self, w: &LossWeights) -> Tensor<1> {
+        self.rot.clone() * w.rot
+            + self.pos.clone() * w.pos
+            + self.ce.clone() * w.ce
+            + self.spc.clone() * w.spc
+    }
+}
+
+fn tensor<const D: usize>(v: Vec<f32>, shape: [usize; D], device: &Device) -> Tensor<D> {
+    Tensor::from_data(TensorData::new(v, shape), device)
+}
+
+/// Fresh synthesis samples `[B × W × 132]` for the batch's sparse windows.
+pub fn synthesis_samples(net: &Synthesis, batch: &DepthBatch, rng: &mut Rng) -> Vec<f32> {
+    let w = batch.base.window;
+    let mut scratch = net.scratch();
+    let mut out = vec![0.0f32; batch.base.size * w * MOTION_DIM];
+    for b in 0..batch.base.size {
+        let sparse = &batch.base.sparse[b * w * FEATURE_DIM..(b + 1) * w * FEATURE_DIM];
+        net.sample(
+            sparse,
+            rng,
+            &mut scratch,
+            &mut out[b * w * MOTION_DIM..(b + 1) * w * MOTION_DIM],
+        );
+    }
+    out
+}
+
+/// Forward pass and loss terms for one batch.
+pub fn terms(
+    model: &SpcMpe,
+    spc: &SpcConfig,
+    batch: &DepthBatch,
+    y: Vec<f32>,
+    device: &Device,
+) -> Terms {
+    let (b, w, p) = (batch.base.size, batch.base.window, NUM_POINTS);
+    let n = b * w;
+    let points_rel = tensor(batch.points_rel.clone(), [b, w, p, 3], device);
+    let sparse = tensor(batch.base.sparse.clone(), [b, w, FEATURE_DIM], device);
+    let y = tensor(y, [b, w, MOTION_DIM], device);
+    let mask3 = tensor(batch.mask.clone(), [b, w, 1], device);
+    let mask = tensor(batch.mask.clone(), [n], device);
+    let out = model.spc.forward(spc, points_rel, sparse.clone());
+    let f = out.feature * mask3.clone();
+    let z = model
+        .mpe
+        .forward(Tensor::cat(vec![sparse, y.clone(), f, mask3], 2), y);
+    let target = tensor(batch.base.motion.clone(), [b, w, MOTION_DIM], device);
+    let rot = mse(z.clone(), target);
+    let offsets = tensor(batch.offsets.clone(), [b, 1, NUM_JOINTS, 3], device)
+        .repeat_dim(1, w)
+        .reshape([n, NUM_JOINTS, 3]);
+    let rel = forward_kinematics(z.reshape([n, MOTION_DIM]), offsets);
+    let head = tensor(batch.head.clone(), [n, 3], device);
+    let gt_pos = tensor(batch.base.positions.clone(), [n, NUM_JOINTS, 3], device);
+    let pos = position_loss(rel.clone(), head.clone(), gt_pos);
+    let logits = out.logits.reshape([n, p, NUM_CLASSES]);
+    let ce = cross_entropy(
+        logits.clone(),
+        tensor(batch.one_hot.clone(), [n, p, NUM_CLASSES], device),
+        mask.clone(),
+    );
+    let placed = rel.clone() - rel.narrow(1, 15, 1) + head.reshape([n, 1, 3]);
+    let spc_term = spc_loss(
+        softmax(logits, 2),
+        tensor(batch.points.clone(), [n, p, 3], device),
+        placed,
+        mask,
+    );
+    Terms {
+        rot,
+        pos,
+        ce,
+        spc: spc_term,
+    }
+}
+
+fn scalar(t: Tensor<1>) -> f32 {
+    values(t)[0]
+}
+
+pub fn train(args: &[&str]) -> Result<(), String> {
+    let out = PathBuf::from(flag(args, "--out").ok_or("train spc-mpe needs --out RUN_DIR")?);
+    std::fs::create_dir_all(out.join("checkpoint")).map_err(|e| e.to_string())?;
+    let config_path = out.join("run.json");
+    let run: SpcMpeRun = if config_path.is_file() {
+        let mut r: SpcMpeRun = serde_json::from_str(
+            &std::fs::read_to_string(&config_path).map_err(|e| e.to_string())?,
+        )
+        .map_err(|e| format!("{}: {e}", config_path.display()))?;
+        r.iterations = number(args, "--iters", r.iterations)?;
+        r
+    } else {
+        let synthesis = PathBuf::from(
+            flag(args, "--synthesis").ok_or("train spc-mpe needs --synthesis SYNTHESIS_RUN")?,
+        );
+        let sc: SynthesisConfig = read_json(&synthesis.join("synthesis.json"))?;
+        let spc = SpcConfig {
+            temporal_frames: number(args, "--temporal-frames", 8)?,
+            ..SpcConfig::default()
+        };
+        let mpe = MpeConfig {
+            latent: number(args, "--mpe-latent", MpeConfig::default().latent)?,
+            blocks: number(args, "--mpe-blocks", MpeConfig::default().blocks)?,
+            window: sc.window,
+            feature: spc.feature,
+        };
+        SpcMpeRun {
+            spc,
+            mpe,
+            synthesis,
+            data: PathBuf::from(
+                flag(args, "--data").ok_or("train spc-mpe needs --data DATASET_DIR")?,
+            ),
+            batch: number(args, "--batch", 16)?,
+            iterations: number(args, "--iters", 2000)?,
+            learning_rate: number(args, "--lr", 3e-4)?,
+            seed: number(args, "--seed", 1)?,
+            weights: LossWeights {
+                rot: 1.0,
+                pos: number(args, "--pos-weight", 0.01)?,
+                ce: number(args, "--ce-weight", 0.1)?,
+                spc: number(args, "--spc-weight", 0.01)?,
+            },
+        }
+    };
+    run.spc.validate()?;
+    run.mpe.validate()?;
+    if run.batch == 0 || run.learning_rate.is_nan() || run.learning_rate <= 0.0 {
+        return Err("--batch must be ≥ 1 and --lr positive".into());
+    }
+    std::fs::write(
+        &config_path,
+        serde_json::to_string_pretty(&run).map_err(|e| e.to_string())?,
+    )
+    .map_err(|e| e.to_string())?;
+    let minutes: f64 = number(args, "--minutes", f64::INFINITY)?;
+    let eval_every: usize = number::<usize>(args, "--eval-every", 100)?.max(1);
+    let checkpoint_every: usize = number::<usize>(args, "--checkpoint-every", 100)?.max(1);
+
+    let sc: SynthesisConfig = read_json(&run.synthesis.join("synthesis.json"))?;
+    let bytes =
+        std::fs::read(run.synthesis.join("synthesis.safetensors")).map_err(|e| e.to_string())?;
+    let synthesis = Synthesis::load(
+        &sc,
+        &Weights::from_safetensors(&bytes).map_err(|e| e.to_string())?,
+    )
+    .map_err(|e| e.to_string())?;
+    let w = sc.window;
+    let train = Split::open(&run.data.join("train.bin"))?;
+    let val = Split::open(&run.data.join("val.bin"))?;
+    let starts = train.window_starts(w);
+    let val_starts: Vec<usize> = {
+        let all = val.window_starts(w);
+        let n = all.len().min(64);
+        (0..n).map(|i| all[i * all.len() / n.max(1)]).collect()
+    };
+    if starts.is_empty() || val_starts.is_empty() {
+        return Err(format!(
+            "no windows of {w} frames in {}",
+            run.data.display()
+        ));
+    }
+    let device = Device::flex().autodiff();
+    let ckpt = out.join("checkpoint");
+    let state_path = ckpt.join("state.json");
+    let mut state: RunState = std::fs::read_to_string(&state_path)
+        .ok()
+        .and_then(|s| serde_json::from_str(&s).ok())
+        .unwrap_or_default();
+    let mut model = SpcMpe {
+        spc: SpcNet::new(&run.spc, &device),
+        mpe: MpeNet::new(&run.mpe, &device),
+    };
+    let mut optim = AdamConfig::new().init();
+    if state.step > 0 {
+        model = model
+            .try_load_file(ckpt.join("model.bpk"))
+            .map_err(|e| format!("resume: {e}"))?;
+        optim = optim
+            .load(ckpt.join("optim.bpk"))
+            .map_err(|e| format!("resume: {e}"))?;
+        eprintln!("resumed at step {}", state.step);
+    }
+    let log_path = out.join("log.csv");
+    let mut log = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(&log_path)
+        .map_err(|e| e.to_string())?;
+    if state.step == 0 {
+        writeln!(
+            log,
+            "step,train_loss,val_loss,val_rot,val_pos_cm,val_ce,val_spc,elapsed_s"
+        )
+        .map_err(|e| e.to_string())?;
+    }
+    let (started, first, base) = (Instant::now(), state.step, state.elapsed_s);
+    let mut running = (0.0f64, 0usize);
+    while state.step < run.iterations {
+        let mut rng = Rng::new(run.seed ^ (state.step as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15));
+        let picks: Vec<usize> = (0..run.batch)
+            .map(|_| starts[rng.below(starts.len())])
+            .collect();
+        let batch = train.depth_batch(&picks, w);
+        let y = synthesis_samples(&synthesis, &batch, &mut rng);
+        let loss = terms(&model, &run.spc, &batch, y, &device).total(&run.weights);
+        running.0 += scalar(loss.clone()) as f64;
+        running.1 += 1;
+        let grads = GradientsParams::from_grads(loss.backward(), &model);
+        model = optim.step(run.learning_rate, model, grads);
+        state.step += 1;
+        state.elapsed_s = base + started.elapsed().as_secs_f64();
+        let done = state.step >= run.iterations || started.elapsed().as_secs_f64() > minutes * 60.0;
+        if state.step.is_multiple_of(10) || done {
+            let per = started.elapsed().as_secs_f64() / (state.step - first).max(1) as f64;
+            eprintln!(
+                "step {:>6}/{}  loss {:.5}  {:.2} s/step  elapsed {:>6.0} s  ETA {:>6.0} s",
+                state.step,
+                run.iterations,
+                running.0 / running.1.max(1) as f64,
+                per,
+                state.elapsed_s,
+                (per * (run.iterations - state.step) as f64)
+                    .min((minutes * 60.0 - started.elapsed().as_secs_f64()).max(0.0))
+            );
+        }
+        if state.step.is_multiple_of(eval_every) || done {
+            let mut vrng = Rng::new(777);
+            let mut sums = [0.0f64; 5];
+            let chunks: Vec<&[usize]> = val_starts.chunks(run.batch).collect();
+            for chunk in &chunks {
+                let vb = val.depth_batch(chunk, w);
+                let y = synthesis_samples(&synthesis, &vb, &mut vrng);
+                let t = terms(&model, &run.spc, &vb, y, &device);
+                let parts = [
+                    scalar(t.total(&run.weights)),
+                    scalar(t.rot),
+                    scalar(t.pos),
+                    scalar(t.ce),
+                    scalar(t.spc),
+                ];
+                for (s, v) in sums.iter_mut().zip(parts) {
+                    *s += v as f64 / chunks.len() as f64;
+                }
+            }
+            writeln!(
+                log,
+                "{},{:.6},{:.6},{:.6},{:.3},{:.5},{:.5},{:.1}",
+                state.step,
+                running.0 / running.1.max(1) as f64,
+                sums[0],
+                sums[1],
+                100.0 * sums[2].sqrt(),
+                sums[3],
+                sums[4],
+                state.elapsed_s
+            )
+            .map_err(|e| e.to_string())?;
+            running = (0.0, 0);
+        }
+        if state.step.is_multiple_of(checkpoint_every) || done {
+            model
+                .clone()
+                .save_file(ckpt.join("model.bpk"))
+                .map_err(|e| e.to_string())?;
+            optim
+                .save(ckpt.join("optim.bpk"))
+                .map_err(|e| e.to_string())?;
+            std::fs::write(
+                &state_path,
+                serde_json::to_string(&state).map_err(|e| e.to_string())?,
+            )
+            .map_err(|e| e.to_string())?;
+            export_network(&out, "spc", &model.spc.to_weights(), &run.spc)?;
+            export_network(&out, "mpe", &model.mpe.to_weights(), &run.mpe)?;
+            plot(&log_path, &out.join("curves.png"))?;
+        }
+        if done {
+            break;
+        }
+    }
+    eprintln!("done: step {}, weights in {}", state.step, out.display());
+    Ok(())
+}
+
+fn read_json<T: serde::de::DeserializeOwned>(path: &std::path::Path) -> Result<T, String> {
+    serde_json::from_str(
+        &std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?,
+    )
+    .map_err(|e| format!("{}: {e}", path.display()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::windows::Batch;
+
+    /// Frames without depth contribute nothing to L_ce and L_spc; the pose terms stay finite.
+    #[test]
+    fn frames_without_depth_only_train_the_pose() {
+        let device = Device::flex();
+        let spc = SpcConfig {
+            points: NUM_POINTS,
+            encoder: vec![8, 16, 24],
+            decoder: vec![16],
+            feature: 8,
+            temporal_frames: 2,
+        };
+        let mpe = MpeConfig {
+            latent: 16,
+            blocks: 1,
+            window: 4,
+            feature: 8,
+        };
+        let model = SpcMpe {
+            spc: SpcNet::new(&spc, &device),
+            mpe: MpeNet::new(&mpe, &device),
+        };
+        let (b, w) = (2, 4);
+        let mut rng = Rng::new(1);
+        let mut noise = |n: usize| (0..n).map(|_| rng.normal()).collect::<Vec<f32>>();
+        let batch = DepthBatch {
+            base: Batch {
+                size: b,
+                window: w,
+                sparse: noise(b * w * FEATURE_DIM),
+                motion: noise(b * w * MOTION_DIM),
+                positions: noise(b * w * NUM_JOINTS * 3),
+            },
+            points_rel: noise(b * w * NUM_POINTS * 3),
+            points: noise(b * w * NUM_POINTS * 3),
+            one_hot: vec![0.0; b * w * NUM_POINTS * NUM_CLASSES],
+            mask: vec![0.0; b * w],
+            offsets: xrmbt_core::Skeleton::default()
+                .offsets
+                .iter()
+                .flat_map(|o| o.to_array())
+                .cycle()
+                .take(b * 66)
+                .collect(),
+            head: noise(b * w * 3),
+        };
+        let t = terms(&model, &spc, &batch, noise(b * w * MOTION_DIM), &device);
+        assert_eq!(scalar(t.ce), 0.0);
+        assert_eq!(scalar(t.spc), 0.0);
+        let pos = scalar(t.pos);
+        assert!(scalar(t.rot).is_finite() && pos.is_finite() && pos > 0.0);
+    }
+}
