@@ -110,7 +110,8 @@ pub fn terms(
     let y = tensor(y, [b, w, MOTION_DIM], device);
     let mask3 = tensor(batch.mask.clone(), [b, w, 1], device);
     let mask = tensor(batch.mask.clone(), [n], device);
-    let out = model.spc.forward(spc, points_rel, sparse.clone());
+    let frame_features = tensor(batch.frame_features.clone(), [b, w, FEATURE_DIM], device);
+    let out = model.spc.forward(spc, points_rel, frame_features);
     let f = out.feature * mask3.clone();
     let z = model
         .mpe
@@ -399,6 +400,7 @@ mod tests {
                 positions: noise(b * w * NUM_JOINTS * 3),
             },
             points_rel: noise(b * w * NUM_POINTS * 3),
+            frame_features: noise(b * w * FEATURE_DIM),
             points: noise(b * w * NUM_POINTS * 3),
             one_hot: vec![0.0; b * w * NUM_POINTS * NUM_CLASSES],
             mask: vec![0.0; b * w],

@@ -31,11 +31,14 @@ fn offset_of(name: &str) -> usize {
 }
 
 /// A batch of windows, row-major: `[B × W × …]`.
-/// A batch of windows with depth, row-major; points are in the window's heading frame
-/// (`points`) and relative to the sensor in that frame (`points_rel`, the network input).
+/// A batch of windows with depth, row-major. `points` are in the window's heading frame (for
+/// the losses). SPC is a per-frame network, so its inputs are in each frame's own heading
+/// frame — points relative to the sensor (`points_rel`) and the frame's 3-point features
+/// (`frame_features`) — which lets the runtime cache the features of past frames.
 pub struct DepthBatch {
     pub base: Batch,
     pub points_rel: Vec<f32>,
+    pub frame_features: Vec<f32>,
     pub points: Vec<f32>,
     pub one_hot: Vec<f32>,
     /// 1 where the frame had depth.
@@ -165,6 +168,7 @@ impl Split {
         let p = NUM_POINTS;
         let mut d = DepthBatch {
             points_rel: vec![0.0; n * w * p * 3],
+            frame_features: vec![0.0; n * w * FEATURE_DIM],
             points: vec![0.0; n * w * p * 3],
             one_hot: vec![0.0; n * w * p * NUM_CLASSES],
             mask: vec![0.0; n * w],
@@ -172,6 +176,7 @@ impl Split {
             head: vec![0.0; n * w * 3],
             base,
         };
+        let feat = offset_of("features");
         let (pts, lab, cnt, sen) = (
             offset_of("points"),
             offset_of("labels"),
@@ -186,18 +191,23 @@ impl Split {
             for k in 0..w {
                 let row = b * w + k;
                 let f = self.frame(start + k);
-                let head = heading.point_to_local(self.three_point(start + k).head.position);
+                d.frame_features[row * FEATURE_DIM..(row + 1) * FEATURE_DIM]
+                    .copy_from_slice(&f[feat..feat + FEATURE_DIM]);
+                let own = self.three_point(start + k).head;
+                let own_heading = HeadingFrame::from_head(own.position, own.rotation);
+                let head = heading.point_to_local(own.position);
                 d.head[row * 3..row * 3 + 3].copy_from_slice(&head.to_array());
                 if f[cnt] < 1.0 {
                     continue;
                 }
                 d.mask[row] = 1.0;
-                let sensor = heading.point_to_local(Vec3::from_slice(&f[sen..]));
+                let sensor = Vec3::from_slice(&f[sen..]);
                 for i in 0..p {
-                    let q = heading.point_to_local(Vec3::from_slice(&f[pts + 3 * i..]));
+                    let world = Vec3::from_slice(&f[pts + 3 * i..]);
+                    let q = heading.point_to_local(world);
                     d.points[(row * p + i) * 3..][..3].copy_from_slice(&q.to_array());
-                    d.points_rel[(row * p + i) * 3..][..3]
-                        .copy_from_slice(&(q - sensor).to_array());
+                    let rel = own_heading.vector_to_local(world - sensor);
+                    d.points_rel[(row * p + i) * 3..][..3].copy_from_slice(&rel.to_array());
                     let l = (f[lab + i] as usize).min(NUM_CLASSES - 1);
                     d.one_hot[(row * p + i) * NUM_CLASSES + l] = 1.0;
                 }
