@@ -10,6 +10,7 @@ pub mod config;
 pub mod cpu;
 pub mod layers;
 pub mod mpe;
+pub mod pipeline;
 pub mod spc;
 pub mod synthesis;
 pub mod weights;

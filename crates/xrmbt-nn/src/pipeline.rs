@@ -1,0 +1,353 @@
+//! The streaming pipeline: one object per tracking session holding the 3-point window, the
+//! SPC features of recent frames and the scratch of every network. Per frame: features in the
+//! current heading frame → synthesis (AGRoL) → SPC on the frame's points → MPE → the last
+//! frame's pose, mapped back to world space with the root placed under the observed head.
+
+use crate::config::{MOTION_DIM, NUM_CLASSES};
+use crate::mpe::{Mpe, MpeScratch};
+use crate::spc::{softmax_rows, Spc, SpcScratch};
+use crate::synthesis::{Synthesis, SynthesisScratch};
+use std::collections::VecDeque;
+use xrmbt_core::features::{three_point_features, ThreePoint, FEATURE_DIM};
+use xrmbt_core::glam::{Quat, Vec3};
+use xrmbt_core::heading::HeadingFrame;
+use xrmbt_core::points::NUM_POINTS;
+use xrmbt_core::rotation::quat_from_6d;
+use xrmbt_core::skeleton::{Skeleton, NUM_JOINTS};
+use xrmbt_core::Rng;
+
+/// The networks of a model. Without SPC + MPE the pipeline is AGRoL (3-point only).
+pub struct Networks {
+    pub synthesis: Synthesis,
+    pub spc: Option<Spc>,
+    pub mpe: Option<Mpe>,
+}
+
+/// One frame in: the 3-point joint poses (after the device → joint offsets) and, when the
+/// depth sensor gave enough body points, exactly P of them in world space with the sensor
+/// position.
+pub struct FrameInput<'a> {
+    pub three_point: ThreePoint,
+    pub depth: Option<(&'a [Vec3], Vec3)>,
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct FrameOutput {
+    /// Local joint rotations; the pelvis's is global (world).
+    pub local: [Quat; NUM_JOINTS],
+    pub root: Vec3,
+    pub joints: [Vec3; NUM_JOINTS],
+    /// Per joint: 0 = synthesised … 1 = seen in this frame's depth.
+    pub evidence: [f32; NUM_JOINTS],
+    /// Soft labels of the frame's points `[P × 23]` (empty without depth).
+    pub point_labels: Vec<f32>,
+}
+
+#[derive(Clone)]
+struct SpcFrame {
+    global: Vec<f32>,
+    feature: Vec<f32>,
+    has_depth: bool,
+}
+
+pub struct Pipeline {
+    nets: Networks,
+    /// The skeleton the output is posed on.
+    pub skeleton: Skeleton,
+    history: VecDeque<ThreePoint>,
+    spc_history: VecDeque<SpcFrame>,
+    rng: Rng,
+    seed: u64,
+    synth: SynthesisScratch,
+    spc_scratch: Option<SpcScratch>,
+    mpe_scratch: Option<MpeScratch>,
+    sparse: Vec<f32>,
+    y: Vec<f32>,
+    z: Vec<f32>,
+    mpe_input: Vec<f32>,
+    points_rel: Vec<f32>,
+    logits: Vec<f32>,
+    zero_global: Vec<f32>,
+}
+
+impl Pipeline {
+    pub fn new(nets: Networks, skeleton: Skeleton, seed: u64) -> Self {
+        let w = nets.synthesis.config.window;
+        let in_dim = nets.mpe.as_ref().map_or(0, |m| m.config.input_dim());
+        let spc_scratch = nets.spc.as_ref().map(|s| s.scratch());
+        let mpe_scratch = nets.mpe.as_ref().map(|m| m.scratch());
+        let mut p = Self {
+            synth: nets.synthesis.scratch(),
+            spc_scratch,
+            mpe_scratch,
+            sparse: vec![0.0; w * FEATURE_DIM],
+            y: vec![0.0; w * MOTION_DIM],
+            z: vec![0.0; w * MOTION_DIM],
+            mpe_input: vec![0.0; w * in_dim],
+            points_rel: vec![0.0; NUM_POINTS * 3],
+            logits: vec![0.0; NUM_POINTS * NUM_CLASSES],
+            zero_global: Vec::new(),
+            history: VecDeque::with_capacity(w + 1),
+            spc_history: VecDeque::with_capacity(w),
+            rng: Rng::new(seed),
+            seed,
+            nets,
+            skeleton,
+        };
+        // SPC of a frame without depth (all-zero points), as in training.
+        if let (Some(spc), Some(s)) = (&p.nets.spc, &mut p.spc_scratch) {
+            p.zero_global = spc.encode(&vec![0.0; spc.config.points * 3], s).to_vec();
+        }
+        p
+    }
+
+    pub fn window(&self) -> usize {
+        self.nets.synthesis.config.window
+    }
+
+    pub fn has_depth_networks(&self) -> bool {
+        self.nets.spc.is_some() && self.nets.mpe.is_some()
+    }
+
+    /// Forget the session: the next frame starts a new window.
+    pub fn reset(&mut self) {
+        self.history.clear();
+        self.spc_history.clear();
+        self.rng = Rng::new(self.seed);
+    }
+
+    pub fn step(&mut self, input: &FrameInput) -> FrameOutput {
+        let w = self.window();
+        if self.history.is_empty() {
+            // A new session: the window starts filled with the first frame.
+            for _ in 0..=w {
+                self.history.push_back(input.three_point);
+            }
+        } else {
+            self.history.push_back(input.three_point);
+            while self.history.len() > w + 1 {
+                self.history.pop_front();
+            }
+        }
+        let cur = input.three_point;
+        let heading = HeadingFrame::from_head(cur.head.position, cur.head.rotation);
+        for k in 0..w {
+            let f = three_point_features(&self.history[k], &self.history[k + 1], &heading);
+            self.sparse[k * FEATURE_DIM..(k + 1) * FEATURE_DIM].copy_from_slice(&f);
+        }
+        self.nets
+            .synthesis
+            .sample(&self.sparse, &mut self.rng, &mut self.synth, &mut self.y);
+
+        let mut evidence = [0.0f32; NUM_JOINTS];
+        let mut point_labels = Vec::new();
+        let mut last = self.y[(w - 1) * MOTION_DIM..].to_vec();
+        if let (Some(spc), Some(mpe), Some(ss), Some(ms)) = (
+            &self.nets.spc,
+            &self.nets.mpe,
+            &mut self.spc_scratch,
+            &mut self.mpe_scratch,
+        ) {
+            let p = spc.config.points;
+            let frame_features = &self.sparse[(w - 1) * FEATURE_DIM..w * FEATURE_DIM];
+            let depth = input.depth.filter(|(pts, _)| pts.len() == p);
+            let global = match depth {
+                Some((pts, sensor)) => {
+                    for (i, q) in pts.iter().enumerate() {
+                        let r = heading.vector_to_local(*q - sensor);
+                        self.points_rel[i * 3..i * 3 + 3].copy_from_slice(&r.to_array());
+                    }
+                    spc.encode(&self.points_rel[..p * 3], ss).to_vec()
+                }
+                None => {
+                    ss.global.copy_from_slice(&self.zero_global);
+                    self.zero_global.clone()
+                }
+            };
+            let mut feature = vec![0.0; spc.config.feature];
+            if depth.is_some() {
+                spc.feature(&global, &mut feature);
+            }
+            let frame = SpcFrame {
+                global,
+                feature,
+                has_depth: depth.is_some(),
+            };
+            if self.spc_history.is_empty() {
+                for _ in 0..w {
+                    self.spc_history.push_back(SpcFrame {
+                        has_depth: false,
+                        feature: vec![0.0; spc.config.feature],
+                        ..frame.clone()
+                    });
+                }
+            }
+            self.spc_history.push_back(frame);
+            while self.spc_history.len() > w {
+                self.spc_history.pop_front();
+            }
+            if depth.is_some() {
+                let t = spc.config.temporal_frames.min(w);
+                let recent: Vec<&SpcFrame> = self.spc_history.iter().rev().take(t).collect();
+                let g = spc.config.global_dim();
+                let mean: Vec<f32> = (0..g)
+                    .map(|k| recent.iter().map(|f| f.global[k]).sum::<f32>() / recent.len() as f32)
+                    .collect();
+                // `encode` above left this frame's per-point local features in the scratch.
+                spc.decode(
+                    &mean,
+                    frame_features,
+                    ss,
+                    &mut self.logits[..p * NUM_CLASSES],
+                );
+                softmax_rows(&mut self.logits[..p * NUM_CLASSES]);
+                for row in self.logits[..p * NUM_CLASSES].chunks_exact(NUM_CLASSES) {
+                    for j in 0..NUM_JOINTS {
+                        evidence[j] += row[j];
+                    }
+                }
+                // Support of 10 % of the points (twice the SPC-loss threshold) counts as seen.
+                evidence
+                    .iter_mut()
+                    .for_each(|e| *e = (*e / (0.1 * p as f32)).min(1.0));
+                point_labels = self.logits[..p * NUM_CLASSES].to_vec();
+            }
+            let in_dim = mpe.config.input_dim();
+            for k in 0..w {
+                let row = &mut self.mpe_input[k * in_dim..(k + 1) * in_dim];
+                row[..FEATURE_DIM]
+                    .copy_from_slice(&self.sparse[k * FEATURE_DIM..(k + 1) * FEATURE_DIM]);
+                row[FEATURE_DIM..FEATURE_DIM + MOTION_DIM]
+                    .copy_from_slice(&self.y[k * MOTION_DIM..(k + 1) * MOTION_DIM]);
+                let f = &self.spc_history[k];
+                row[FEATURE_DIM + MOTION_DIM..in_dim - 1].copy_from_slice(&f.feature);
+                row[in_dim - 1] = if f.has_depth { 1.0 } else { 0.0 };
+            }
+            mpe.forward(&self.mpe_input, &self.y, ms, &mut self.z);
+            last = self.z[(w - 1) * MOTION_DIM..].to_vec();
+        }
+
+        let mut local: [Quat; NUM_JOINTS] =
+            std::array::from_fn(|j| quat_from_6d(&last[6 * j..6 * j + 6]));
+        local[0] = heading.rotation_to_world(local[0]).normalize();
+        let rel = self.skeleton.forward(Vec3::ZERO, &local);
+        let root = cur.head.position - rel.positions[15];
+        let joints = rel.positions.map(|p| p + root);
+        FrameOutput {
+            local,
+            root,
+            joints,
+            evidence,
+            point_labels,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::{MpeConfig, SpcConfig, SynthesisConfig, Weights};
+    use xrmbt_core::features::RigidPose;
+
+    fn nets(depth: bool) -> Networks {
+        let mut rng = Rng::new(1);
+        let sc = SynthesisConfig {
+            latent: 32,
+            blocks: 2,
+            window: 10,
+            diffusion_steps: 1000,
+            sampling_steps: 2,
+            diffusion: true,
+        };
+        let synthesis = Synthesis::load(
+            &sc,
+            &Weights::random(&Synthesis::parameter_shapes(&sc), &mut rng),
+        )
+        .unwrap();
+        if !depth {
+            return Networks {
+                synthesis,
+                spc: None,
+                mpe: None,
+            };
+        }
+        let spc_c = SpcConfig {
+            encoder: vec![16, 32, 48],
+            decoder: vec![24],
+            feature: 8,
+            temporal_frames: 3,
+            ..Default::default()
+        };
+        let mpe_c = MpeConfig {
+            latent: 16,
+            blocks: 1,
+            window: 10,
+            feature: 8,
+        };
+        Networks {
+            synthesis,
+            spc: Some(
+                Spc::load(
+                    &spc_c,
+                    &Weights::random(&Spc::parameter_shapes(&spc_c), &mut rng),
+                )
+                .unwrap(),
+            ),
+            mpe: Some(
+                Mpe::load(
+                    &mpe_c,
+                    &Weights::random(&Mpe::parameter_shapes(&mpe_c), &mut rng),
+                )
+                .unwrap(),
+            ),
+        }
+    }
+
+    fn frame(t: usize) -> ThreePoint {
+        let x = t as f32 * 0.01;
+        ThreePoint {
+            head: RigidPose::new(Vec3::new(x, 1.6, -2.0), Quat::from_rotation_y(0.3 + x)),
+            left: RigidPose::new(Vec3::new(x - 0.3, 1.0, -2.1), Quat::IDENTITY),
+            right: RigidPose::new(Vec3::new(x + 0.3, 1.0, -2.1), Quat::IDENTITY),
+        }
+    }
+
+    #[test]
+    fn streams_with_and_without_depth() {
+        for with_depth in [false, true] {
+            let mut p = Pipeline::new(nets(with_depth), Skeleton::default(), 7);
+            let points: Vec<Vec3> = (0..NUM_POINTS)
+                .map(|i| Vec3::new(0.1, 0.01 * i as f32, -2.3))
+                .collect();
+            let mut outputs = Vec::new();
+            for t in 0..30 {
+                let depth = (with_depth && t % 3 != 0)
+                    .then_some((points.as_slice(), Vec3::new(0.0, 1.6, -2.0)));
+                let out = p.step(&FrameInput {
+                    three_point: frame(t),
+                    depth,
+                });
+                assert!(
+                    out.local.iter().all(|q| q.is_finite())
+                        && out.joints.iter().all(|j| j.is_finite())
+                );
+                // The root is placed so that the head joint sits on the observed head.
+                assert!((out.joints[15] - frame(t).head.position).length() < 1e-4);
+                assert!(out.evidence.iter().all(|e| (0.0..=1.0).contains(e)));
+                if depth.is_none() {
+                    assert!(out.evidence.iter().all(|e| *e == 0.0));
+                } else {
+                    assert_eq!(out.point_labels.len(), NUM_POINTS * NUM_CLASSES);
+                }
+                outputs.push(out);
+            }
+            // Reset restarts the session: same inputs, same outputs (seeded sampler).
+            p.reset();
+            let again = p.step(&FrameInput {
+                three_point: frame(0),
+                depth: None,
+            });
+            assert_eq!(again.local, outputs[0].local);
+        }
+    }
+}
