@@ -8,6 +8,7 @@
 
 pub mod features;
 pub mod heading;
+pub mod ik;
 pub mod metrics;
 pub mod points;
 pub mod rng;

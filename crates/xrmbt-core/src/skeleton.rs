@@ -124,6 +124,9 @@ impl Joint {
     }
 }
 
+/// Height of the toe-ball ("foot") joint above the floor when standing flat.
+pub const FOOT_CLEARANCE: f32 = 0.02;
+
 /// Rest offsets of every joint from its parent, in the world-aligned T-pose (metres).
 #[derive(Clone, Debug, PartialEq)]
 pub struct Skeleton {

@@ -56,7 +56,8 @@ pub struct Pipeline {
     pub skeleton: Skeleton,
     history: VecDeque<ThreePoint>,
     spc_history: VecDeque<SpcFrame>,
-    rng: Rng,
+    /// The session's initial diffusion noise, drawn at the start of each session.
+    noise: Vec<f32>,
     seed: u64,
     synth: SynthesisScratch,
     spc_scratch: Option<SpcScratch>,
@@ -89,7 +90,7 @@ impl Pipeline {
             zero_global: Vec::new(),
             history: VecDeque::with_capacity(w + 1),
             spc_history: VecDeque::with_capacity(w),
-            rng: Rng::new(seed),
+            noise: Self::draw_noise(w, seed),
             seed,
             nets,
             skeleton,
@@ -99,6 +100,11 @@ impl Pipeline {
             p.zero_global = spc.encode(&vec![0.0; spc.config.points * 3], s).to_vec();
         }
         p
+    }
+
+    fn draw_noise(window: usize, seed: u64) -> Vec<f32> {
+        let mut rng = Rng::new(seed);
+        (0..window * MOTION_DIM).map(|_| rng.normal()).collect()
     }
 
     pub fn window(&self) -> usize {
@@ -113,7 +119,7 @@ impl Pipeline {
     pub fn reset(&mut self) {
         self.history.clear();
         self.spc_history.clear();
-        self.rng = Rng::new(self.seed);
+        self.noise = Self::draw_noise(self.window(), self.seed);
     }
 
     pub fn step(&mut self, input: &FrameInput) -> FrameOutput {
@@ -137,7 +143,7 @@ impl Pipeline {
         }
         self.nets
             .synthesis
-            .sample(&self.sparse, &mut self.rng, &mut self.synth, &mut self.y);
+            .sample_from(&self.sparse, &self.noise, &mut self.synth, &mut self.y);
 
         let mut evidence = [0.0f32; NUM_JOINTS];
         let mut point_labels = Vec::new();

@@ -60,6 +60,7 @@ pub struct SynthesisScratch {
     e: Vec<f32>,
     emb: Vec<f32>,
     x: Vec<f32>,
+    xt: Vec<f32>,
     x0: Vec<f32>,
 }
 
@@ -103,6 +104,7 @@ impl Synthesis {
             e: vec![0.0; d],
             emb: vec![0.0; d],
             x: vec![0.0; w * MOTION_DIM],
+            xt: vec![0.0; w * MOTION_DIM],
             x0: vec![0.0; w * MOTION_DIM],
         }
     }
@@ -134,16 +136,32 @@ impl Synthesis {
         self.output.forward(&s.h, w, out);
     }
 
-    /// Sample a window of motion for `sparse` `[W × 54]` into `out` `[W × 132]`: DDIM (η = 0)
-    /// over the respaced steps, or one pass for the regression variant.
+    /// Sample a window of motion for `sparse` `[W × 54]` into `out` `[W × 132]` from fresh
+    /// Gaussian noise (training draws a new sample per batch this way).
     pub fn sample(&self, sparse: &[f32], rng: &mut Rng, s: &mut SynthesisScratch, out: &mut [f32]) {
-        let mut x = std::mem::take(&mut s.x);
+        let mut noise = std::mem::take(&mut s.x);
+        noise.iter_mut().for_each(|v| *v = rng.normal());
+        self.sample_from(sparse, &noise, s, out);
+        s.x = noise;
+    }
+
+    /// DDIM (η = 0) over the respaced steps from the initial noise `noise` `[W × 132]`, or one
+    /// pass for the regression variant. With the same noise every frame, a streaming session
+    /// gets a deterministic, smooth function of its input instead of a fresh random draw.
+    pub fn sample_from(
+        &self,
+        sparse: &[f32],
+        noise: &[f32],
+        s: &mut SynthesisScratch,
+        out: &mut [f32],
+    ) {
         let mut x0 = std::mem::take(&mut s.x0);
+        let mut x = std::mem::take(&mut s.xt);
         if !self.config.diffusion {
             x.fill(0.0);
             self.denoise(&x, sparse, 0, s, out);
         } else {
-            x.iter_mut().for_each(|v| *v = rng.normal());
+            x.copy_from_slice(noise);
             for i in (0..self.steps.len()).rev() {
                 let t = self.steps[i];
                 self.denoise(&x, sparse, t, s, &mut x0);
@@ -163,8 +181,8 @@ impl Synthesis {
                 }
             }
         }
-        s.x = x;
         s.x0 = x0;
+        s.xt = x;
     }
 
     /// Multiply-adds of one network evaluation (for the FLOP tables).

@@ -16,7 +16,7 @@ pub const MODEL_FPS: f32 = 60.0;
 
 /// Height of the toe-ball ("foot") joint above the sole, added to the rest-pose skeleton
 /// height to get a standing height.
-pub const FOOT_JOINT_ABOVE_SOLE: f32 = 0.02;
+pub const FOOT_JOINT_ABOVE_SOLE: f32 = xrmbt_core::skeleton::FOOT_CLEARANCE;
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum SourceFormat {

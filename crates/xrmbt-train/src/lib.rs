@@ -2,6 +2,7 @@
 //! burn for training, losses, training windows and loops.
 
 pub mod cli_data;
+pub mod eval;
 pub mod model;
 pub mod render;
 pub mod spc_mpe;

@@ -1,6 +1,6 @@
 //! `xrmbt`: the project's command line.
 
-use xrmbt_train::{cli_data, spc_mpe, train};
+use xrmbt_train::{cli_data, eval, spc_mpe, train};
 
 use std::process::ExitCode;
 
@@ -14,7 +14,9 @@ const USAGE: &str = "usage:
         [--minutes M] [--lr 3e-4] [--seed S]     pre-train AGRoL's DiffMLP (resumes RUN)
   xrmbt train spc-mpe --data DATASET --synthesis SYNTH_RUN --out RUN [--batch B] [--iters N]
         [--minutes M] [--pos-weight 0.01] [--ce-weight 0.1] [--spc-weight 0.01]
-                                               SPC + MPE on the frozen synthesis (resumes RUN)";
+                                               SPC + MPE on the frozen synthesis (resumes RUN)
+  xrmbt eval --weights DIR --mocap DIR --out results.json [--action-table] [--subjects a,b]
+        [--max-frames N] [--seed S]            IK baseline, AGRoL and XR-MBT on simulated headsets";
 
 fn main() -> ExitCode {
     let args: Vec<String> = std::env::args().skip(1).collect();
@@ -30,6 +32,7 @@ fn main() -> ExitCode {
         ["data", "build", rest @ ..] => cli_data::build(rest),
         ["train", "synthesis", rest @ ..] => train::synthesis(rest),
         ["train", "spc-mpe", rest @ ..] => spc_mpe::train(rest),
+        ["eval", rest @ ..] => eval::eval(rest),
         ["--help"] | ["-h"] | ["help"] => {
             println!("{USAGE}");
             Ok(())

@@ -1,0 +1,405 @@
+//! `xrmbt eval`: every clip under a folder through the simulated headset, controllers and depth
+//! sensor, tracked by the IK baseline, AGRoL (3-point only) and XR-MBT, scored with AGRoL's
+//! metrics overall and per action.
+
+use crate::cli_data::flag;
+use crate::render::Image;
+use crate::train::number;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use xrmbt_core::glam::{Quat, Vec3};
+use xrmbt_core::ik::IkBaseline;
+use xrmbt_core::metrics::{evaluate_sequence, SequenceMetrics};
+use xrmbt_core::skeleton::NUM_JOINTS;
+use xrmbt_core::Rng;
+use xrmbt_nn::mpe::Mpe;
+use xrmbt_nn::pipeline::{FrameInput, Networks, Pipeline};
+use xrmbt_nn::spc::Spc;
+use xrmbt_nn::synthesis::Synthesis;
+use xrmbt_nn::{MpeConfig, SpcConfig, SynthesisConfig, Weights};
+use xrmbt_sim::anny::find_wheel;
+use xrmbt_sim::body::{BodyModel, BodyShape};
+use xrmbt_sim::devices::DeviceConfig;
+use xrmbt_sim::motion::{find_clips, load_clip};
+use xrmbt_sim::sensor::{DepthSensor, Room, SensorConfig};
+
+/// The metrics of one method, as `results.json` writes them.
+#[derive(Clone, Debug, Default, serde::Serialize)]
+pub struct MethodMetrics {
+    pub mpjpe_cm: f32,
+    pub mpjpe_upper_cm: f32,
+    pub mpjpe_lower_cm: f32,
+    pub hand_pe_cm: f32,
+    pub mpjre_deg: f32,
+    pub mpjve_cms: f32,
+    pub jitter_ratio: f32,
+    pub pc_loss_cm: f32,
+    #[serde(skip_serializing_if = "BTreeMap::is_empty")]
+    pub by_action: BTreeMap<String, MethodMetrics>,
+}
+
+struct ClipResult {
+    action: String,
+    metrics: SequenceMetrics,
+    pc_loss_cm: f32,
+}
+
+fn summarise(results: &[&ClipResult]) -> MethodMetrics {
+    let m = SequenceMetrics::mean(&results.iter().map(|r| r.metrics).collect::<Vec<_>>());
+    let pcs: Vec<f32> = results
+        .iter()
+        .map(|r| r.pc_loss_cm)
+        .filter(|v| v.is_finite())
+        .collect();
+    MethodMetrics {
+        mpjpe_cm: m.mpjpe_cm,
+        mpjpe_upper_cm: m.upper_pe_cm,
+        mpjpe_lower_cm: m.lower_pe_cm,
+        hand_pe_cm: m.hand_pe_cm,
+        mpjre_deg: m.mpjre_deg,
+        mpjve_cms: m.mpjve_cms,
+        jitter_ratio: m.jitter_ratio(),
+        pc_loss_cm: if pcs.is_empty() {
+            f32::NAN
+        } else {
+            pcs.iter().sum::<f32>() / pcs.len() as f32
+        },
+        by_action: BTreeMap::new(),
+    }
+}
+
+fn load_network<C: serde::de::DeserializeOwned>(
+    dir: &Path,
+    name: &str,
+) -> Result<Option<(C, Weights)>, String> {
+    let (json, st) = (
+        dir.join(format!("{name}.json")),
+        dir.join(format!("{name}.safetensors")),
+    );
+    if !json.is_file() || !st.is_file() {
+        return Ok(None);
+    }
+    let config: C =
+        serde_json::from_str(&std::fs::read_to_string(&json).map_err(|e| e.to_string())?)
+            .map_err(|e| format!("{}: {e}", json.display()))?;
+    let weights = Weights::from_safetensors(&std::fs::read(&st).map_err(|e| e.to_string())?)
+        .map_err(|e| format!("{}: {e}", st.display()))?;
+    Ok(Some((config, weights)))
+}
+
+/// A model directory's networks: synthesis, and SPC + MPE when present.
+pub fn load_networks(dir: &Path, with_depth: bool) -> Result<Networks, String> {
+    let (sc, sw) = load_network::<SynthesisConfig>(dir, "synthesis")?.ok_or_else(|| {
+        format!(
+            "{}: no synthesis.json + synthesis.safetensors",
+            dir.display()
+        )
+    })?;
+    let synthesis = Synthesis::load(&sc, &sw).map_err(|e| e.to_string())?;
+    if !with_depth {
+        return Ok(Networks {
+            synthesis,
+            spc: None,
+            mpe: None,
+        });
+    }
+    let spc = load_network::<SpcConfig>(dir, "spc")?
+        .map(|(c, w)| Spc::load(&c, &w))
+        .transpose()
+        .map_err(|e| e.to_string())?;
+    let mpe = load_network::<MpeConfig>(dir, "mpe")?
+        .map(|(c, w)| Mpe::load(&c, &w))
+        .transpose()
+        .map_err(|e| e.to_string())?;
+    Ok(Networks {
+        synthesis,
+        spc,
+        mpe,
+    })
+}
+
+fn pc_loss(points: &[Vec3], vertices: &[Vec3]) -> f32 {
+    let total: f32 = points
+        .iter()
+        .map(|p| {
+            vertices
+                .iter()
+                .map(|v| (*v - *p).length_squared())
+                .fold(f32::MAX, f32::min)
+                .sqrt()
+        })
+        .sum();
+    total / points.len().max(1) as f32
+}
+
+pub fn eval(args: &[&str]) -> Result<(), String> {
+    let weights = PathBuf::from(flag(args, "--weights").ok_or("eval needs --weights DIR")?);
+    let mocap = PathBuf::from(flag(args, "--mocap").ok_or("eval needs --mocap DIR")?);
+    let out = PathBuf::from(flag(args, "--out").ok_or("eval needs --out results.json")?);
+    let seed: u64 = number(args, "--seed", 1)?;
+    let max_frames: usize = number(args, "--max-frames", usize::MAX)?;
+    let subjects: Option<Vec<String>> =
+        flag(args, "--subjects").map(|s| s.split(',').map(str::to_string).collect());
+    let mut synth_only = Pipeline::new(load_networks(&weights, false)?, Default::default(), seed);
+    let full_nets = load_networks(&weights, true)?;
+    let mut full = full_nets
+        .spc
+        .is_some()
+        .then(|| Pipeline::new(full_nets, Default::default(), seed));
+    if full.as_ref().is_some_and(|p| !p.has_depth_networks()) {
+        return Err(format!(
+            "{}: spc found without mpe (or the reverse)",
+            weights.display()
+        ));
+    }
+    let wheel = find_wheel().ok_or("no Anny wheel: run scripts/fetch-anny.sh")?;
+    let mut model = BodyModel::load(&wheel).map_err(|e| e.to_string())?;
+    let devices = DeviceConfig::default();
+    let mut sensor = DepthSensor::new(SensorConfig::default());
+
+    let mut paths = find_clips(&mocap).map_err(|e| e.to_string())?;
+    let mut results: BTreeMap<&str, Vec<ClipResult>> = BTreeMap::new();
+    let mut frames_total = 0;
+    let mut clips_done = 0;
+    let started = std::time::Instant::now();
+    paths.retain(|p| p.exists());
+    for (ci, path) in paths.iter().enumerate() {
+        let clip = load_clip(path).map_err(|e| e.to_string())?;
+        if subjects
+            .as_ref()
+            .is_some_and(|s| !s.contains(&clip.subject))
+        {
+            continue;
+        }
+        let mut rng = Rng::new(seed ^ (ci as u64 + 1).wrapping_mul(0x9E37_79B9_7F4A_7C15));
+        let shape = BodyShape::random_adult(&mut rng);
+        let body = model
+            .body(&shape)
+            .map_err(|e| e.to_string())?
+            .decimated(0.02);
+        let clip = clip.on_skeleton(&body.skeleton);
+        let parts = body.vertex_joint();
+        let center = clip.root.iter().sum::<Vec3>() / clip.frames() as f32;
+        let room = Room::new(Vec3::new(center.x, 0.0, center.z), 4.0, 2.6);
+        let n = clip.frames().min(max_frames);
+        let mut ik = IkBaseline::new(body.skeleton.clone());
+        synth_only.skeleton = body.skeleton.clone();
+        synth_only.reset();
+        if let Some(p) = &mut full {
+            p.skeleton = body.skeleton.clone();
+            p.reset();
+        }
+        let methods: Vec<&str> = if full.is_some() {
+            vec!["ik", "synthesis", "xrmbt"]
+        } else {
+            vec!["ik", "synthesis"]
+        };
+        let mut pred_pos = vec![Vec::with_capacity(n); methods.len()];
+        let mut pred_rot = vec![Vec::with_capacity(n); methods.len()];
+        let mut pcs = vec![Vec::new(); methods.len()];
+        let (mut gt_pos, mut gt_rot) = (Vec::with_capacity(n), Vec::with_capacity(n));
+        let mut skinned = Vec::new();
+        let mut pred_skin = Vec::new();
+        for t in 0..n {
+            let pose = clip.pose(t);
+            body.skin(&pose, &mut skinned);
+            let d = devices.devices(&pose, Some(&mut rng));
+            let tp = devices.three_point(&d);
+            let sensed = sensor.simulate(&body, &skinned, &parts, &room, &d.headset, &mut rng);
+            let depth = (!sensed.points.is_empty()).then(|| {
+                (
+                    sensed.points.as_slice(),
+                    sensed.sensor.map_or(Vec3::ZERO, |s| s.position),
+                )
+            });
+            let (ik_local, ik_root) = ik.solve(&tp);
+            let mut outs: Vec<([Quat; NUM_JOINTS], Vec3)> = vec![(ik_local, ik_root)];
+            let s = synth_only.step(&FrameInput {
+                three_point: tp,
+                depth: None,
+            });
+            outs.push((s.local, s.root));
+            if let Some(p) = &mut full {
+                let x = p.step(&FrameInput {
+                    three_point: tp,
+                    depth,
+                });
+                outs.push((x.local, x.root));
+            }
+            for (m, (local, root)) in outs.into_iter().enumerate() {
+                let predicted = body.skeleton.forward(root, &local);
+                if let (Some((pts, _)), true) = (depth, t % 10 == 0) {
+                    body.skin(&predicted, &mut pred_skin);
+                    pcs[m].push(100.0 * pc_loss(pts, &pred_skin));
+                }
+                pred_pos[m].push(predicted.positions);
+                pred_rot[m].push(local);
+            }
+            gt_pos.push(pose.positions);
+            gt_rot.push(clip.local[t]);
+        }
+        for (m, name) in methods.iter().enumerate() {
+            let metrics = evaluate_sequence(&pred_pos[m], &gt_pos, &pred_rot[m], &gt_rot, clip.fps)
+                .map_err(|e| e.to_string())?;
+            let pc = if pcs[m].is_empty() {
+                f32::NAN
+            } else {
+                pcs[m].iter().sum::<f32>() / pcs[m].len() as f32
+            };
+            results.entry(name).or_default().push(ClipResult {
+                action: clip.action.clone(),
+                metrics,
+                pc_loss_cm: pc,
+            });
+        }
+        frames_total += n;
+        clips_done += 1;
+        eprintln!(
+            "[{clips_done}] {:<24} {:>5} frames  {:>6.1} s  synthesis lower {:.1} cm{}",
+            clip.name,
+            n,
+            started.elapsed().as_secs_f32(),
+            results["synthesis"]
+                .last()
+                .map_or(0.0, |r| r.metrics.lower_pe_cm),
+            results
+                .get("xrmbt")
+                .and_then(|v| v.last())
+                .map_or(String::new(), |r| format!(
+                    ", xrmbt lower {:.1} cm",
+                    r.metrics.lower_pe_cm
+                ))
+        );
+    }
+    if clips_done == 0 {
+        return Err(format!("no clips to evaluate under {}", mocap.display()));
+    }
+    let mut methods = BTreeMap::new();
+    for (name, list) in &results {
+        let all: Vec<&ClipResult> = list.iter().collect();
+        let mut m = summarise(&all);
+        let mut actions: Vec<&str> = list.iter().map(|r| r.action.as_str()).collect();
+        actions.sort();
+        actions.dedup();
+        for a in actions {
+            let subset: Vec<&ClipResult> = list.iter().filter(|r| r.action == a).collect();
+            m.by_action.insert(a.to_string(), summarise(&subset));
+        }
+        methods.insert(name.to_string(), m);
+    }
+    let json =
+        serde_json::json!({ "clips": clips_done, "frames": frames_total, "methods": methods });
+    std::fs::write(
+        &out,
+        serde_json::to_string_pretty(&json).map_err(|e| e.to_string())?,
+    )
+    .map_err(|e| e.to_string())?;
+    print_tables(&methods, args.contains(&"--action-table"));
+    let plot = out.with_extension("png");
+    box_plot(&results, &plot)?;
+    eprintln!(
+        "wrote {} and {} ({clips_done} clips, {frames_total} frames)",
+        out.display(),
+        plot.display()
+    );
+    Ok(())
+}
+
+fn print_tables(methods: &BTreeMap<String, MethodMetrics>, by_action: bool) {
+    println!("| method | MPJRE ° | MPJPE cm | MPJVE cm/s | jitter × GT | upper PE cm | lower PE cm | hand PE cm | PC-loss cm |");
+    println!("|---|---|---|---|---|---|---|---|---|");
+    for (name, m) in methods {
+        println!(
+            "| {name} | {:.2} | {:.2} | {:.1} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} |",
+            m.mpjre_deg,
+            m.mpjpe_cm,
+            m.mpjve_cms,
+            m.jitter_ratio,
+            m.mpjpe_upper_cm,
+            m.mpjpe_lower_cm,
+            m.hand_pe_cm,
+            m.pc_loss_cm
+        );
+    }
+    if by_action {
+        let names: Vec<&String> = methods.keys().collect();
+        println!("\nLower-body MPJPE (cm) by action:\n");
+        println!(
+            "| action | {} |",
+            names
+                .iter()
+                .map(|s| s.as_str())
+                .collect::<Vec<_>>()
+                .join(" | ")
+        );
+        println!("|---|{}", "---|".repeat(names.len()));
+        let actions: Vec<&String> = methods
+            .values()
+            .next()
+            .map(|m| m.by_action.keys().collect())
+            .unwrap_or_default();
+        for a in actions {
+            let cells: Vec<String> = names
+                .iter()
+                .map(|n| format!("{:.2}", methods[*n].by_action[a].mpjpe_lower_cm))
+                .collect();
+            println!("| {a} | {} |", cells.join(" | "));
+        }
+    }
+}
+
+/// Lower-body MPJPE per clip, boxes per action (x) and method (colour): the paper's Fig. 6.
+/// Boxes span the quartiles, whiskers the extremes; the y axis runs from 0 to the largest value.
+fn box_plot(results: &BTreeMap<&str, Vec<ClipResult>>, path: &Path) -> Result<(), String> {
+    const COLORS: [[u8; 3]; 4] = [[150, 150, 150], [30, 90, 230], [230, 60, 30], [40, 160, 60]];
+    let mut actions: Vec<&str> = results
+        .values()
+        .flatten()
+        .map(|r| r.action.as_str())
+        .collect();
+    actions.sort();
+    actions.dedup();
+    let top = results
+        .values()
+        .flatten()
+        .map(|r| r.metrics.lower_pe_cm)
+        .fold(1.0f32, f32::max);
+    let (w, h) = (120 * actions.len().max(1) + 80, 420);
+    let mut img = Image::new(w, h, [255, 255, 255]);
+    let y_of = |v: f32| 400.0 - v / top * 380.0;
+    img.line((40.0, 400.0), (w as f32 - 20.0, 400.0), [0, 0, 0]);
+    img.line((40.0, 20.0), (40.0, 400.0), [0, 0, 0]);
+    for tick in (0..=(top as i32)).step_by(5) {
+        img.line(
+            (35.0, y_of(tick as f32)),
+            (40.0, y_of(tick as f32)),
+            [0, 0, 0],
+        );
+    }
+    for (ai, action) in actions.iter().enumerate() {
+        for (mi, list) in results.values().enumerate() {
+            let mut v: Vec<f32> = list
+                .iter()
+                .filter(|r| r.action == *action)
+                .map(|r| r.metrics.lower_pe_cm)
+                .collect();
+            if v.is_empty() {
+                continue;
+            }
+            v.sort_by(f32::total_cmp);
+            let q = |f: f32| v[((v.len() - 1) as f32 * f).round() as usize];
+            let x = 60.0 + ai as f32 * 120.0 + mi as f32 * 28.0;
+            let c = COLORS[mi % COLORS.len()];
+            img.line(
+                (x + 10.0, y_of(v[0])),
+                (x + 10.0, y_of(*v.last().expect("non-empty"))),
+                c,
+            );
+            for yy in y_of(q(0.75)) as i32..=y_of(q(0.25)) as i32 {
+                img.line((x, yy as f32), (x + 20.0, yy as f32), c);
+            }
+            img.line((x - 2.0, y_of(q(0.5))), (x + 22.0, y_of(q(0.5))), [0, 0, 0]);
+        }
+    }
+    img.save_png(path)
+}
