@@ -2,7 +2,7 @@
 //! hangs below the head, two-bone IK brings the arms to the controllers, and the legs stand
 //! on planted feet that step when the pelvis walks away from them.
 
-use crate::features::ThreePoint;
+use crate::features::{RigidPose, ThreePoint};
 use crate::rotation::{rotation_between, yaw_of};
 use crate::skeleton::{Joint, Skeleton, NUM_JOINTS, PARENTS};
 use glam::{Quat, Vec3};
@@ -26,6 +26,39 @@ fn two_bone(root: Vec3, target: Vec3, a: f32, b: f32, pole: Vec3) -> Vec3 {
         .try_normalize()
         .unwrap_or_else(|| dir.any_orthonormal_vector());
     root + (dir * cos + side * (1.0 - cos * cos).sqrt()) * a
+}
+
+/// Bring both wrists onto their targets by two-bone IK from the shoulders, editing `local`
+/// (pelvis global) in place. The elbow bends towards `pole` (world), or keeps its current
+/// swivel when `pole` is `None`; each wrist takes its target's rotation.
+pub fn reach_arms(
+    skeleton: &Skeleton,
+    local: &mut [Quat; NUM_JOINTS],
+    root: Vec3,
+    left: &RigidPose,
+    right: &RigidPose,
+    pole: Option<Vec3>,
+) {
+    for (shoulder, elbow, wrist, target) in [
+        (Joint::LShoulder, Joint::LElbow, Joint::LWrist, left),
+        (Joint::RShoulder, Joint::RElbow, Joint::RWrist, right),
+    ] {
+        let pose = skeleton.forward(root, local);
+        let (sh, el, wr) = (shoulder.index(), elbow.index(), wrist.index());
+        let collar = PARENTS[sh].expect("shoulders have a parent");
+        let (a, b) = (skeleton.offsets[el].length(), skeleton.offsets[wr].length());
+        let hint = pole.unwrap_or(pose.positions[el] - pose.positions[sh]);
+        let e = two_bone(pose.positions[sh], target.position, a, b, hint);
+        let g_sh = rotation_between(
+            pose.rotations[sh] * skeleton.offsets[el],
+            e - pose.positions[sh],
+        ) * pose.rotations[sh];
+        let g_el0 = g_sh * local[el];
+        let g_el = rotation_between(g_el0 * skeleton.offsets[wr], target.position - e) * g_el0;
+        local[sh] = (pose.rotations[collar].inverse() * g_sh).normalize();
+        local[el] = (g_sh.inverse() * g_el).normalize();
+        local[wr] = (g_el.inverse() * target.rotation).normalize();
+    }
 }
 
 impl IkBaseline {
@@ -60,23 +93,7 @@ impl IkBaseline {
             pos[j] = pos[p] + global[p] * s.offsets[j];
         }
         global[Joint::Head.index()] = tp.head.rotation;
-
-        // Arms: shoulder → elbow → wrist onto the controllers, elbows down and back.
-        for (shoulder, elbow, wrist, target) in [
-            (Joint::LShoulder, Joint::LElbow, Joint::LWrist, tp.left),
-            (Joint::RShoulder, Joint::RElbow, Joint::RWrist, tp.right),
-        ] {
-            let (sh, el, wr) = (shoulder.index(), elbow.index(), wrist.index());
-            let (a, b) = (s.offsets[el].length(), s.offsets[wr].length());
-            let pole = yaw * Vec3::new(0.0, -1.0, 0.4);
-            let e = two_bone(pos[sh], target.position, a, b, pole);
-            global[sh] = rotation_between(yaw * s.offsets[el], e - pos[sh]) * yaw;
-            pos[el] = e;
-            global[el] =
-                rotation_between(global[sh] * s.offsets[wr], target.position - e) * global[sh];
-            pos[wr] = e + global[el] * s.offsets[wr];
-            global[wr] = target.rotation;
-        }
+        // (The arms are placed at the end, on the finished chain, by `reach_arms`.)
 
         // Legs: ankles on planted targets that step when left behind, knees forward.
         let ankle_height = [Joint::LAnkle, Joint::RAnkle]
@@ -117,6 +134,15 @@ impl IkBaseline {
             let p = PARENTS[j].expect("non-root");
             local[j] = (global[p].inverse() * global[j]).normalize();
         }
+        // Arms: shoulder → elbow → wrist onto the controllers, elbows down and back.
+        reach_arms(
+            s,
+            &mut local,
+            root,
+            &tp.left,
+            &tp.right,
+            Some(yaw * Vec3::new(0.0, -1.0, 0.4)),
+        );
         (local, root)
     }
 }
@@ -124,7 +150,6 @@ impl IkBaseline {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::features::RigidPose;
 
     #[test]
     fn arms_reach_the_controllers_and_feet_stay_on_the_floor() {

@@ -54,6 +54,9 @@ pub struct Pipeline {
     nets: Networks,
     /// The skeleton the output is posed on.
     pub skeleton: Skeleton,
+    /// Pin the wrists to the controllers by two-bone arm IK after the networks (the controllers
+    /// are measured, the networks' hands are not exact). On by default.
+    pub align_hands: bool,
     history: VecDeque<ThreePoint>,
     spc_history: VecDeque<SpcFrame>,
     /// The session's initial diffusion noise, drawn at the start of each session.
@@ -94,6 +97,7 @@ impl Pipeline {
             seed,
             nets,
             skeleton,
+            align_hands: true,
         };
         // SPC of a frame without depth (all-zero points), as in training.
         if let (Some(spc), Some(s)) = (&p.nets.spc, &mut p.spc_scratch) {
@@ -238,6 +242,17 @@ impl Pipeline {
         local[0] = heading.rotation_to_world(local[0]).normalize();
         let rel = self.skeleton.forward(Vec3::ZERO, &local);
         let root = cur.head.position - rel.positions[15];
+        if self.align_hands {
+            xrmbt_core::ik::reach_arms(
+                &self.skeleton,
+                &mut local,
+                root,
+                &cur.left,
+                &cur.right,
+                None,
+            );
+        }
+        let rel = self.skeleton.forward(Vec3::ZERO, &local);
         let joints = rel.positions.map(|p| p + root);
         FrameOutput {
             local,

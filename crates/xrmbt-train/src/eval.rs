@@ -140,12 +140,18 @@ pub fn eval(args: &[&str]) -> Result<(), String> {
     let max_frames: usize = number(args, "--max-frames", usize::MAX)?;
     let subjects: Option<Vec<String>> =
         flag(args, "--subjects").map(|s| s.split(',').map(str::to_string).collect());
+    // Networks only (as published); the product pipeline's hand alignment is applied below to
+    // give the `xrmbt` row, with `xrmbt_raw` showing the networks alone.
     let mut synth_only = Pipeline::new(load_networks(&weights, false)?, Default::default(), seed);
+    synth_only.align_hands = false;
     let full_nets = load_networks(&weights, true)?;
     let mut full = full_nets
         .spc
         .is_some()
         .then(|| Pipeline::new(full_nets, Default::default(), seed));
+    if let Some(p) = &mut full {
+        p.align_hands = false;
+    }
     if full.as_ref().is_some_and(|p| !p.has_depth_networks()) {
         return Err(format!(
             "{}: spc found without mpe (or the reverse)",
@@ -190,7 +196,7 @@ pub fn eval(args: &[&str]) -> Result<(), String> {
             p.reset();
         }
         let methods: Vec<&str> = if full.is_some() {
-            vec!["ik", "synthesis", "xrmbt"]
+            vec!["ik", "synthesis", "xrmbt_raw", "xrmbt"]
         } else {
             vec!["ik", "synthesis"]
         };
@@ -225,6 +231,16 @@ pub fn eval(args: &[&str]) -> Result<(), String> {
                     depth,
                 });
                 outs.push((x.local, x.root));
+                let mut aligned = x.local;
+                xrmbt_core::ik::reach_arms(
+                    &body.skeleton,
+                    &mut aligned,
+                    x.root,
+                    &tp.left,
+                    &tp.right,
+                    None,
+                );
+                outs.push((aligned, x.root));
             }
             for (m, (local, root)) in outs.into_iter().enumerate() {
                 let predicted = body.skeleton.forward(root, &local);
