@@ -15,7 +15,6 @@ use crate::{Error, Result};
 use std::io::Write;
 use std::path::Path;
 use xrmbt_core::features::three_point_features;
-use xrmbt_core::glam::Vec3;
 use xrmbt_core::heading::HeadingFrame;
 use xrmbt_core::points::NUM_POINTS;
 use xrmbt_core::rotation::quat_to_6d;
@@ -41,6 +40,18 @@ pub const LAYOUT: [(&str, usize); 8] = [
     // Number of valid points this frame (0 = no depth).
     ("num_points", 1),
 ];
+
+/// Where a [`LAYOUT`] field starts in a frame record.
+pub fn field_offset(name: &str) -> Option<usize> {
+    let mut offset = 0;
+    for (n, len) in LAYOUT {
+        if n == name {
+            return Some(offset);
+        }
+        offset += len;
+    }
+    None
+}
 
 pub const FRAME_FLOATS: usize =
     21 + 54 + NUM_JOINTS * 6 + NUM_JOINTS * 3 + 7 + NUM_POINTS * 3 + NUM_POINTS + 1;
@@ -79,17 +90,7 @@ pub fn simulate_sequence(
     let body = model.body(shape)?.decimated(0.02);
     let clip = clip.on_skeleton(&body.skeleton);
     let parts = body.vertex_joint();
-    let center = clip.root.iter().sum::<Vec3>() / clip.frames() as f32;
-    let extent = clip
-        .root
-        .iter()
-        .map(|r| (*r - center).length())
-        .fold(0.0, f32::max);
-    let room = Room::new(
-        Vec3::new(center.x, 0.0, center.z),
-        (extent + 1.5).max(2.5),
-        2.6,
-    );
+    let room = Room::around(&clip);
     let mut sensor = DepthSensor::new(*sensor);
     let mut skinned = Vec::new();
     let mut out = Vec::with_capacity(clip.frames() * FRAME_FLOATS);

@@ -258,6 +258,17 @@ pub fn load_clip(path: &Path) -> Result<MotionClip> {
     }
 }
 
+/// The shared motion capture: `$XRMBT_MOCAP_DIR`, else `../shared/data/mocap` beside the
+/// checkout; `None` where it is absent (data-dependent tests then skip).
+pub fn shared_mocap_dir() -> Option<std::path::PathBuf> {
+    let dir = std::env::var("XRMBT_MOCAP_DIR")
+        .map(std::path::PathBuf::from)
+        .unwrap_or_else(|_| {
+            std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/mocap")
+        });
+    dir.is_dir().then_some(dir)
+}
+
 /// Every clip file under `dir`, recursively, sorted (`.asf` skeletons are not clips).
 pub fn find_clips(dir: &Path) -> Result<Vec<std::path::PathBuf>> {
     let mut out = Vec::new();

@@ -93,6 +93,22 @@ pub struct Room {
 }
 
 impl Room {
+    /// A room centred on where the clip happens, 1.5 m of floor beyond its farthest root
+    /// position (at least 5 m across).
+    pub fn around(clip: &crate::MotionClip) -> Self {
+        let center = clip.root.iter().sum::<Vec3>() / clip.frames().max(1) as f32;
+        let extent = clip
+            .root
+            .iter()
+            .map(|r| (*r - center).length())
+            .fold(0.0, f32::max);
+        Room::new(
+            Vec3::new(center.x, 0.0, center.z),
+            (extent + 1.5).max(2.5),
+            2.6,
+        )
+    }
+
     pub fn new(center: Vec3, half_size: f32, height: f32) -> Self {
         let tile = 0.5;
         let n = (2.0 * half_size / tile).ceil() as usize;

@@ -7,7 +7,7 @@ use xrmbt_core::skeleton::{LOWER_BODY, NUM_JOINTS, PARENTS};
 use xrmbt_core::Rng;
 use xrmbt_sim::anny::find_wheel;
 use xrmbt_sim::body::{BodyModel, BodyShape};
-use xrmbt_sim::dataset::{read_split, simulate_sequence, write_split, FRAME_FLOATS, LAYOUT};
+use xrmbt_sim::dataset::{field_offset, read_split, simulate_sequence, write_split, FRAME_FLOATS};
 use xrmbt_sim::devices::DeviceConfig;
 use xrmbt_sim::motion::load_clip;
 use xrmbt_sim::sensor::{DepthMode, DepthSensor, SensorConfig, BACKGROUND};
@@ -15,14 +15,7 @@ use xrmbt_sim::sensor::{DepthMode, DepthSensor, SensorConfig, BACKGROUND};
 mod common;
 
 fn offset_of(name: &str) -> usize {
-    let mut o = 0;
-    for (n, len) in LAYOUT {
-        if n == name {
-            return o;
-        }
-        o += len;
-    }
-    panic!("no field {name}")
+    field_offset(name).expect("a dataset field")
 }
 
 /// Distance from a point to the bone segments touching joint j.

@@ -102,17 +102,7 @@ impl Scene {
             .decimated(0.015);
         let clip = clip.on_skeleton(&body.skeleton);
         let parts = body.vertex_joint();
-        let center = clip.root.iter().sum::<Vec3>() / clip.frames() as f32;
-        let extent = clip
-            .root
-            .iter()
-            .map(|r| (*r - center).length())
-            .fold(0.0, f32::max);
-        let room = Room::new(
-            Vec3::new(center.x, 0.0, center.z),
-            (extent + 1.5).max(2.5),
-            2.6,
-        );
+        let room = Room::around(&clip);
         Ok(Scene {
             clip,
             body,

@@ -185,8 +185,7 @@ pub fn eval(args: &[&str]) -> Result<(), String> {
             .decimated(0.02);
         let clip = clip.on_skeleton(&body.skeleton);
         let parts = body.vertex_joint();
-        let center = clip.root.iter().sum::<Vec3>() / clip.frames() as f32;
-        let room = Room::new(Vec3::new(center.x, 0.0, center.z), 4.0, 2.6);
+        let room = Room::around(&clip);
         let n = clip.frames().min(max_frames);
         let mut ik = IkBaseline::new(body.skeleton.clone());
         synth_only.skeleton = body.skeleton.clone();

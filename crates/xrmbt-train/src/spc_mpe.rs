@@ -7,7 +7,7 @@ use crate::model::layers::values;
 use crate::model::losses::{cross_entropy, forward_kinematics, mse, position_loss, spc_loss};
 use crate::model::mpe::MpeNet;
 use crate::model::spc::SpcNet;
-use crate::train::{export_network, number, plot};
+use crate::train::{export_network, number, plot, Checkpoint};
 use crate::windows::{DepthBatch, Split};
 use burn::module::Module;
 use burn::optim::{AdamConfig, GradientsParams};
@@ -49,12 +49,6 @@ pub struct SpcMpeRun {
     pub learning_rate: f64,
     pub seed: u64,
     pub weights: LossWeights,
-}
-
-#[derive(Clone, Debug, Default, serde::Serialize, serde::Deserialize)]
-struct RunState {
-    step: usize,
-    elapsed_s: f64,
 }
 
 /// The loss terms of one batch (tensors, so the total can be back-propagated).
@@ -152,7 +146,7 @@ fn scalar(t: Tensor<1>) -> f32 {
 
 pub fn train(args: &[&str]) -> Result<(), String> {
     let out = PathBuf::from(flag(args, "--out").ok_or("train spc-mpe needs --out RUN_DIR")?);
-    std::fs::create_dir_all(out.join("checkpoint")).map_err(|e| e.to_string())?;
+    std::fs::create_dir_all(&out).map_err(|e| format!("{}: {e}", out.display()))?;
     let config_path = out.join("run.json");
     let run: SpcMpeRun = if config_path.is_file() {
         let mut r: SpcMpeRun = serde_json::from_str(
@@ -233,26 +227,13 @@ pub fn train(args: &[&str]) -> Result<(), String> {
         ));
     }
     let device = Device::flex().autodiff();
-    let ckpt = out.join("checkpoint");
-    let state_path = ckpt.join("state.json");
-    let mut state: RunState = std::fs::read_to_string(&state_path)
-        .ok()
-        .and_then(|s| serde_json::from_str(&s).ok())
-        .unwrap_or_default();
-    let mut model = SpcMpe {
+    let ckpt = Checkpoint::new(&out)?;
+    let mut state = ckpt.state();
+    let fresh = SpcMpe {
         spc: SpcNet::new(&run.spc, &device),
         mpe: MpeNet::new(&run.mpe, &device),
     };
-    let mut optim = AdamConfig::new().init();
-    if state.step > 0 {
-        model = model
-            .try_load_file(ckpt.join("model.bpk"))
-            .map_err(|e| format!("resume: {e}"))?;
-        optim = optim
-            .load(ckpt.join("optim.bpk"))
-            .map_err(|e| format!("resume: {e}"))?;
-        eprintln!("resumed at step {}", state.step);
-    }
+    let (mut model, mut optim) = ckpt.resume(&state, fresh, AdamConfig::new().init())?;
     let log_path = out.join("log.csv");
     let mut log = std::fs::OpenOptions::new()
         .create(true)
@@ -331,18 +312,7 @@ pub fn train(args: &[&str]) -> Result<(), String> {
             running = (0.0, 0);
         }
         if state.step.is_multiple_of(checkpoint_every) || done {
-            model
-                .clone()
-                .save_file(ckpt.join("model.bpk"))
-                .map_err(|e| e.to_string())?;
-            optim
-                .save(ckpt.join("optim.bpk"))
-                .map_err(|e| e.to_string())?;
-            std::fs::write(
-                &state_path,
-                serde_json::to_string(&state).map_err(|e| e.to_string())?,
-            )
-            .map_err(|e| e.to_string())?;
+            ckpt.save(&model, &optim, &state)?;
             export_network(&out, "spc", &model.spc.to_weights(), &run.spc)?;
             export_network(&out, "mpe", &model.mpe.to_weights(), &run.mpe)?;
             plot(&log_path, &out.join("curves.png"))?;

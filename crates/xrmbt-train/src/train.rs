@@ -8,7 +8,7 @@ use crate::model::synthesis::SynthesisNet;
 use crate::render::Image;
 use crate::windows::{Batch, Split};
 use burn::module::Module;
-use burn::optim::{AdamConfig, GradientsParams};
+use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
 use burn::prelude::*;
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -29,10 +29,69 @@ pub struct RunConfig {
     pub data: PathBuf,
 }
 
+/// Progress of a run, saved with its checkpoint.
 #[derive(Clone, Debug, Default, serde::Serialize, serde::Deserialize)]
-struct RunState {
-    step: usize,
-    elapsed_s: f64,
+pub struct RunState {
+    pub step: usize,
+    pub elapsed_s: f64,
+}
+
+/// A run's checkpoint: model, Adam state and progress, saved and resumed together.
+pub struct Checkpoint {
+    dir: PathBuf,
+}
+
+impl Checkpoint {
+    pub fn new(run: &Path) -> Result<Self, String> {
+        let dir = run.join("checkpoint");
+        std::fs::create_dir_all(&dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+        Ok(Self { dir })
+    }
+
+    /// Where the run stopped (step 0 for a new run).
+    pub fn state(&self) -> RunState {
+        std::fs::read_to_string(self.dir.join("state.json"))
+            .ok()
+            .and_then(|s| serde_json::from_str(&s).ok())
+            .unwrap_or_default()
+    }
+
+    /// The saved model and optimizer when the run has progress, else the fresh ones given.
+    pub fn resume<M: Module>(
+        &self,
+        state: &RunState,
+        model: M,
+        optim: ModuleOptimizer,
+    ) -> Result<(M, ModuleOptimizer), String> {
+        if state.step == 0 {
+            return Ok((model, optim));
+        }
+        let model = model
+            .try_load_file(self.dir.join("model.bpk"))
+            .map_err(|e| format!("resume: {e}"))?;
+        let optim = optim
+            .load(self.dir.join("optim.bpk"))
+            .map_err(|e| format!("resume: {e}"))?;
+        eprintln!("resumed at step {}", state.step);
+        Ok((model, optim))
+    }
+
+    pub fn save<M: Module>(
+        &self,
+        model: &M,
+        optim: &ModuleOptimizer,
+        state: &RunState,
+    ) -> Result<(), String> {
+        model
+            .clone()
+            .save_file(self.dir.join("model.bpk"))
+            .map_err(|e| e.to_string())?;
+        optim
+            .save(self.dir.join("optim.bpk"))
+            .map_err(|e| e.to_string())?;
+        let json = serde_json::to_string(state).map_err(|e| e.to_string())?;
+        std::fs::write(self.dir.join("state.json"), json).map_err(|e| e.to_string())
+    }
 }
 
 fn preset(name: &str) -> Result<SynthesisConfig, String> {
@@ -99,7 +158,7 @@ fn scalar(t: Tensor<1>) -> f32 {
 
 pub fn synthesis(args: &[&str]) -> Result<(), String> {
     let out = PathBuf::from(flag(args, "--out").ok_or("train synthesis needs --out RUN_DIR")?);
-    std::fs::create_dir_all(out.join("checkpoint")).map_err(|e| e.to_string())?;
+    std::fs::create_dir_all(&out).map_err(|e| format!("{}: {e}", out.display()))?;
     let config_path = out.join("run.json");
     let config: RunConfig = if config_path.is_file() && flag(args, "--preset").is_none() {
         // Resuming: the run's own configuration wins; only the iteration budget may grow.
@@ -175,23 +234,13 @@ pub fn synthesis(args: &[&str]) -> Result<(), String> {
     );
 
     let device = Device::flex().autodiff();
-    let ckpt = out.join("checkpoint");
-    let state_path = ckpt.join("state.json");
-    let mut state: RunState = std::fs::read_to_string(&state_path)
-        .ok()
-        .and_then(|s| serde_json::from_str(&s).ok())
-        .unwrap_or_default();
-    let mut model = SynthesisNet::new(c, &device);
-    let mut optim = AdamConfig::new().init();
-    if state.step > 0 {
-        model = model
-            .try_load_file(ckpt.join("model.bpk"))
-            .map_err(|e| format!("resume: {e}"))?;
-        optim = optim
-            .load(ckpt.join("optim.bpk"))
-            .map_err(|e| format!("resume: {e}"))?;
-        eprintln!("resumed at step {}", state.step);
-    }
+    let ckpt = Checkpoint::new(&out)?;
+    let mut state = ckpt.state();
+    let (mut model, mut optim) = ckpt.resume(
+        &state,
+        SynthesisNet::new(c, &device),
+        AdamConfig::new().init(),
+    )?;
     let alphas = cosine_alphas_cumprod(c.diffusion_steps);
     let log_path = out.join("log.csv");
     let mut log = std::fs::OpenOptions::new()
@@ -207,25 +256,12 @@ pub fn synthesis(args: &[&str]) -> Result<(), String> {
     let mut running = 0.0f64;
     let mut running_n = 0usize;
     let first_step = state.step;
-    let save = |model: &SynthesisNet,
-                optim: &burn::optim::ModuleOptimizer,
-                state: &RunState|
-     -> Result<(), String> {
-        model
-            .clone()
-            .save_file(ckpt.join("model.bpk"))
-            .map_err(|e| e.to_string())?;
-        optim
-            .save(ckpt.join("optim.bpk"))
-            .map_err(|e| e.to_string())?;
-        std::fs::write(
-            &state_path,
-            serde_json::to_string(state).map_err(|e| e.to_string())?,
-        )
-        .map_err(|e| e.to_string())?;
-        export_network(&out, "synthesis", &model.to_weights(), c)?;
-        plot(&log_path, &out.join("curves.png"))
-    };
+    let save =
+        |model: &SynthesisNet, optim: &ModuleOptimizer, state: &RunState| -> Result<(), String> {
+            ckpt.save(model, optim, state)?;
+            export_network(&out, "synthesis", &model.to_weights(), c)?;
+            plot(&log_path, &out.join("curves.png"))
+        };
     while state.step < config.iterations {
         // Each step draws from its own stream, so a resumed run sees the batches it would have.
         let mut rng =

@@ -9,7 +9,7 @@ use xrmbt_core::rotation::{quat_from_6d, quat_to_6d};
 use xrmbt_core::skeleton::NUM_JOINTS;
 use xrmbt_core::Rng;
 use xrmbt_nn::config::{MOTION_DIM, NUM_CLASSES};
-use xrmbt_sim::dataset::{read_split, FRAME_FLOATS, LAYOUT};
+use xrmbt_sim::dataset::{field_offset, read_split, FRAME_FLOATS};
 
 pub struct Split {
     values: Vec<f32>,
@@ -20,14 +20,7 @@ pub struct Split {
 }
 
 fn offset_of(name: &str) -> usize {
-    let mut o = 0;
-    for (n, len) in LAYOUT {
-        if n == name {
-            return o;
-        }
-        o += len;
-    }
-    unreachable!("no dataset field {name}")
+    field_offset(name).expect("a dataset field")
 }
 
 /// A batch of windows, row-major: `[B × W × …]`.
@@ -233,9 +226,10 @@ mod tests {
     /// their joint positions (so the pelvis rotation was turned with everything else).
     #[test]
     fn windows_are_heading_normalised_and_consistent() {
-        let mocap =
-            std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/mocap");
-        let (Some(wheel), true) = (xrmbt_sim::anny::find_wheel(), mocap.is_dir()) else {
+        let (Some(wheel), Some(mocap)) = (
+            xrmbt_sim::anny::find_wheel(),
+            xrmbt_sim::motion::shared_mocap_dir(),
+        ) else {
             eprintln!("SKIPPED: needs ../shared/data/mocap and the Anny wheel");
             return;
         };

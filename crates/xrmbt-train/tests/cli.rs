@@ -16,17 +16,11 @@ fn xrmbt(args: &[&str]) -> (bool, String, String) {
 }
 
 fn mocap() -> Option<PathBuf> {
-    let dir = std::env::var("XRMBT_MOCAP_DIR")
-        .map(PathBuf::from)
-        .unwrap_or_else(|_| {
-            PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/mocap")
-        });
-    if dir.is_dir() {
-        Some(dir)
-    } else {
-        eprintln!("SKIPPED: no motion capture at {}", dir.display());
-        None
+    let dir = xrmbt_sim::motion::shared_mocap_dir();
+    if dir.is_none() {
+        eprintln!("SKIPPED: no motion capture at ../shared/data/mocap (set XRMBT_MOCAP_DIR)");
     }
+    dir
 }
 
 #[test]

@@ -1,0 +1,28 @@
+#!/usr/bin/env bash
+# Copy trained networks into the directory the runtime loads by default, with a manifest.
+# usage: scripts/ship-weights.sh SYNTHESIS_RUN SPC_MPE_RUN [OUT=pkg/models/default]
+set -euo pipefail
+cd "$(dirname "$0")/.."
+synth=${1:?synthesis run dir}
+spcmpe=${2:?spc-mpe run dir}
+out=${3:-pkg/models/default}
+mkdir -p "$out"
+cp "$synth"/synthesis.json "$synth"/synthesis.safetensors "$out"/
+cp "$spcmpe"/spc.json "$spcmpe"/spc.safetensors "$spcmpe"/mpe.json "$spcmpe"/mpe.safetensors "$out"/
+python3 - "$out" "$synth" "$spcmpe" <<'PY'
+import json, os, sys
+out, synth, spcmpe = sys.argv[1:4]
+def state(run):
+    p = os.path.join(run, "checkpoint", "state.json")
+    return json.load(open(p)) if os.path.exists(p) else {}
+manifest = {
+    "format": "xr-mbt model",
+    "version": 1,
+    "networks": {n: {"config": f"{n}.json", "weights": f"{n}.safetensors"} for n in ("synthesis", "spc", "mpe")},
+    "skeleton": "canonical 22-joint SMPL order (xrmbt-core JOINT_NAMES), T-pose rest, Y up, facing -Z",
+    "rotations": "6D (first two matrix columns) per joint; pelvis in the heading frame of the window's last frame",
+    "trained": {"synthesis_steps": state(synth).get("step"), "spc_mpe_steps": state(spcmpe).get("step")},
+}
+json.dump(manifest, open(os.path.join(out, "model.json"), "w"), indent=2)
+PY
+du -ch "$out"/*.safetensors | tail -n 1
