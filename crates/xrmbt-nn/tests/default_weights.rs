@@ -1,6 +1,6 @@
 //! The bundled default model loads and tracks: finite outputs, the head where it was observed.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use xrmbt_core::features::{RigidPose, ThreePoint};
 use xrmbt_core::glam::{Quat, Vec3};
 use xrmbt_nn::mpe::Mpe;
@@ -9,7 +9,7 @@ use xrmbt_nn::spc::Spc;
 use xrmbt_nn::synthesis::Synthesis;
 use xrmbt_nn::Weights;
 
-fn load<C: serde::de::DeserializeOwned>(dir: &PathBuf, name: &str) -> (C, Weights) {
+fn load<C: serde::de::DeserializeOwned>(dir: &Path, name: &str) -> (C, Weights) {
     let config =
         serde_json::from_str(&std::fs::read_to_string(dir.join(format!("{name}.json"))).unwrap())
             .unwrap();

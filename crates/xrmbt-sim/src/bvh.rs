@@ -88,6 +88,16 @@ impl<'a> Tokens<'a> {
         }
     }
 
+    /// `OFFSET x y z`.
+    fn offset(&mut self) -> Result<Vec3> {
+        self.expect("OFFSET")?;
+        Ok(Vec3::new(
+            self.number("OFFSET x")?,
+            self.number("OFFSET y")?,
+            self.number("OFFSET z")?,
+        ))
+    }
+
     fn number(&mut self, what: &str) -> Result<f32> {
         let line = self.line();
         let w = self.next(what)?;
@@ -123,12 +133,7 @@ pub fn parse(path: &Path, text: &str) -> Result<Bvh> {
                 }
                 let parent = stack.last().copied().flatten();
                 t.expect("{")?;
-                t.expect("OFFSET")?;
-                let offset = Vec3::new(
-                    t.number("OFFSET x")?,
-                    t.number("OFFSET y")?,
-                    t.number("OFFSET z")?,
-                );
+                let offset = t.offset()?;
                 t.expect("CHANNELS")?;
                 let cline = t.line();
                 let n = t.number("channel count")?;
@@ -172,12 +177,7 @@ pub fn parse(path: &Path, text: &str) -> Result<Bvh> {
             "END" => {
                 t.expect("Site")?;
                 t.expect("{")?;
-                t.expect("OFFSET")?;
-                let offset = Vec3::new(
-                    t.number("OFFSET x")?,
-                    t.number("OFFSET y")?,
-                    t.number("OFFSET z")?,
-                );
+                let offset = t.offset()?;
                 t.expect("}")?;
                 match stack.last().copied().flatten() {
                     Some(j) => joints[j].end_site = Some(offset),
