@@ -7,7 +7,7 @@ use crate::model::layers::values;
 use crate::model::losses::{cross_entropy, forward_kinematics, mse, position_loss, spc_loss};
 use crate::model::mpe::MpeNet;
 use crate::model::spc::SpcNet;
-use crate::train::{export_network, number, plot, Checkpoint};
+use crate::train::{export_network, number, open_log, plot, print_progress, Checkpoint};
 use crate::windows::{DepthBatch, Split};
 use burn::module::Module;
 use burn::optim::{AdamConfig, GradientsParams};
@@ -235,18 +235,8 @@ pub fn train(args: &[&str]) -> Result<(), String> {
     };
     let (mut model, mut optim) = ckpt.resume(&state, fresh, AdamConfig::new().init())?;
     let log_path = out.join("log.csv");
-    let mut log = std::fs::OpenOptions::new()
-        .create(true)
-        .append(true)
-        .open(&log_path)
-        .map_err(|e| e.to_string())?;
-    if state.step == 0 {
-        writeln!(
-            log,
-            "step,train_loss,val_loss,val_rot,val_pos_cm,val_ce,val_spc,elapsed_s"
-        )
-        .map_err(|e| e.to_string())?;
-    }
+    let header = "step,train_loss,val_loss,val_rot,val_pos_cm,val_ce,val_spc,elapsed_s";
+    let mut log = open_log(&log_path, header, state.step == 0)?;
     let (started, first, base) = (Instant::now(), state.step, state.elapsed_s);
     let mut running = (0.0f64, 0usize);
     while state.step < run.iterations {
@@ -265,17 +255,8 @@ pub fn train(args: &[&str]) -> Result<(), String> {
         state.elapsed_s = base + started.elapsed().as_secs_f64();
         let done = state.step >= run.iterations || started.elapsed().as_secs_f64() > minutes * 60.0;
         if state.step.is_multiple_of(10) || done {
-            let per = started.elapsed().as_secs_f64() / (state.step - first).max(1) as f64;
-            eprintln!(
-                "step {:>6}/{}  loss {:.5}  {:.2} s/step  elapsed {:>6.0} s  ETA {:>6.0} s",
-                state.step,
-                run.iterations,
-                running.0 / running.1.max(1) as f64,
-                per,
-                state.elapsed_s,
-                (per * (run.iterations - state.step) as f64)
-                    .min((minutes * 60.0 - started.elapsed().as_secs_f64()).max(0.0))
-            );
+            let loss = running.0 / running.1.max(1) as f64;
+            print_progress(&state, run.iterations, loss, started, first, minutes);
         }
         if state.step.is_multiple_of(eval_every) || done {
             let mut vrng = Rng::new(777);

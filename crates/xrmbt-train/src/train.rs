@@ -243,14 +243,11 @@ pub fn synthesis(args: &[&str]) -> Result<(), String> {
     )?;
     let alphas = cosine_alphas_cumprod(c.diffusion_steps);
     let log_path = out.join("log.csv");
-    let mut log = std::fs::OpenOptions::new()
-        .create(true)
-        .append(true)
-        .open(&log_path)
-        .map_err(|e| e.to_string())?;
-    if state.step == 0 {
-        writeln!(log, "step,train_loss,val_loss,elapsed_s").map_err(|e| e.to_string())?;
-    }
+    let mut log = open_log(
+        &log_path,
+        "step,train_loss,val_loss,elapsed_s",
+        state.step == 0,
+    )?;
     let started = Instant::now();
     let base_elapsed = state.elapsed_s;
     let mut running = 0.0f64;
@@ -279,17 +276,14 @@ pub fn synthesis(args: &[&str]) -> Result<(), String> {
         let done =
             state.step >= config.iterations || started.elapsed().as_secs_f64() > minutes * 60.0;
         if state.step.is_multiple_of(10) || done {
-            let per = started.elapsed().as_secs_f64() / (state.step - first_step).max(1) as f64;
-            let eta = per * (config.iterations - state.step) as f64;
-            eprintln!(
-                "step {:>6}/{}  loss {:.5}  {:.2} s/step  elapsed {:>6.0} s  ETA {:>6.0} s",
-                state.step,
+            let loss = running / running_n.max(1) as f64;
+            print_progress(
+                &state,
                 config.iterations,
-                running / running_n.max(1) as f64,
-                per,
-                state.elapsed_s,
-                eta.min(minutes * 60.0 - started.elapsed().as_secs_f64())
-                    .max(0.0)
+                loss,
+                started,
+                first_step,
+                minutes,
             );
         }
         if state.step.is_multiple_of(eval_every) || done {
@@ -330,6 +324,42 @@ pub fn synthesis(args: &[&str]) -> Result<(), String> {
         out.join("synthesis.safetensors").display()
     );
     Ok(())
+}
+
+/// The run's CSV log, opened for appending; a new run (`fresh`) gets the header first.
+pub fn open_log(path: &Path, header: &str, fresh: bool) -> Result<std::fs::File, String> {
+    let mut log = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(path)
+        .map_err(|e| format!("{}: {e}", path.display()))?;
+    if fresh {
+        writeln!(log, "{header}").map_err(|e| e.to_string())?;
+    }
+    Ok(log)
+}
+
+/// One progress line: step, mean loss since the last line, pace and the time left (bounded by
+/// the run's `--minutes` budget).
+pub fn print_progress(
+    state: &RunState,
+    total: usize,
+    loss: f64,
+    started: Instant,
+    first_step: usize,
+    minutes: f64,
+) {
+    let per = started.elapsed().as_secs_f64() / (state.step - first_step).max(1) as f64;
+    let left = (minutes * 60.0 - started.elapsed().as_secs_f64()).max(0.0);
+    eprintln!(
+        "step {:>6}/{}  loss {:.5}  {:.2} s/step  elapsed {:>6.0} s  ETA {:>6.0} s",
+        state.step,
+        total,
+        loss,
+        per,
+        state.elapsed_s,
+        (per * (total - state.step) as f64).min(left)
+    );
 }
 
 /// `NAME.safetensors` + `NAME.json` (its config), what the runtime loads.
