@@ -1,11 +1,12 @@
 //! Pure maths shared by the runtime, the simulator and training: the canonical 22-joint
 //! skeleton, forward kinematics, rotation conversions, heading normalisation, AGRoL's
-//! 3-point features, depth → point-cloud helpers and AGRoL's metrics.
+//! device → joint offsets, 3-point features, depth → point-cloud helpers and AGRoL's metrics.
 //!
 //! Conventions (see DESIGN.md): right-handed, Y up, metres, seconds (WebXR `local-floor`).
 //! The canonical rest pose is a T-pose facing −Z (the viewer's forward) with the subject's
 //! left side towards −X, and every joint frame aligned with the world axes.
 
+pub mod devices;
 pub mod features;
 pub mod heading;
 pub mod ik;

@@ -3,7 +3,7 @@
 
 use crate::features::RigidPose;
 use crate::Rng;
-use glam::Vec3;
+use glam::{Mat4, Vec3, Vec4};
 use std::collections::HashMap;
 
 /// Points the networks consume per frame.
@@ -76,6 +76,65 @@ pub fn backproject_depth(
     }
 }
 
+/// The geometry of one WebXR depth frame: `XRDepthInformation`'s size and
+/// `normDepthBufferFromNormView`, the view's projection matrix and its pose in the reference
+/// space (column-major 4×4, as WebXR gives them).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct DepthView {
+    pub width: usize,
+    pub height: usize,
+    pub norm_depth_buffer_from_norm_view: Mat4,
+    pub projection: Mat4,
+    pub transform: Mat4,
+}
+
+impl DepthView {
+    /// Back-project a WebXR depth buffer into reference-space points, on a pixel grid of at
+    /// most `max_samples` pixels. `depth(i)` is the depth in metres of buffer index `i` (row
+    /// major, row 0 at the top); readings outside `[near, far]`, 0 or NaN are skipped.
+    /// Normalised view coordinates have their origin at the top left (WebXR), NDC y points up.
+    pub fn backproject(
+        &self,
+        depth: impl Fn(usize) -> f32,
+        near: f32,
+        far: f32,
+        max_samples: usize,
+        out: &mut Vec<Vec3>,
+    ) {
+        out.clear();
+        let (w, h) = (self.width, self.height);
+        let stride = ((w * h) as f64 / max_samples.max(1) as f64)
+            .sqrt()
+            .ceil()
+            .max(1.0) as usize;
+        let view_from_depth = self.norm_depth_buffer_from_norm_view.inverse();
+        let view_from_clip = self.projection.inverse();
+        for v in (0..h).step_by(stride) {
+            for u in (0..w).step_by(stride) {
+                let d = depth(v * w + u);
+                if !(d.is_finite() && d >= near && d <= far) {
+                    continue;
+                }
+                let buffer = Vec4::new(
+                    (u as f32 + 0.5) / w as f32,
+                    (v as f32 + 0.5) / h as f32,
+                    0.0,
+                    1.0,
+                );
+                let n = view_from_depth * buffer;
+                let clip = Vec4::new(2.0 * n.x - 1.0, 1.0 - 2.0 * n.y, -1.0, 1.0);
+                let q = view_from_clip * clip;
+                let ray = q.truncate() / q.w;
+                if ray.z >= -1e-9 {
+                    continue;
+                }
+                let p = ray * (d / -ray.z);
+                out.push(self.transform.transform_point3(p));
+            }
+        }
+    }
+}
+
 /// Keeps the points that belong to the user: near the head's vertical column, above the floor,
 /// not far above the head, and in a dense neighbourhood (drops isolated noise and stray room).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -105,30 +164,41 @@ impl Default for BodyFilter {
     }
 }
 
+/// Buffers of the body filter, kept between frames so filtering allocates nothing once warm.
+#[derive(Clone, Debug, Default)]
+pub struct FilterScratch {
+    near: Vec<usize>,
+    counts: HashMap<(i32, i32, i32), usize>,
+}
+
 impl BodyFilter {
     /// Indices of `points` that pass the filter, written to `keep` (cleared first).
-    pub fn apply(&self, points: &[Vec3], head: Vec3, keep: &mut Vec<usize>) {
+    pub fn apply(
+        &self,
+        points: &[Vec3],
+        head: Vec3,
+        scratch: &mut FilterScratch,
+        keep: &mut Vec<usize>,
+    ) {
         keep.clear();
         let r2 = self.radius * self.radius;
-        let near: Vec<usize> = (0..points.len())
-            .filter(|&i| {
-                let p = points[i];
-                let dx = p.x - head.x;
-                let dz = p.z - head.z;
-                dx * dx + dz * dz <= r2
-                    && p.y >= self.min_height
-                    && p.y <= head.y + self.max_above_head
-            })
-            .collect();
+        let FilterScratch { near, counts } = scratch;
+        near.clear();
+        near.extend((0..points.len()).filter(|&i| {
+            let p = points[i];
+            let dx = p.x - head.x;
+            let dz = p.z - head.z;
+            dx * dx + dz * dz <= r2 && p.y >= self.min_height && p.y <= head.y + self.max_above_head
+        }));
         let cell = |p: Vec3| {
             let c = (p / self.density_cell).floor();
             (c.x as i32, c.y as i32, c.z as i32)
         };
-        let mut counts: HashMap<(i32, i32, i32), usize> = HashMap::with_capacity(near.len());
-        for &i in &near {
+        counts.clear();
+        for &i in near.iter() {
             *counts.entry(cell(points[i])).or_insert(0) += 1;
         }
-        for &i in &near {
+        for &i in near.iter() {
             let (x, y, z) = cell(points[i]);
             let mut n = 0;
             for dx in -1..=1 {
@@ -138,7 +208,6 @@ impl BodyFilter {
                     }
                 }
             }
-            // `n` counts the point itself.
             if n > self.min_neighbours {
                 keep.push(i);
             }
@@ -147,21 +216,25 @@ impl BodyFilter {
 }
 
 /// Sample `count` indices of `points` with probability proportional to their distance from
-/// the sensor (far body parts such as the feet cover fewer pixels). Without replacement when
-/// there are enough points (Efraimidis–Spirakis keys), with replacement otherwise.
+/// the sensor (far body parts such as the feet cover fewer pixels), written to `out`
+/// (cleared first). Without replacement when there are enough points (Efraimidis–Spirakis
+/// keys, `keyed` is their scratch), with replacement otherwise.
 pub fn sample_by_depth(
     points: &[Vec3],
     candidates: &[usize],
     sensor: Vec3,
     count: usize,
     rng: &mut Rng,
-) -> Vec<usize> {
+    keyed: &mut Vec<(f32, usize)>,
+    out: &mut Vec<usize>,
+) {
+    out.clear();
     if candidates.is_empty() || count == 0 {
-        return Vec::new();
+        return;
     }
     let weight = |i: usize| (points[i] - sensor).length().max(1e-3);
     if candidates.len() <= count {
-        let mut out: Vec<usize> = candidates.to_vec();
+        out.extend_from_slice(candidates);
         let total: f32 = candidates.iter().map(|&i| weight(i)).sum();
         while out.len() < count {
             let mut x = rng.uniform() * total;
@@ -175,18 +248,83 @@ pub fn sample_by_depth(
             }
             out.push(pick);
         }
-        return out;
+        return;
     }
-    let mut keyed: Vec<(f32, usize)> = candidates
-        .iter()
-        .map(|&i| {
-            let u = rng.uniform().max(1e-12);
-            (u.ln() / weight(i), i)
-        })
-        .collect();
+    keyed.clear();
+    keyed.extend(candidates.iter().map(|&i| {
+        let u = rng.uniform().max(1e-12);
+        (u.ln() / weight(i), i)
+    }));
     keyed.select_nth_unstable_by(count - 1, |a, b| b.0.total_cmp(&a.0));
-    keyed.truncate(count);
-    keyed.into_iter().map(|(_, i)| i).collect()
+    out.extend(keyed[..count].iter().map(|&(_, i)| i));
+}
+
+/// The body points of one depth frame as the networks take them: body filter, then exactly
+/// `NUM_POINTS` samples by depth — or none when fewer than `min_points` pass the filter.
+/// Holds its buffers, so a warm instance allocates nothing per frame.
+#[derive(Clone, Debug)]
+pub struct BodyPoints {
+    pub filter: BodyFilter,
+    pub min_points: usize,
+    scratch: FilterScratch,
+    keep: Vec<usize>,
+    keyed: Vec<(f32, usize)>,
+    picked: Vec<usize>,
+    points: Vec<Vec3>,
+}
+
+impl Default for BodyPoints {
+    fn default() -> Self {
+        Self::new(BodyFilter::default(), 20)
+    }
+}
+
+impl BodyPoints {
+    pub fn new(filter: BodyFilter, min_points: usize) -> Self {
+        Self {
+            filter,
+            min_points,
+            scratch: FilterScratch::default(),
+            keep: Vec::new(),
+            keyed: Vec::new(),
+            picked: Vec::with_capacity(NUM_POINTS),
+            points: Vec::with_capacity(NUM_POINTS),
+        }
+    }
+
+    /// Select the body points of `all` (world space); `head` is the headset position, `sensor`
+    /// the depth sensor's. Returns the `NUM_POINTS` points, or `None` without enough body.
+    pub fn select(
+        &mut self,
+        all: &[Vec3],
+        head: Vec3,
+        sensor: Vec3,
+        rng: &mut Rng,
+    ) -> Option<&[Vec3]> {
+        self.filter
+            .apply(all, head, &mut self.scratch, &mut self.keep);
+        self.points.clear();
+        self.picked.clear();
+        if self.keep.len() < self.min_points.max(1) {
+            return None;
+        }
+        sample_by_depth(
+            all,
+            &self.keep,
+            sensor,
+            NUM_POINTS,
+            rng,
+            &mut self.keyed,
+            &mut self.picked,
+        );
+        self.points.extend(self.picked.iter().map(|&i| all[i]));
+        Some(&self.points)
+    }
+
+    /// Indices into the last `select`'s input of the points it returned.
+    pub fn picked(&self) -> &[usize] {
+        &self.picked
+    }
 }
 
 #[cfg(test)]
@@ -238,7 +376,7 @@ mod tests {
         points.push(Vec3::new(2.0, 1.0, 0.0)); // room, outside the radius
         points.push(Vec3::new(0.2, 0.0, -0.2)); // floor
         let mut keep = Vec::new();
-        BodyFilter::default().apply(&points, head, &mut keep);
+        BodyFilter::default().apply(&points, head, &mut FilterScratch::default(), &mut keep);
         assert!(keep.len() > body * 9 / 10, "kept {}", keep.len());
         assert!(keep.iter().all(|&i| i < body));
     }
@@ -259,8 +397,11 @@ mod tests {
             .collect();
         let all: Vec<usize> = (0..2000).collect();
         let mut far = 0;
+        let (mut keyed, mut s) = (Vec::new(), Vec::new());
         for _ in 0..50 {
-            let s = sample_by_depth(&points, &all, sensor, NUM_POINTS, &mut rng);
+            sample_by_depth(
+                &points, &all, sensor, NUM_POINTS, &mut rng, &mut keyed, &mut s,
+            );
             assert_eq!(s.len(), NUM_POINTS);
             let mut sorted = s.clone();
             sorted.sort();
@@ -270,8 +411,104 @@ mod tests {
         }
         let share = far as f32 / (50 * NUM_POINTS) as f32;
         assert!((share - 0.75).abs() < 0.05, "far share {share}"); // 1.5 / (0.5 + 1.5)
-        let few = sample_by_depth(&points, &[3, 1500], sensor, 10, &mut rng);
-        assert_eq!(few.len(), 10);
-        assert!(sample_by_depth(&points, &[], sensor, 10, &mut rng).is_empty());
+        sample_by_depth(
+            &points,
+            &[3, 1500],
+            sensor,
+            10,
+            &mut rng,
+            &mut keyed,
+            &mut s,
+        );
+        assert_eq!(s.len(), 10);
+        sample_by_depth(&points, &[], sensor, 10, &mut rng, &mut keyed, &mut s);
+        assert!(s.is_empty());
+    }
+
+    /// An OpenGL/WebXR projection matrix (column-major).
+    fn gl_perspective(fov_y: f32, aspect: f32, near: f32, far: f32) -> Mat4 {
+        let f = 1.0 / (fov_y / 2.0).tan();
+        let (a, b) = ((far + near) / (near - far), 2.0 * far * near / (near - far));
+        Mat4::from_cols_array(&[
+            f / aspect,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+            f,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+            a,
+            -1.0,
+            0.0,
+            0.0,
+            b,
+            0.0,
+        ])
+    }
+
+    /// A WebXR-style depth view (GL projection, identity buffer transform) back-projects like
+    /// the pinhole model of the simulator, and `normDepthBufferFromNormView` is honoured.
+    #[test]
+    fn webxr_depth_view_matches_the_pinhole_model() {
+        let (w, h) = (40, 30);
+        let fov_y = 1.2f32;
+        let aspect = w as f32 / h as f32;
+        let fov_x = 2.0 * ((fov_y / 2.0).tan() * aspect).atan();
+        let k = Intrinsics::from_fov(w, h, fov_x, fov_y);
+        let sensor = RigidPose::new(Vec3::new(0.3, 1.6, -0.2), Quat::from_rotation_x(-0.5));
+        let depth: Vec<f32> = (0..w * h).map(|i| 0.5 + (i % 7) as f32 * 0.3).collect();
+        let mut expected = Vec::new();
+        backproject_depth(&depth, &k, &sensor, 0.1, 4.0, 1, &mut expected);
+        let view = DepthView {
+            width: w,
+            height: h,
+            norm_depth_buffer_from_norm_view: Mat4::IDENTITY,
+            projection: gl_perspective(fov_y, aspect, 0.1, 100.0),
+            transform: Mat4::from_rotation_translation(sensor.rotation, sensor.position),
+        };
+        let mut got = Vec::new();
+        view.backproject(|i| depth[i], 0.1, 4.0, usize::MAX, &mut got);
+        assert_eq!(got.len(), expected.len());
+        let worst = got
+            .iter()
+            .zip(&expected)
+            .map(|(a, b)| (*a - *b).length())
+            .fold(0.0, f32::max);
+        assert!(worst < 1e-4, "worst {worst}");
+        // A buffer stored upside down: flipping y in the transform gives the same points.
+        let flipped: Vec<f32> = (0..w * h)
+            .map(|i| depth[(h - 1 - i / w) * w + i % w])
+            .collect();
+        let flip = Mat4::from_cols_array(&[
+            1.0, 0.0, 0.0, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 1.0, 0.0, 1.0,
+        ]);
+        let view_flipped = DepthView {
+            norm_depth_buffer_from_norm_view: flip,
+            ..view
+        };
+        let mut again = Vec::new();
+        view_flipped.backproject(|i| flipped[i], 0.1, 4.0, usize::MAX, &mut again);
+        let mut a: Vec<[i64; 3]> = again
+            .iter()
+            .map(|p| (*p * 1e3).round().as_i64vec3().to_array())
+            .collect();
+        let mut b: Vec<[i64; 3]> = got
+            .iter()
+            .map(|p| (*p * 1e3).round().as_i64vec3().to_array())
+            .collect();
+        a.sort();
+        b.sort();
+        assert_eq!(a, b);
+        // The pixel budget bounds the work on huge frames.
+        let big = DepthView {
+            width: 1000,
+            height: 1000,
+            ..view
+        };
+        big.backproject(|_| 1.0, 0.1, 4.0, 10_000, &mut got);
+        assert!(got.len() <= 10_000 && got.len() > 5_000, "{}", got.len());
     }
 }

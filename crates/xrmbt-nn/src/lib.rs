@@ -9,6 +9,7 @@
 pub mod config;
 pub mod cpu;
 pub mod layers;
+pub mod model;
 pub mod mpe;
 pub mod pipeline;
 pub mod spc;

@@ -50,8 +50,21 @@ struct SpcFrame {
     has_depth: bool,
 }
 
+/// Milliseconds spent in each stage of the last `step` (zero without a clock).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct StageTimes {
+    pub features_ms: f64,
+    pub synthesis_ms: f64,
+    pub spc_ms: f64,
+    pub mpe_ms: f64,
+}
+
 pub struct Pipeline {
     nets: Networks,
+    /// A millisecond clock for `timings` (the platform's: `Instant` natively,
+    /// `performance.now` in the browser); `None` measures nothing.
+    pub clock: Option<fn() -> f64>,
+    pub timings: StageTimes,
     /// The skeleton the output is posed on.
     pub skeleton: Skeleton,
     /// Pin the wrists to the controllers by two-bone arm IK after the networks (the controllers
@@ -98,6 +111,8 @@ impl Pipeline {
             nets,
             skeleton,
             align_hands: true,
+            clock: None,
+            timings: StageTimes::default(),
         };
         // SPC of a frame without depth (all-zero points), as in training.
         if let (Some(spc), Some(s)) = (&p.nets.spc, &mut p.spc_scratch) {
@@ -127,6 +142,8 @@ impl Pipeline {
     }
 
     pub fn step(&mut self, input: &FrameInput) -> FrameOutput {
+        let clock = self.clock.unwrap_or(|| 0.0);
+        let t0 = clock();
         let w = self.window();
         if self.history.is_empty() {
             // A new session: the window starts filled with the first frame.
@@ -145,9 +162,12 @@ impl Pipeline {
             let f = three_point_features(&self.history[k], &self.history[k + 1], &heading);
             self.sparse[k * FEATURE_DIM..(k + 1) * FEATURE_DIM].copy_from_slice(&f);
         }
+        let t1 = clock();
         self.nets
             .synthesis
             .sample_from(&self.sparse, &self.noise, &mut self.synth, &mut self.y);
+        let t2 = clock();
+        let mut t3 = t2;
 
         let mut evidence = [0.0f32; NUM_JOINTS];
         let mut point_labels = Vec::new();
@@ -222,6 +242,7 @@ impl Pipeline {
                     .for_each(|e| *e = (*e / (0.1 * p as f32)).min(1.0));
                 point_labels = self.logits[..p * NUM_CLASSES].to_vec();
             }
+            t3 = clock();
             let in_dim = mpe.config.input_dim();
             for k in 0..w {
                 let row = &mut self.mpe_input[k * in_dim..(k + 1) * in_dim];
@@ -236,6 +257,13 @@ impl Pipeline {
             mpe.forward(&self.mpe_input, &self.y, ms, &mut self.z);
             last = self.z[(w - 1) * MOTION_DIM..].to_vec();
         }
+        let t4 = clock();
+        self.timings = StageTimes {
+            features_ms: t1 - t0,
+            synthesis_ms: t2 - t1,
+            spc_ms: t3 - t2,
+            mpe_ms: t4 - t3,
+        };
 
         let mut local: [Quat; NUM_JOINTS] =
             std::array::from_fn(|j| quat_from_6d(&last[6 * j..6 * j + 6]));

@@ -1,23 +1,10 @@
 //! The bundled default model loads and tracks: finite outputs, the head where it was observed.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use xrmbt_core::features::{RigidPose, ThreePoint};
 use xrmbt_core::glam::{Quat, Vec3};
-use xrmbt_nn::mpe::Mpe;
-use xrmbt_nn::pipeline::{FrameInput, Networks, Pipeline};
-use xrmbt_nn::spc::Spc;
-use xrmbt_nn::synthesis::Synthesis;
-use xrmbt_nn::Weights;
-
-fn load<C: serde::de::DeserializeOwned>(dir: &Path, name: &str) -> (C, Weights) {
-    let config =
-        serde_json::from_str(&std::fs::read_to_string(dir.join(format!("{name}.json"))).unwrap())
-            .unwrap();
-    let weights =
-        Weights::from_safetensors(&std::fs::read(dir.join(format!("{name}.safetensors"))).unwrap())
-            .unwrap();
-    (config, weights)
-}
+use xrmbt_nn::model::load_networks_dir;
+use xrmbt_nn::pipeline::{FrameInput, Pipeline};
 
 #[test]
 fn bundled_model_loads_and_tracks() {
@@ -30,14 +17,8 @@ fn bundled_model_loads_and_tracks() {
         total <= 8 * 1024 * 1024,
         "bundled weights are {total} bytes, over the 8 MB budget"
     );
-    let (sc, sw) = load(&dir, "synthesis");
-    let (pc, pw) = load(&dir, "spc");
-    let (mc, mw) = load(&dir, "mpe");
-    let nets = Networks {
-        synthesis: Synthesis::load(&sc, &sw).unwrap(),
-        spc: Some(Spc::load(&pc, &pw).unwrap()),
-        mpe: Some(Mpe::load(&mc, &mw).unwrap()),
-    };
+    let nets = load_networks_dir(&dir, true).unwrap();
+    assert!(nets.spc.is_some() && nets.mpe.is_some());
     let mut p = Pipeline::new(nets, Default::default(), 1);
     let points: Vec<Vec3> = (0..100)
         .map(|i| Vec3::new(0.1 * (i % 3) as f32, 0.2 + 0.01 * i as f32, -0.3))

@@ -8,7 +8,8 @@ pub mod body;
 pub mod bvh;
 pub mod dataset;
 pub mod deepmimic;
-pub mod devices;
+/// The headset/controller offsets live in core: the runtime applies their inverse.
+pub use xrmbt_core::devices;
 pub mod error;
 pub mod labels;
 pub mod motion;

@@ -8,7 +8,7 @@ use crate::body::Body;
 use crate::raster::DepthTarget;
 use xrmbt_core::features::RigidPose;
 use xrmbt_core::glam::{Quat, Vec3};
-use xrmbt_core::points::{sample_by_depth, BodyFilter, Intrinsics, NUM_POINTS};
+use xrmbt_core::points::{BodyFilter, BodyPoints, Intrinsics};
 use xrmbt_core::Rng;
 
 /// Label of points that are not on the body (room, floor, outliers): class 22 of 23.
@@ -174,12 +174,14 @@ impl SensorConfig {
 pub struct DepthSensor {
     pub config: SensorConfig,
     target: DepthTarget,
+    body_points: BodyPoints,
 }
 
 impl DepthSensor {
     pub fn new(config: SensorConfig) -> Self {
         Self {
             target: DepthTarget::new(config.intrinsics()),
+            body_points: BodyPoints::new(config.filter, config.min_points),
             config,
         }
     }
@@ -307,14 +309,12 @@ impl DepthSensor {
                 *l = BACKGROUND;
             }
         }
-        let mut keep = Vec::new();
-        cfg.filter
-            .apply(&frame.all_points, headset.position, &mut keep);
-        if keep.len() >= cfg.min_points {
-            let picked =
-                sample_by_depth(&frame.all_points, &keep, sensor.position, NUM_POINTS, rng);
-            frame.points = picked.iter().map(|&i| frame.all_points[i]).collect();
-            frame.labels = picked.iter().map(|&i| frame.all_labels[i]).collect();
+        // The runtime's selection, so training sees what the SDK will feed the networks.
+        let bp = &mut self.body_points;
+        (bp.filter, bp.min_points) = (cfg.filter, cfg.min_points);
+        if let Some(points) = bp.select(&frame.all_points, headset.position, sensor.position, rng) {
+            frame.points = points.to_vec();
+            frame.labels = bp.picked().iter().map(|&i| frame.all_labels[i]).collect();
         }
         frame
     }

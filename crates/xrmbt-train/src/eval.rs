@@ -12,11 +12,8 @@ use xrmbt_core::ik::IkBaseline;
 use xrmbt_core::metrics::{evaluate_sequence, SequenceMetrics};
 use xrmbt_core::skeleton::NUM_JOINTS;
 use xrmbt_core::Rng;
-use xrmbt_nn::mpe::Mpe;
-use xrmbt_nn::pipeline::{FrameInput, Networks, Pipeline};
-use xrmbt_nn::spc::Spc;
-use xrmbt_nn::synthesis::Synthesis;
-use xrmbt_nn::{MpeConfig, SpcConfig, SynthesisConfig, Weights};
+use xrmbt_nn::model::load_networks_dir;
+use xrmbt_nn::pipeline::{FrameInput, Pipeline};
 use xrmbt_sim::anny::find_wheel;
 use xrmbt_sim::body::{BodyModel, BodyShape};
 use xrmbt_sim::devices::DeviceConfig;
@@ -68,56 +65,6 @@ fn summarise(results: &[&ClipResult]) -> MethodMetrics {
     }
 }
 
-fn load_network<C: serde::de::DeserializeOwned>(
-    dir: &Path,
-    name: &str,
-) -> Result<Option<(C, Weights)>, String> {
-    let (json, st) = (
-        dir.join(format!("{name}.json")),
-        dir.join(format!("{name}.safetensors")),
-    );
-    if !json.is_file() || !st.is_file() {
-        return Ok(None);
-    }
-    let config: C =
-        serde_json::from_str(&std::fs::read_to_string(&json).map_err(|e| e.to_string())?)
-            .map_err(|e| format!("{}: {e}", json.display()))?;
-    let weights = Weights::from_safetensors(&std::fs::read(&st).map_err(|e| e.to_string())?)
-        .map_err(|e| format!("{}: {e}", st.display()))?;
-    Ok(Some((config, weights)))
-}
-
-/// A model directory's networks: synthesis, and SPC + MPE when present.
-pub fn load_networks(dir: &Path, with_depth: bool) -> Result<Networks, String> {
-    let (sc, sw) = load_network::<SynthesisConfig>(dir, "synthesis")?.ok_or_else(|| {
-        format!(
-            "{}: no synthesis.json + synthesis.safetensors",
-            dir.display()
-        )
-    })?;
-    let synthesis = Synthesis::load(&sc, &sw).map_err(|e| e.to_string())?;
-    if !with_depth {
-        return Ok(Networks {
-            synthesis,
-            spc: None,
-            mpe: None,
-        });
-    }
-    let spc = load_network::<SpcConfig>(dir, "spc")?
-        .map(|(c, w)| Spc::load(&c, &w))
-        .transpose()
-        .map_err(|e| e.to_string())?;
-    let mpe = load_network::<MpeConfig>(dir, "mpe")?
-        .map(|(c, w)| Mpe::load(&c, &w))
-        .transpose()
-        .map_err(|e| e.to_string())?;
-    Ok(Networks {
-        synthesis,
-        spc,
-        mpe,
-    })
-}
-
 fn pc_loss(points: &[Vec3], vertices: &[Vec3]) -> f32 {
     let total: f32 = points
         .iter()
@@ -142,9 +89,13 @@ pub fn eval(args: &[&str]) -> Result<(), String> {
         flag(args, "--subjects").map(|s| s.split(',').map(str::to_string).collect());
     // Networks only (as published); the product pipeline's hand alignment is applied below to
     // give the `xrmbt` row, with `xrmbt_raw` showing the networks alone.
-    let mut synth_only = Pipeline::new(load_networks(&weights, false)?, Default::default(), seed);
+    let mut synth_only = Pipeline::new(
+        load_networks_dir(&weights, false)?,
+        Default::default(),
+        seed,
+    );
     synth_only.align_hands = false;
-    let full_nets = load_networks(&weights, true)?;
+    let full_nets = load_networks_dir(&weights, true)?;
     let mut full = full_nets
         .spc
         .is_some()

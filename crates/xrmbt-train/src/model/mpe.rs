@@ -2,7 +2,7 @@
 
 use super::layers::{export_linear, MlpBlock};
 use burn::module::Module;
-use burn::nn::{Linear, LinearConfig};
+use burn::nn::{Initializer, Linear, LinearConfig};
 use burn::prelude::*;
 use xrmbt_nn::config::MOTION_DIM;
 use xrmbt_nn::{MpeConfig, Weights};
@@ -21,7 +21,11 @@ impl MpeNet {
             blocks: (0..c.blocks)
                 .map(|_| MlpBlock::new(c.latent, c.window, false, device))
                 .collect(),
-            output: LinearConfig::new(c.latent, MOTION_DIM).init(device),
+            // Zero output: the residual starts as the identity, so an untrained MPE returns the
+            // synthesis pose instead of adding noise to it.
+            output: LinearConfig::new(c.latent, MOTION_DIM)
+                .with_initializer(Initializer::Zeros)
+                .init(device),
         }
     }
 
@@ -61,7 +65,9 @@ mod tests {
             window: 6,
             feature: 8,
         };
-        let net = MpeNet::new(&c, &device);
+        let mut net = MpeNet::new(&c, &device);
+        // The output starts at zero; give it random weights so the parity covers it.
+        net.output = LinearConfig::new(c.latent, MOTION_DIM).init(&device);
         let cpu = Mpe::load(&c, &net.to_weights()).unwrap();
         let mut rng = Rng::new(5);
         let input: Vec<f32> = (0..c.window * c.input_dim())

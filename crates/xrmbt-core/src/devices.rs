@@ -1,10 +1,11 @@
-//! Simulated headset and controllers: headset = head joint × head→headset offset, controller
-//! grip = wrist joint × wrist→grip offset, each with a little pose noise.
+//! Headset and controllers relative to the body, shared by the simulator and the runtime:
+//! headset = head joint × head→headset offset, controller grip = wrist joint × wrist→grip
+//! offset (the simulator adds a little pose noise; the runtime applies the inverse).
 
-use xrmbt_core::features::{RigidPose, ThreePoint};
-use xrmbt_core::glam::{Quat, Vec3};
-use xrmbt_core::skeleton::{Joint, Pose};
-use xrmbt_core::Rng;
+use crate::features::{RigidPose, ThreePoint};
+use crate::glam::{Quat, Vec3};
+use crate::skeleton::{Joint, Pose};
+use crate::Rng;
 
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct DeviceConfig {
@@ -53,7 +54,7 @@ impl DeviceConfig {
         let dr = Vec3::new(rng.normal(), rng.normal(), rng.normal()) * self.rotation_noise;
         RigidPose::new(
             p.position + dp,
-            (p.rotation * xrmbt_core::rotation::quat_from_axis_angle(dr)).normalize(),
+            (p.rotation * crate::rotation::quat_from_axis_angle(dr)).normalize(),
         )
     }
 
@@ -89,7 +90,7 @@ impl DeviceConfig {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use xrmbt_core::skeleton::{Skeleton, NUM_JOINTS};
+    use crate::skeleton::{Skeleton, NUM_JOINTS};
 
     #[test]
     fn devices_round_trip_to_joints() {

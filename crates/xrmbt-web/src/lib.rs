@@ -1,0 +1,295 @@
+//! wasm-bindgen bindings of the xr-mbt tracker. The JS wrapper in `pkg/` (the public API)
+//! reads WebXR objects, packs them into flat arrays and calls these; every call validates its
+//! input and returns an `Error` naming the field instead of panicking, so the module and the
+//! tracker stay usable after bad input.
+
+pub mod tracker;
+
+use tracker::{out, DepthData, DepthImage, DepthInput, PoseInput, TrackInput, Tracker};
+use wasm_bindgen::prelude::*;
+use xrmbt_nn::model::load_networks;
+
+/// Floats per packed pose: position (3) + orientation quaternion (4).
+const POSE_FLOATS: usize = 7;
+
+#[cfg(target_arch = "wasm32")]
+#[wasm_bindgen]
+extern "C" {
+    // Both browsers and Node ≥ 16 have a global `performance`.
+    #[wasm_bindgen(js_namespace = performance)]
+    fn now() -> f64;
+}
+
+#[cfg(target_arch = "wasm32")]
+fn clock_ms() -> f64 {
+    now()
+}
+
+#[cfg(not(target_arch = "wasm32"))]
+fn clock_ms() -> f64 {
+    use std::sync::OnceLock;
+    use std::time::Instant;
+    static START: OnceLock<Instant> = OnceLock::new();
+    START.get_or_init(Instant::now).elapsed().as_secs_f64() * 1e3
+}
+
+/// A model's files by name (`synthesis.json`, `synthesis.safetensors`, …), as fetched by JS.
+#[wasm_bindgen]
+#[derive(Default)]
+pub struct ModelFiles {
+    files: Vec<(String, Vec<u8>)>,
+}
+
+#[wasm_bindgen]
+impl ModelFiles {
+    #[wasm_bindgen(constructor)]
+    pub fn new() -> ModelFiles {
+        ModelFiles::default()
+    }
+
+    pub fn add(&mut self, name: String, bytes: Vec<u8>) {
+        self.files.retain(|(n, _)| *n != name);
+        self.files.push((name, bytes));
+    }
+}
+
+/// The names of the files a model may have, in fetch order.
+#[wasm_bindgen(js_name = modelFileNames)]
+pub fn model_file_names() -> Vec<String> {
+    xrmbt_nn::model::MODEL_FILES
+        .iter()
+        .map(|s| s.to_string())
+        .collect()
+}
+
+/// The canonical joint names, in the order of every per-joint array.
+#[wasm_bindgen(js_name = jointNames)]
+pub fn joint_names() -> Vec<String> {
+    xrmbt_core::JOINT_NAMES
+        .iter()
+        .map(|s| s.to_string())
+        .collect()
+}
+
+/// The canonical parent of each joint (−1 for the pelvis).
+#[wasm_bindgen(js_name = jointParents)]
+pub fn joint_parents() -> Vec<i32> {
+    xrmbt_core::PARENTS
+        .iter()
+        .map(|p| p.map_or(-1, |p| p as i32))
+        .collect()
+}
+
+/// The canonical skeleton's rest offsets (joint relative to parent, metres, T-pose).
+#[wasm_bindgen(js_name = restOffsets)]
+pub fn rest_offsets() -> Vec<f32> {
+    xrmbt_core::Skeleton::default()
+        .offsets
+        .iter()
+        .flat_map(|o| o.to_array())
+        .collect()
+}
+
+/// Offsets into the output record: rotations, root, joints, evidence, points, labels,
+/// point count, stage milliseconds, model frames, length.
+#[wasm_bindgen(js_name = outputLayout)]
+pub fn output_layout() -> Vec<u32> {
+    [
+        out::ROTATIONS,
+        out::ROOT,
+        out::JOINTS,
+        out::EVIDENCE,
+        out::POINTS,
+        out::LABELS,
+        out::POINT_COUNT,
+        out::STAGE_MS,
+        out::MODEL_FRAMES,
+        out::LEN,
+    ]
+    .map(|v| v as u32)
+    .to_vec()
+}
+
+#[wasm_bindgen]
+pub struct WasmTracker {
+    inner: Tracker,
+}
+
+type Poses = (PoseInput, Option<PoseInput>, Option<PoseInput>);
+
+fn poses(packed: &[f32], mask: u32) -> Result<Poses, JsError> {
+    if packed.len() != 3 * POSE_FLOATS {
+        return Err(JsError::new(&format!(
+            "packed poses have {} values, expected {}",
+            packed.len(),
+            3 * POSE_FLOATS
+        )));
+    }
+    let pose = |k: usize| {
+        let p = &packed[k * POSE_FLOATS..(k + 1) * POSE_FLOATS];
+        PoseInput {
+            position: [p[0], p[1], p[2]],
+            orientation: [p[3], p[4], p[5], p[6]],
+        }
+    };
+    Ok((
+        pose(0),
+        (mask & 1 != 0).then(|| pose(1)),
+        (mask & 2 != 0).then(|| pose(2)),
+    ))
+}
+
+fn matrices(packed: &[f32]) -> Result<[[f32; 16]; 3], JsError> {
+    if packed.len() != 48 {
+        return Err(JsError::new(&format!(
+            "packed depth matrices have {} values, expected 48",
+            packed.len()
+        )));
+    }
+    Ok(std::array::from_fn(|k| {
+        std::array::from_fn(|i| packed[16 * k + i])
+    }))
+}
+
+#[wasm_bindgen]
+impl WasmTracker {
+    /// A tracker on a model's files; `with_depth = false` runs the 3-point synthesis only.
+    #[wasm_bindgen(constructor)]
+    pub fn new(files: &ModelFiles, with_depth: bool, seed: u32) -> Result<WasmTracker, JsError> {
+        let file = |name: &str| {
+            files
+                .files
+                .iter()
+                .find(|(n, _)| n == name)
+                .map(|(_, b)| b.as_slice())
+        };
+        let networks = load_networks(file, with_depth).map_err(|e| JsError::new(&e))?;
+        Ok(WasmTracker {
+            inner: Tracker::new(networks, seed as u64, clock_ms),
+        })
+    }
+
+    #[wasm_bindgen(js_name = usesDepth)]
+    pub fn uses_depth(&self) -> bool {
+        self.inner.uses_depth()
+    }
+
+    pub fn reset(&mut self) {
+        self.inner.reset();
+    }
+
+    /// Pointer to the output record (`outputLayout()[9]` floats) in the module's memory.
+    #[wasm_bindgen(js_name = outputPtr)]
+    pub fn output_ptr(&self) -> *const f32 {
+        self.inner.output().as_ptr()
+    }
+
+    /// `poses`: head, left, right × (position, orientation); `mask` bit 0/1: left/right tracked.
+    pub fn track(&mut self, time: f64, poses_packed: &[f32], mask: u32) -> Result<(), JsError> {
+        self.run(time, poses_packed, mask, DepthInput::None)
+    }
+
+    /// With N × 3 reference-space depth points.
+    #[wasm_bindgen(js_name = trackPoints)]
+    pub fn track_points(
+        &mut self,
+        time: f64,
+        poses_packed: &[f32],
+        mask: u32,
+        points: &[f32],
+    ) -> Result<(), JsError> {
+        self.run(time, poses_packed, mask, DepthInput::Points(points))
+    }
+
+    /// With a `float32` depth buffer; `matrices` = normDepthBufferFromNormView,
+    /// projectionMatrix, transform (16 each, column-major).
+    #[allow(clippy::too_many_arguments)]
+    #[wasm_bindgen(js_name = trackDepthFloat32)]
+    pub fn track_depth_f32(
+        &mut self,
+        time: f64,
+        poses_packed: &[f32],
+        mask: u32,
+        data: &[f32],
+        width: u32,
+        height: u32,
+        raw_value_to_meters: f32,
+        matrices_packed: &[f32],
+    ) -> Result<(), JsError> {
+        let m = matrices(matrices_packed)?;
+        let image = image(
+            DepthData::Float32(data),
+            width,
+            height,
+            raw_value_to_meters,
+            m,
+        );
+        self.run(time, poses_packed, mask, DepthInput::Image(image))
+    }
+
+    /// With a 16-bit depth buffer (`unsigned-short`, or `luminance-alpha` viewed as u16).
+    #[allow(clippy::too_many_arguments)]
+    #[wasm_bindgen(js_name = trackDepthUint16)]
+    pub fn track_depth_u16(
+        &mut self,
+        time: f64,
+        poses_packed: &[f32],
+        mask: u32,
+        data: &[u16],
+        width: u32,
+        height: u32,
+        raw_value_to_meters: f32,
+        matrices_packed: &[f32],
+    ) -> Result<(), JsError> {
+        let m = matrices(matrices_packed)?;
+        let image = image(
+            DepthData::Uint16(data),
+            width,
+            height,
+            raw_value_to_meters,
+            m,
+        );
+        self.run(time, poses_packed, mask, DepthInput::Image(image))
+    }
+}
+
+fn image(
+    data: DepthData,
+    width: u32,
+    height: u32,
+    raw_value_to_meters: f32,
+    m: [[f32; 16]; 3],
+) -> DepthImage {
+    DepthImage {
+        data,
+        width: width as usize,
+        height: height as usize,
+        raw_value_to_meters,
+        norm_depth_buffer_from_norm_view: m[0],
+        projection_matrix: m[1],
+        transform: m[2],
+    }
+}
+
+impl WasmTracker {
+    fn run(
+        &mut self,
+        time: f64,
+        poses_packed: &[f32],
+        mask: u32,
+        depth: DepthInput,
+    ) -> Result<(), JsError> {
+        let (head, left, right) = poses(poses_packed, mask)?;
+        let input = TrackInput {
+            time,
+            head,
+            left,
+            right,
+            depth,
+        };
+        self.inner
+            .track(&input)
+            .map(|_| ())
+            .map_err(|e| JsError::new(&e.0))
+    }
+}

@@ -1,0 +1,325 @@
+// xr-mbt: full-body tracking for WebXR. The public API; the wasm module (generated into
+// ./wasm/ by scripts/build-pkg.sh) does the work. See README.md and xr-mbt.d.ts.
+
+import init, {
+  ModelFiles,
+  WasmTracker,
+  jointNames,
+  jointParents,
+  modelFileNames,
+  outputLayout,
+  restOffsets,
+} from './wasm/xrmbt_web.js';
+import { DepthReadback } from './depth-readback.js';
+
+export { applyToSkeleton, applyToVRM, MIXAMO_BONE_MAP, VRM_BONE_MAP } from './retarget.js';
+
+/** The canonical joints, in the order of every per-joint array of a `Body`. */
+export const JOINT_NAMES = Object.freeze([
+  'pelvis', 'left_hip', 'right_hip', 'spine1', 'left_knee', 'right_knee', 'spine2',
+  'left_ankle', 'right_ankle', 'spine3', 'left_foot', 'right_foot', 'neck', 'left_collar',
+  'right_collar', 'head', 'left_shoulder', 'right_shoulder', 'left_elbow', 'right_elbow',
+  'left_wrist', 'right_wrist',
+]);
+
+/** Parent index of each joint (−1 for the pelvis). */
+export const JOINT_PARENTS = Object.freeze([
+  -1, 0, 0, 0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 9, 9, 12, 13, 14, 16, 17, 18, 19,
+]);
+
+/** The SPC classes of `body.labels`: the 22 joints, then 22 = background. */
+export const BACKGROUND_LABEL = 22;
+
+const DEFAULT_MODEL = new URL('./models/default/', import.meta.url);
+const isNode = typeof process !== 'undefined' && !!process.versions?.node;
+
+let modulePromise = null;
+
+async function readBytes(url) {
+  if (isNode && url.protocol === 'file:') {
+    const fs = await import(/* @vite-ignore */ 'node:fs/promises');
+    try {
+      return new Uint8Array(await fs.readFile(url));
+    } catch (e) {
+      if (e.code === 'ENOENT') return null;
+      throw e;
+    }
+  }
+  const response = await fetch(url);
+  if (response.status === 404) return null;
+  if (!response.ok) throw new Error(`xr-mbt: could not load ${url}: HTTP ${response.status}`);
+  return new Uint8Array(await response.arrayBuffer());
+}
+
+function loadModule() {
+  if (!modulePromise) {
+    modulePromise = (async () => {
+      const url = new URL('./wasm/xrmbt_web_bg.wasm', import.meta.url);
+      const wasm = await init({ module_or_path: isNode ? await readBytes(url) : url });
+      // Sanity check: the JS constants above mirror the Rust ones.
+      if (jointNames().join() !== JOINT_NAMES.join() || jointParents().join() !== JOINT_PARENTS.join()) {
+        throw new Error('xr-mbt: JS joint tables differ from the wasm module');
+      }
+      return wasm;
+    })();
+    modulePromise.catch(() => { modulePromise = null; });
+  }
+  return modulePromise;
+}
+
+async function webgpuAdapter() {
+  const gpu = globalThis.navigator?.gpu;
+  if (!gpu) return null;
+  try {
+    return await gpu.requestAdapter();
+  } catch {
+    return null;
+  }
+}
+
+/**
+ * Create a tracker with the bundled default model (or `options.model`, a directory URL).
+ * @param {import('./xr-mbt').TrackerOptions} [options]
+ */
+export async function createBodyTracker(options = {}) {
+  const { backend = 'auto', model = DEFAULT_MODEL, seed = 1, depth = true } = options;
+  if (!['auto', 'webgpu', 'cpu'].includes(backend)) {
+    throw new Error(`xr-mbt: options.backend is '${backend}', expected 'auto', 'webgpu' or 'cpu'`);
+  }
+  if (!Number.isInteger(seed) || seed < 0 || seed > 0xffffffff) {
+    throw new Error(`xr-mbt: options.seed is ${seed}, expected an integer in [0, 2^32)`);
+  }
+  if (backend === 'webgpu') {
+    // The networks run on the CPU backend in this release (the WGSL kernels are not in yet):
+    // say so instead of silently running on the CPU.
+    const adapter = await webgpuAdapter();
+    throw new Error(adapter
+      ? "xr-mbt: the WebGPU backend is not available in this build; use backend 'cpu' or 'auto'"
+      : "xr-mbt: backend 'webgpu' was asked for but this browser gives no WebGPU adapter");
+  }
+  const wasm = await loadModule();
+  const base = new URL(model, typeof location !== 'undefined' ? location.href : undefined);
+  const dir = base.href.endsWith('/') ? base : new URL(base.href + '/');
+  const files = new ModelFiles();
+  try {
+    for (const name of modelFileNames()) {
+      const bytes = await readBytes(new URL(name, dir));
+      if (bytes) files.add(name, bytes);
+    }
+    return new BodyTracker(wasm, new WasmTracker(files, depth, seed));
+  } catch (e) {
+    throw new Error(`xr-mbt: could not load the model from ${dir}: ${e.message ?? e}`);
+  } finally {
+    files.free();
+  }
+}
+
+const FORMATS = ['float32', 'luminance-alpha', 'unsigned-short'];
+
+function vector(value, length, field) {
+  if (value == null || typeof value.length !== 'number') {
+    throw new Error(`xr-mbt: ${field} must be an array of ${length} numbers, got ${value === null ? 'null' : typeof value}`);
+  }
+  if (value.length !== length) {
+    throw new Error(`xr-mbt: ${field} has ${value.length} values, expected ${length}`);
+  }
+  for (let i = 0; i < length; i++) {
+    if (typeof value[i] !== 'number') {
+      throw new Error(`xr-mbt: ${field}[${i}] is ${typeof value[i]}, expected a number`);
+    }
+  }
+  return value;
+}
+
+/** A DOMPointReadOnly (WebXR) or an array → array of numbers. */
+function xyz(p) {
+  return p && typeof p.length !== 'number' && 'x' in p ? [p.x, p.y, p.z] : p;
+}
+function xyzw(q) {
+  return q && typeof q.length !== 'number' && 'w' in q ? [q.x, q.y, q.z, q.w] : q;
+}
+/** An XRRigidTransform (`.matrix`) or a 16-element array. */
+function matrix16(m, field) {
+  return vector(m && typeof m.length !== 'number' && m.matrix ? m.matrix : m, 16, field);
+}
+
+function packPose(pose, field, out, offset) {
+  if (pose == null || typeof pose !== 'object') {
+    throw new Error(`xr-mbt: ${field} must be { position, orientation }`);
+  }
+  out.set(vector(xyz(pose.position), 3, `${field}.position`), offset);
+  out.set(vector(xyzw(pose.orientation), 4, `${field}.orientation`), offset + 3);
+}
+
+function bytesOf(data, field) {
+  if (data instanceof ArrayBuffer) return new Uint8Array(data);
+  if (ArrayBuffer.isView(data)) return new Uint8Array(data.buffer, data.byteOffset, data.byteLength);
+  throw new Error(`xr-mbt: ${field} must be an ArrayBuffer or a typed array`);
+}
+
+/** View (or, when misaligned, copy) raw bytes as the typed array a format needs. */
+function typedDepth(data, format, field) {
+  const bytes = bytesOf(data, field);
+  const Type = format === 'float32' ? Float32Array : Uint16Array;
+  if (bytes.byteLength % Type.BYTES_PER_ELEMENT !== 0) {
+    throw new Error(`xr-mbt: ${field} has ${bytes.byteLength} bytes, not a whole number of ${format} values`);
+  }
+  if (bytes.byteOffset % Type.BYTES_PER_ELEMENT === 0) {
+    return new Type(bytes.buffer, bytes.byteOffset, bytes.byteLength / Type.BYTES_PER_ELEMENT);
+  }
+  return new Type(bytes.slice().buffer);
+}
+
+class BodyTracker {
+  #wasm;
+  #tracker;
+  #layout = outputLayout();
+  #poses = new Float32Array(21);
+  #matrices = new Float32Array(48);
+  #readback = null;
+  #body = null;
+  #disposed = false;
+
+  constructor(wasm, tracker) {
+    this.#wasm = wasm;
+    this.#tracker = tracker;
+    /** The backend really in use. */
+    this.backend = 'cpu';
+    /** Whether the model uses depth (SPC + MPE) or the 3 points only. */
+    this.usesDepth = tracker.usesDepth();
+    /** The canonical skeleton's rest offsets (joint from parent, metres, T-pose facing −Z). */
+    this.restOffsets = restOffsets();
+  }
+
+  /**
+   * Track one frame from plain arrays / typed arrays.
+   * @param {import('./xr-mbt').TrackInput} input
+   * @returns {import('./xr-mbt').Body}
+   */
+  track(input) {
+    if (this.#disposed) throw new Error('xr-mbt: the tracker was disposed');
+    if (input == null || typeof input !== 'object') throw new Error('xr-mbt: track() needs an input object');
+    const { time, head, left = null, right = null, depth = null } = input;
+    if (typeof time !== 'number') throw new Error(`xr-mbt: time is ${typeof time}, expected seconds`);
+    packPose(head, 'head', this.#poses, 0);
+    let mask = 0;
+    if (left != null) { packPose(left, 'left', this.#poses, 7); mask |= 1; }
+    if (right != null) { packPose(right, 'right', this.#poses, 14); mask |= 2; }
+    const t = this.#tracker;
+    try {
+      if (depth == null) {
+        t.track(time, this.#poses, mask);
+      } else if (typeof depth !== 'object') {
+        throw new Error(`xr-mbt: depth must be null, { points } or a depth image, got ${typeof depth}`);
+      } else if ('points' in depth) {
+        const p = depth.points;
+        if (!(p instanceof Float32Array) && !Array.isArray(p)) {
+          throw new Error('xr-mbt: depth.points must be a Float32Array (N × 3)');
+        }
+        t.trackPoints(time, this.#poses, mask, p instanceof Float32Array ? p : Float32Array.from(p));
+      } else {
+        const { data, width, height, format = 'float32', rawValueToMeters = 1 } = depth;
+        if (!FORMATS.includes(format)) {
+          throw new Error(`xr-mbt: depth.format '${format}' is unknown, expected one of ${FORMATS.join(', ')}`);
+        }
+        for (const [name, v] of [['width', width], ['height', height]]) {
+          if (!Number.isInteger(v) || v < 0) throw new Error(`xr-mbt: depth.${name} is ${v}, expected a whole number`);
+        }
+        if (typeof rawValueToMeters !== 'number') throw new Error('xr-mbt: depth.rawValueToMeters must be a number');
+        this.#matrices.set(matrix16(depth.normDepthBufferFromNormView, 'depth.normDepthBufferFromNormView'), 0);
+        this.#matrices.set(matrix16(depth.projectionMatrix, 'depth.projectionMatrix'), 16);
+        this.#matrices.set(matrix16(depth.transform, 'depth.transform'), 32);
+        const values = typedDepth(data, format, 'depth.data');
+        if (format === 'float32') {
+          t.trackDepthFloat32(time, this.#poses, mask, values, width, height, rawValueToMeters, this.#matrices);
+        } else {
+          t.trackDepthUint16(time, this.#poses, mask, values, width, height, rawValueToMeters, this.#matrices);
+        }
+      }
+    } catch (e) {
+      const message = e?.message ?? String(e);
+      throw new Error(message.startsWith('xr-mbt:') ? message : `xr-mbt: ${message}`);
+    }
+    return (this.#body = this.#read(time));
+  }
+
+  /**
+   * Track from a WebXR frame: reads the viewer pose, the controllers' grip poses and, where the
+   * session has depth sensing, the depth of the first view (CPU or GPU-optimised usage; the
+   * latter needs `options.gl`, the session's WebGL2 context). Returns the last body when the
+   * viewer pose is not available this frame (null before the first).
+   */
+  trackXRFrame(frame, referenceSpace, options = {}) {
+    const viewer = frame.getViewerPose(referenceSpace);
+    if (!viewer) return this.#body;
+    const pose = (t) => ({ position: xyz(t.position), orientation: xyzw(t.orientation) });
+    const input = { time: frame.predictedDisplayTime / 1000, head: pose(viewer.transform), left: null, right: null, depth: null };
+    for (const source of frame.session.inputSources) {
+      if (!source.gripSpace || (source.handedness !== 'left' && source.handedness !== 'right')) continue;
+      const grip = frame.getPose(source.gripSpace, referenceSpace);
+      if (grip) input[source.handedness] = pose(grip.transform);
+    }
+    if (this.usesDepth && viewer.views.length > 0) {
+      input.depth = this.#xrDepth(frame, viewer.views[0], options) ?? null;
+    }
+    return this.track(input);
+  }
+
+  #xrDepth(frame, view, options) {
+    const session = frame.session;
+    const usage = session.depthUsage;
+    const format = session.depthDataFormat ?? 'float32';
+    if (usage === 'cpu-optimized' && typeof frame.getDepthInformation === 'function') {
+      let info;
+      try { info = frame.getDepthInformation(view); } catch { return null; }
+      if (!info) return null;
+      return {
+        data: info.data, width: info.width, height: info.height, format,
+        rawValueToMeters: info.rawValueToMeters,
+        normDepthBufferFromNormView: info.normDepthBufferFromNormView.matrix,
+        projectionMatrix: info.projectionMatrix ?? view.projectionMatrix,
+        transform: (info.transform ?? view.transform).matrix,
+      };
+    }
+    if (usage === 'gpu-optimized' && options.gl && typeof XRWebGLBinding !== 'undefined') {
+      this.#readback ??= new DepthReadback(options.gl, session);
+      return this.#readback.read(view, format);
+    }
+    return null;
+  }
+
+  #read(time) {
+    const L = this.#layout;
+    const all = new Float32Array(this.#wasm.memory.buffer, this.#tracker.outputPtr(), L[9]);
+    const n = all[L[6]];
+    const s = L[7];
+    const ms = { depth: all[s], features: all[s + 1], synthesis: all[s + 2], spc: all[s + 3], mpe: all[s + 4] };
+    ms.total = ms.depth + ms.features + ms.synthesis + ms.spc + ms.mpe;
+    return {
+      time,
+      rotations: all.slice(L[0], L[0] + 88),
+      root: all.slice(L[1], L[1] + 3),
+      joints: all.slice(L[2], L[2] + 66),
+      evidence: all.slice(L[3], L[3] + 22),
+      points: all.slice(L[4], L[4] + 3 * n),
+      labels: Int8Array.from(all.subarray(L[5], L[5] + n)),
+      modelFrames: all[L[8]],
+      milliseconds: ms,
+    };
+  }
+
+  /** Forget the session: the next frame starts a new one. */
+  reset() {
+    if (this.#disposed) throw new Error('xr-mbt: the tracker was disposed');
+    this.#tracker.reset();
+    this.#body = null;
+  }
+
+  /** Free the wasm memory and GPU resources of this tracker. */
+  dispose() {
+    if (this.#disposed) return;
+    this.#disposed = true;
+    this.#readback?.dispose();
+    this.#tracker.free();
+  }
+}
