@@ -16,10 +16,10 @@ export { applyToSkeleton, applyToVRM, MIXAMO_BONE_MAP, VRM_BONE_MAP } from './re
 
 /** The canonical joints, in the order of every per-joint array of a `Body`. */
 export const JOINT_NAMES = Object.freeze([
-  'pelvis', 'left_hip', 'right_hip', 'spine1', 'left_knee', 'right_knee', 'spine2',
-  'left_ankle', 'right_ankle', 'spine3', 'left_foot', 'right_foot', 'neck', 'left_collar',
-  'right_collar', 'head', 'left_shoulder', 'right_shoulder', 'left_elbow', 'right_elbow',
-  'left_wrist', 'right_wrist',
+  'pelvis', 'l_hip', 'r_hip', 'spine1', 'l_knee', 'r_knee', 'spine2',
+  'l_ankle', 'r_ankle', 'spine3', 'l_foot', 'r_foot', 'neck', 'l_collar',
+  'r_collar', 'head', 'l_shoulder', 'r_shoulder', 'l_elbow', 'r_elbow',
+  'l_wrist', 'r_wrist',
 ]);
 
 /** Parent index of each joint (−1 for the pelvis). */

@@ -15,27 +15,27 @@ const CANONICAL_PELVIS_HEIGHT = 0.97;
 /** Canonical joint → Mixamo bone name (without the `mixamorig:` prefix). */
 export const MIXAMO_BONE_MAP = Object.freeze({
   pelvis: 'Hips', spine1: 'Spine', spine2: 'Spine1', spine3: 'Spine2', neck: 'Neck', head: 'Head',
-  left_hip: 'LeftUpLeg', left_knee: 'LeftLeg', left_ankle: 'LeftFoot', left_foot: 'LeftToeBase',
-  right_hip: 'RightUpLeg', right_knee: 'RightLeg', right_ankle: 'RightFoot', right_foot: 'RightToeBase',
-  left_collar: 'LeftShoulder', left_shoulder: 'LeftArm', left_elbow: 'LeftForeArm', left_wrist: 'LeftHand',
-  right_collar: 'RightShoulder', right_shoulder: 'RightArm', right_elbow: 'RightForeArm', right_wrist: 'RightHand',
+  l_hip: 'LeftUpLeg', l_knee: 'LeftLeg', l_ankle: 'LeftFoot', l_foot: 'LeftToeBase',
+  r_hip: 'RightUpLeg', r_knee: 'RightLeg', r_ankle: 'RightFoot', r_foot: 'RightToeBase',
+  l_collar: 'LeftShoulder', l_shoulder: 'LeftArm', l_elbow: 'LeftForeArm', l_wrist: 'LeftHand',
+  r_collar: 'RightShoulder', r_shoulder: 'RightArm', r_elbow: 'RightForeArm', r_wrist: 'RightHand',
 });
 
 /** Canonical joint → VRM humanoid bone name. */
 export const VRM_BONE_MAP = Object.freeze({
   pelvis: 'hips', spine1: 'spine', spine2: 'chest', spine3: 'upperChest', neck: 'neck', head: 'head',
-  left_hip: 'leftUpperLeg', left_knee: 'leftLowerLeg', left_ankle: 'leftFoot', left_foot: 'leftToes',
-  right_hip: 'rightUpperLeg', right_knee: 'rightLowerLeg', right_ankle: 'rightFoot', right_foot: 'rightToes',
-  left_collar: 'leftShoulder', left_shoulder: 'leftUpperArm', left_elbow: 'leftLowerArm', left_wrist: 'leftHand',
-  right_collar: 'rightShoulder', right_shoulder: 'rightUpperArm', right_elbow: 'rightLowerArm', right_wrist: 'rightHand',
+  l_hip: 'leftUpperLeg', l_knee: 'leftLowerLeg', l_ankle: 'leftFoot', l_foot: 'leftToes',
+  r_hip: 'rightUpperLeg', r_knee: 'rightLowerLeg', r_ankle: 'rightFoot', r_foot: 'rightToes',
+  l_collar: 'leftShoulder', l_shoulder: 'leftUpperArm', l_elbow: 'leftLowerArm', l_wrist: 'leftHand',
+  r_collar: 'rightShoulder', r_shoulder: 'rightUpperArm', r_elbow: 'rightLowerArm', r_wrist: 'rightHand',
 });
 
 const JOINTS = Object.keys(MIXAMO_BONE_MAP);
 const JOINT_INDEX = {
-  pelvis: 0, left_hip: 1, right_hip: 2, spine1: 3, left_knee: 4, right_knee: 5, spine2: 6,
-  left_ankle: 7, right_ankle: 8, spine3: 9, left_foot: 10, right_foot: 11, neck: 12,
-  left_collar: 13, right_collar: 14, head: 15, left_shoulder: 16, right_shoulder: 17,
-  left_elbow: 18, right_elbow: 19, left_wrist: 20, right_wrist: 21,
+  pelvis: 0, l_hip: 1, r_hip: 2, spine1: 3, l_knee: 4, r_knee: 5, spine2: 6,
+  l_ankle: 7, r_ankle: 8, spine3: 9, l_foot: 10, r_foot: 11, neck: 12,
+  l_collar: 13, r_collar: 14, head: 15, l_shoulder: 16, r_shoulder: 17,
+  l_elbow: 18, r_elbow: 19, l_wrist: 20, r_wrist: 21,
 };
 
 // Plain quaternion maths on [x, y, z, w] arrays (no allocation of three.js objects per frame).

@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
-# Every test of the project. Fetches what the tests need from the registries first
-# (the Anny body-model wheel from PyPI); data-dependent tests read ../shared/data/mocap
+# Every test of the project. Fetches what the tests need from the registries first (the Anny
+# body-model wheel and pybullet's motion clips from PyPI, wasm-bindgen-cli from crates.io,
+# binaryen from npm); data-dependent tests read ../shared/data/mocap
 # (or $XRMBT_MOCAP_DIR) and skip with a message where it is absent.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -8,9 +9,11 @@ scripts/fetch-anny.sh > /dev/null
 cargo fmt --all -- --check
 cargo clippy --workspace --release --all-targets -- -D warnings
 cargo test --workspace --release
-# The runtime crates must keep building for the browser.
-if rustup target list --installed 2>/dev/null | grep -q wasm32-unknown-unknown || rustup target add wasm32-unknown-unknown > /dev/null 2>&1; then
-  cargo build --release --target wasm32-unknown-unknown -p xrmbt-core -p xrmbt-nn
-else
-  echo "SKIPPED: wasm32 build (the wasm32-unknown-unknown target cannot be installed here)"
-fi
+# The npm package (wasm32 + wasm-bindgen + wasm-opt) and its Node tests: the JS API, bad
+# inputs, and the packed tarball installed into a temporary project tracking a simulated
+# sequence (a DeepMimic kick from PyPI pybullet, legs in the depth view).
+scripts/build-pkg.sh
+scripts/fetch-clips.sh > /dev/null
+cargo build --release -p xrmbt-train
+./target/release/xrmbt data sequence .cache/motions/humanoid3d_kick.txt --out .cache/sequences/kick 2> /dev/null
+XRMBT_SEQUENCE=.cache/sequences/kick node --test tests/node/

@@ -323,3 +323,95 @@ pub fn build(args: &[&str]) -> Result<(), String> {
     );
     Ok(())
 }
+
+/// `xrmbt data sequence CLIP --out DIR [--frames N] [--body-seed S]`: what a WebXR page would
+/// see while the clip plays, for the SDK's own tests and benchmarks — `DIR/sequence.json`
+/// (per frame: time, viewer and grip poses, the depth view's transform, ground-truth joints)
+/// and `DIR/depth.f32` (per frame the sensor's width × height view depths, little-endian f32,
+/// 0 = no reading, row 0 at the top, as `XRCPUDepthInformation` `float32` data).
+pub fn sequence(args: &[&str]) -> Result<(), String> {
+    let file = args
+        .first()
+        .filter(|a| !a.starts_with("--"))
+        .ok_or("data sequence needs a clip file")?;
+    let out = Path::new(flag(args, "--out").ok_or("data sequence needs --out DIR")?);
+    let number = |name: &str, default: u64| -> Result<u64, String> {
+        flag(args, name).map_or(Ok(default), |v| {
+            v.parse()
+                .map_err(|_| format!("{name}: `{v}` is not a number"))
+        })
+    };
+    let seed = number("--body-seed", 1)?;
+    let scene = Scene::new(Path::new(file), Some(seed))?;
+    let frames = (number("--frames", u64::MAX)? as usize).min(scene.clip.frames());
+    std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
+    let mut sensor = DepthSensor::new(scene.sensor);
+    let mut rng = Rng::new(seed);
+    let (mut skinned, mut depth, mut list) = (Vec::new(), Vec::new(), Vec::new());
+    let pose_json = |p: &xrmbt_core::features::RigidPose| serde_json::json!({ "position": p.position.to_array(), "orientation": p.rotation.to_array() });
+    for t in 0..frames {
+        let pose = scene.clip.pose(t);
+        scene.body.skin(&pose, &mut skinned);
+        let d = scene.devices.devices(&pose, Some(&mut rng));
+        let sensed = sensor.simulate(
+            &scene.body,
+            &skinned,
+            &scene.parts,
+            &scene.room,
+            &d.headset,
+            &mut rng,
+        );
+        let view = sensed.sensor.unwrap_or(d.headset);
+        let pixels = scene.sensor.width * scene.sensor.height;
+        if sensed.depth.len() != pixels {
+            return Err(format!(
+                "sensor gave {} depths, not {pixels}",
+                sensed.depth.len()
+            ));
+        }
+        depth.extend(sensed.depth.iter().flat_map(|v| v.to_le_bytes()));
+        list.push(serde_json::json!({
+            "time": t as f64 / scene.clip.fps as f64,
+            "head": pose_json(&d.headset),
+            "left": pose_json(&d.left),
+            "right": pose_json(&d.right),
+            "transform": xrmbt_core::glam::Mat4::from_rotation_translation(view.rotation, view.position).to_cols_array(),
+            "joints": pose.positions.iter().flat_map(|p| p.to_array()).collect::<Vec<f32>>(),
+        }));
+    }
+    let c = &scene.sensor;
+    let (near, far) = (c.near, 100.0f32);
+    // The OpenGL projection WebXR reports for this field of view.
+    let projection = [
+        1.0 / (c.fov_x / 2.0).tan(),
+        0.0,
+        0.0,
+        0.0,
+        0.0,
+        1.0 / (c.fov_y / 2.0).tan(),
+        0.0,
+        0.0,
+        0.0,
+        0.0,
+        (far + near) / (near - far),
+        -1.0,
+        0.0,
+        0.0,
+        2.0 * far * near / (near - far),
+        0.0,
+    ];
+    let json = serde_json::json!({
+        "clip": scene.clip.name,
+        "action": scene.clip.action,
+        "fps": scene.clip.fps,
+        "width": c.width,
+        "height": c.height,
+        "projectionMatrix": projection,
+        "normDepthBufferFromNormView": xrmbt_core::glam::Mat4::IDENTITY.to_cols_array(),
+        "frames": list,
+    });
+    std::fs::write(out.join("sequence.json"), json.to_string()).map_err(|e| e.to_string())?;
+    std::fs::write(out.join("depth.f32"), &depth).map_err(|e| e.to_string())?;
+    eprintln!("wrote {frames} frames of {file} to {}", out.display());
+    Ok(())
+}

@@ -9,6 +9,7 @@ const USAGE: &str = "usage:
   xrmbt data render FILE --frame N --out OUT.png [--body-seed S]
   xrmbt data table DIR [--out docs/DATA-table.md]  the checks of every clip under DIR
   xrmbt data build DIR --out OUT_DIR [--shapes K] [--seed S] [--val-subjects a,b]
+  xrmbt data sequence CLIP --out DIR [--frames N] [--body-seed S]
   xrmbt train synthesis --data DATASET --out RUN [--preset realtime|paper|regression]
         [--latent D] [--blocks N] [--window W] [--sampling-steps K] [--batch B] [--iters N]
         [--minutes M] [--lr 3e-4] [--seed S]     pre-train AGRoL's DiffMLP (resumes RUN)
@@ -30,6 +31,7 @@ fn main() -> ExitCode {
         ["data", "render", rest @ ..] => cli_data::render(rest),
         ["data", "table", rest @ ..] => cli_data::table(rest),
         ["data", "build", rest @ ..] => cli_data::build(rest),
+        ["data", "sequence", rest @ ..] => cli_data::sequence(rest),
         ["train", "synthesis", rest @ ..] => train::synthesis(rest),
         ["train", "spc-mpe", rest @ ..] => spc_mpe::train(rest),
         ["eval", rest @ ..] => eval::eval(rest),

@@ -241,14 +241,6 @@ impl Tracker {
         if !input.time.is_finite() {
             return fail(format!("time is {}, expected finite seconds", input.time));
         }
-        if let Some(p) = &self.previous {
-            if input.time < p.time {
-                return fail(format!(
-                    "time {} is before the previous frame's {}: time must increase",
-                    input.time, p.time
-                ));
-            }
-        }
         let head = rigid_pose("head", &input.head)?;
         let left = input
             .left
@@ -260,6 +252,14 @@ impl Tracker {
             .as_ref()
             .map(|p| rigid_pose("right", p))
             .transpose()?;
+        if let Some(p) = &self.previous {
+            if input.time < p.time {
+                return fail(format!(
+                    "time {} is before the previous frame's {}: time must increase",
+                    input.time, p.time
+                ));
+            }
+        }
         let view = match &input.depth {
             DepthInput::Image(img) => Some(self.check_image(img)?),
             DepthInput::Points(p) if p.len() % 3 != 0 => {
@@ -273,7 +273,13 @@ impl Tracker {
 
         let t0 = (self.clock)();
         let three_point = self.three_point(&head, left, right);
-        let sensor = match (&input.depth, &view) {
+        // A 3-point-only model has no use for depth: skip its preprocessing.
+        let depth = if self.uses_depth() {
+            &input.depth
+        } else {
+            &DepthInput::None
+        };
+        let sensor = match (depth, &view) {
             (DepthInput::Points(p), _) => {
                 self.world_points.clear();
                 self.world_points.extend(

@@ -1,0 +1,100 @@
+// The JS API in Node (CPU backend): bodies for every kind of odd-but-valid input, clear
+// errors for malformed input, and a tracker that stays usable after an error.
+import { test } from 'node:test';
+import assert from 'node:assert/strict';
+import { createBodyTracker, JOINT_NAMES } from '../../pkg/index.js';
+
+const pose = (position, orientation = [0, 0, 0, 1]) => ({ position, orientation });
+const frame = (time, extra = {}) => ({
+  time,
+  head: pose([0, 1.65, 0], [-0.26, 0, 0, 0.966]),
+  left: pose([-0.25, 1.1, -0.25]),
+  right: pose([0.25, 1.1, -0.25]),
+  ...extra,
+});
+const identity = [1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1];
+// 90° field of view, looking straight down from 1.6 m.
+const projection = [1, 0, 0, 0, 0, 1, 0, 0, 0, 0, -1.002, -1, 0, 0, -0.2002, 0];
+const down = [1, 0, 0, 0, 0, 0, -1, 0, 0, 1, 0, 0, 0, 1.6, 0, 1];
+const image = (width, height, data, format = 'float32', rawValueToMeters = 1) => ({
+  data, width, height, format, rawValueToMeters,
+  normDepthBufferFromNormView: identity, projectionMatrix: projection, transform: down,
+});
+const finite = (body) => [body.rotations, body.root, body.joints, body.evidence].every((a) => a.every(Number.isFinite));
+
+test('the body has the documented shape', async () => {
+  const tracker = await createBodyTracker({ backend: 'cpu' });
+  assert.equal(tracker.backend, 'cpu');
+  assert.equal(JOINT_NAMES.length, 22);
+  const body = tracker.track(frame(0));
+  assert.equal(body.rotations.length, 88);
+  assert.equal(body.root.length, 3);
+  assert.equal(body.joints.length, 66);
+  assert.equal(body.evidence.length, 22);
+  assert.ok(finite(body));
+  tracker.dispose();
+  assert.throws(() => tracker.track(frame(1)), /disposed/);
+});
+
+test('odd but valid input gives a plausible body without error', async () => {
+  const tracker = await createBodyTracker({ backend: 'auto' });
+  assert.equal(tracker.backend, 'cpu'); // Node has no WebGPU
+  const huge = new Float32Array(1000 * 1000).fill(1.5);
+  const u16 = new Uint16Array(64 * 64).fill(1500);
+  const la = new Uint8Array(u16.buffer); // luminance-alpha: two bytes per pixel
+  const inputs = [
+    { depth: null },
+    { left: null }, // lost controller
+    { left: null, right: null },
+    { depth: { points: new Float32Array(0) } }, // empty frame
+    { depth: image(0, 0, new Float32Array(0)) },
+    { depth: image(1000, 1000, huge) }, // 1 000 000 pixels
+    { depth: image(64, 64, u16, 'unsigned-short', 0.001) },
+    { depth: image(64, 64, la, 'luminance-alpha', 0.001) },
+    { depth: image(64, 64, huge.buffer.slice(0, 64 * 64 * 4)) }, // an ArrayBuffer
+  ];
+  let t = 0;
+  for (const extra of inputs) {
+    for (let k = 0; k < 10; k++) {
+      const body = tracker.track(frame((t += 1 / 72), extra));
+      assert.ok(finite(body), JSON.stringify(Object.keys(extra)));
+    }
+  }
+  // The floor patch under the user reads as body points, in every depth format.
+  const body = tracker.track(frame((t += 1 / 60), { depth: image(64, 64, la, 'luminance-alpha', 0.001) }));
+  assert.equal(body.points.length, 300);
+  assert.ok(body.points.every(Number.isFinite));
+  // The wrists follow the controllers (a lost one stays where it was).
+  const wrist = (b, j) => [0, 1, 2].map((k) => b.joints[3 * j + k]);
+  const moved = tracker.track(frame((t += 1 / 60), { left: pose([-0.3, 1.3, -0.3]) }));
+  assert.ok(wrist(moved, 20)[1] > 1.2, `left wrist ${wrist(moved, 20)}`);
+});
+
+test('malformed input throws an Error naming the field; the tracker goes on', async () => {
+  const tracker = await createBodyTracker({ backend: 'cpu' });
+  tracker.track(frame(1));
+  const cases = [
+    [frame(2, { head: pose([0, NaN, 0]) }), /head\.position\[1\].*NaN/],
+    [frame(2, { left: pose([0, 1]) }), /left\.position has 2 values, expected 3/],
+    [frame(2, { right: pose([0, 1, 0], [0, 0, 0, 0]) }), /right\.orientation has length 0/],
+    [frame(0.5), /time 0\.5 is before the previous frame's 1: time must increase/],
+    [frame(2, { time: 'soon' }), /time is string/],
+    [frame(2, { head: undefined }), /head must be/],
+    [frame(2, { depth: { points: new Float32Array(7) } }), /depth\.points has 7 values/],
+    [frame(2, { depth: image(4, 4, new Float32Array(15)) }), /depth\.data has 15 values/],
+    [frame(2, { depth: image(4, 4, new Float32Array(16), 'rgb') }), /depth\.format 'rgb' is unknown/],
+    [frame(2, { depth: image(4, 4, new Uint8Array(31), 'unsigned-short') }), /depth\.data has 31 bytes/],
+    [frame(2, { depth: { ...image(4, 4, new Float32Array(16)), projectionMatrix: new Array(16).fill(0) } }), /projectionMatrix is not invertible/],
+    [frame(2, { depth: { ...image(4, 4, new Float32Array(16)), transform: [1, 2] } }), /depth\.transform has 2 values/],
+    [frame(2, { depth: image(4, 4, new Float32Array(16), 'float32', -1) }), /rawValueToMeters is -1/],
+  ];
+  for (const [input, pattern] of cases) {
+    assert.throws(() => tracker.track(input), (e) => e instanceof Error && pattern.test(e.message), String(pattern));
+  }
+  assert.ok(finite(tracker.track(frame(2))));
+  tracker.reset();
+  assert.ok(finite(tracker.track(frame(0)))); // after reset time starts over
+  await assert.rejects(createBodyTracker({ backend: 'tpu' }), /options\.backend is 'tpu'/);
+  await assert.rejects(createBodyTracker({ backend: 'webgpu' }), /WebGPU/);
+  await assert.rejects(createBodyTracker({ model: new URL('file:///nonexistent/') }), /synthesis/);
+});

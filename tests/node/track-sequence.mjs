@@ -1,0 +1,45 @@
+// Tracks a simulated sequence (from `xrmbt data sequence`) through the public API of the
+// installed package and prints per-method errors as JSON. Used by package.test.mjs from a
+// temporary project that installed the packed tarball, so it imports 'xr-mbt' by name.
+import { readFileSync } from 'node:fs';
+import { createBodyTracker, JOINT_NAMES } from 'xr-mbt';
+
+const dir = process.argv[2];
+const seq = JSON.parse(readFileSync(`${dir}/sequence.json`, 'utf8'));
+const depth = readFileSync(`${dir}/depth.f32`);
+const pixels = seq.width * seq.height;
+const lower = ['l_hip', 'r_hip', 'l_knee', 'r_knee', 'l_ankle', 'r_ankle', 'l_foot', 'r_foot'].map((n) => JOINT_NAMES.indexOf(n));
+
+async function run(withDepth) {
+  const tracker = await createBodyTracker({ backend: 'cpu', depth: withDepth });
+  const sums = { mpjpe: 0, lower: 0, head: 0, wrist: 0, frames: 0, nan: 0, withPoints: 0 };
+  seq.frames.forEach((f, t) => {
+    const data = new Float32Array(depth.buffer, depth.byteOffset + t * pixels * 4, pixels);
+    const body = tracker.track({
+      time: f.time, head: f.head, left: f.left, right: f.right,
+      depth: {
+        data, width: seq.width, height: seq.height, format: 'float32', rawValueToMeters: 1,
+        normDepthBufferFromNormView: seq.normDepthBufferFromNormView,
+        projectionMatrix: seq.projectionMatrix, transform: f.transform,
+      },
+    });
+    const err = (j) => Math.hypot(...[0, 1, 2].map((k) => body.joints[3 * j + k] - f.joints[3 * j + k]));
+    if (![...body.joints, ...body.rotations, ...body.evidence].every(Number.isFinite)) sums.nan++;
+    let all = 0;
+    for (let j = 0; j < 22; j++) all += err(j);
+    sums.mpjpe += all / 22;
+    sums.lower += lower.reduce((s, j) => s + err(j), 0) / lower.length;
+    sums.head += err(15);
+    sums.wrist += (err(20) + err(21)) / 2;
+    sums.withPoints += body.points.length > 0 ? 1 : 0;
+    sums.frames++;
+  });
+  tracker.dispose();
+  const cm = (v) => (100 * v) / sums.frames;
+  return {
+    mpjpe_cm: cm(sums.mpjpe), lower_cm: cm(sums.lower), head_cm: cm(sums.head), wrist_cm: cm(sums.wrist),
+    frames: sums.frames, nan_frames: sums.nan, frames_with_points: sums.withPoints,
+  };
+}
+
+console.log(JSON.stringify({ clip: seq.clip, xrmbt: await run(true), synthesis: await run(false) }));
