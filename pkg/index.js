@@ -189,6 +189,11 @@ class BodyTracker {
     this.usesDepth = tracker.usesDepth();
     /** The canonical skeleton's rest offsets (joint from parent, metres, T-pose facing −Z). */
     this.restOffsets = restOffsets();
+    const [synthesis, spc, mpe] = tracker.macsPerFrame();
+    /** Multiply-adds per model frame of each network (a FLOP is two). */
+    this.macsPerFrame = { synthesis, spc, mpe };
+    /** The model's frame rate; display frames are resampled to it. */
+    this.modelRate = 60;
   }
 
   /**

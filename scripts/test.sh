@@ -16,4 +16,5 @@ scripts/build-pkg.sh
 scripts/fetch-clips.sh > /dev/null
 cargo build --release -p xrmbt-train
 ./target/release/xrmbt data sequence .cache/motions/humanoid3d_kick.txt --out .cache/sequences/kick 2> /dev/null
+./target/release/xrmbt track .cache/sequences/kick --out .cache/sequences/kick/reference.json 2> /dev/null
 XRMBT_SEQUENCE=.cache/sequences/kick node --test tests/node/

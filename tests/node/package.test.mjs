@@ -1,6 +1,7 @@
 // The npm package as a user gets it: `npm pack` pkg/, install the tarball into a temporary
 // project, track a simulated sequence through the public API only (tests/node/track-sequence.mjs).
-// Needs scripts/build-pkg.sh to have run and XRMBT_SEQUENCE=DIR from `xrmbt data sequence`.
+// Needs scripts/build-pkg.sh to have run and XRMBT_SEQUENCE=DIR from `xrmbt data sequence`
+// with DIR/reference.json from `xrmbt track` (the native run of the same tracker).
 import { test } from 'node:test';
 import assert from 'node:assert/strict';
 import { execFileSync } from 'node:child_process';
@@ -33,6 +34,9 @@ test('the packed tarball installs and tracks a simulated sequence', { timeout: 3
       assert.ok(m.mpjpe_cm < 40, `${method}: MPJPE ${m.mpjpe_cm} cm`);
     }
     assert.ok(out.xrmbt.frames_with_points > out.xrmbt.frames / 4, 'depth reached the tracker');
+    // The wasm build computes what the native build computes (`xrmbt track` wrote the reference).
+    const diff = out.xrmbt.max_joint_difference_vs_native_m;
+    assert.ok(diff !== null && diff < 1e-3, `wasm vs native joints differ by ${diff} m`);
     assert.equal(out.synthesis.frames_with_points, 0);
   } finally {
     rmSync(work, { recursive: true, force: true });

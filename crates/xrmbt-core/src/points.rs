@@ -88,6 +88,15 @@ pub struct DepthView {
     pub transform: Mat4,
 }
 
+/// The view-space rays of a depth buffer's sample grid (z = −1), cached between frames:
+/// they change only with the buffer size, `normDepthBufferFromNormView` or the projection.
+#[derive(Clone, Debug, Default)]
+pub struct DepthRays {
+    key: Option<(usize, usize, usize, [f32; 16], [f32; 16])>,
+    /// (buffer index, ray) per grid pixel.
+    rays: Vec<(usize, Vec3)>,
+}
+
 impl DepthView {
     /// Back-project a WebXR depth buffer into reference-space points, on a pixel grid of at
     /// most `max_samples` pixels. `depth(i)` is the depth in metres of buffer index `i` (row
@@ -99,6 +108,7 @@ impl DepthView {
         near: f32,
         far: f32,
         max_samples: usize,
+        rays: &mut DepthRays,
         out: &mut Vec<Vec3>,
     ) {
         out.clear();
@@ -107,29 +117,40 @@ impl DepthView {
             .sqrt()
             .ceil()
             .max(1.0) as usize;
-        let view_from_depth = self.norm_depth_buffer_from_norm_view.inverse();
-        let view_from_clip = self.projection.inverse();
-        for v in (0..h).step_by(stride) {
-            for u in (0..w).step_by(stride) {
-                let d = depth(v * w + u);
-                if !(d.is_finite() && d >= near && d <= far) {
-                    continue;
+        let key = (
+            w,
+            h,
+            stride,
+            self.norm_depth_buffer_from_norm_view.to_cols_array(),
+            self.projection.to_cols_array(),
+        );
+        if rays.key != Some(key) {
+            rays.rays.clear();
+            let view_from_depth = self.norm_depth_buffer_from_norm_view.inverse();
+            let view_from_clip = self.projection.inverse();
+            for v in (0..h).step_by(stride) {
+                for u in (0..w).step_by(stride) {
+                    let buffer = Vec4::new(
+                        (u as f32 + 0.5) / w as f32,
+                        (v as f32 + 0.5) / h as f32,
+                        0.0,
+                        1.0,
+                    );
+                    let n = view_from_depth * buffer;
+                    let clip = Vec4::new(2.0 * n.x - 1.0, 1.0 - 2.0 * n.y, -1.0, 1.0);
+                    let q = view_from_clip * clip;
+                    let ray = q.truncate() / q.w;
+                    if ray.z < -1e-9 && ray.is_finite() {
+                        rays.rays.push((v * w + u, ray / -ray.z));
+                    }
                 }
-                let buffer = Vec4::new(
-                    (u as f32 + 0.5) / w as f32,
-                    (v as f32 + 0.5) / h as f32,
-                    0.0,
-                    1.0,
-                );
-                let n = view_from_depth * buffer;
-                let clip = Vec4::new(2.0 * n.x - 1.0, 1.0 - 2.0 * n.y, -1.0, 1.0);
-                let q = view_from_clip * clip;
-                let ray = q.truncate() / q.w;
-                if ray.z >= -1e-9 {
-                    continue;
-                }
-                let p = ray * (d / -ray.z);
-                out.push(self.transform.transform_point3(p));
+            }
+            rays.key = Some(key);
+        }
+        for &(i, ray) in &rays.rays {
+            let d = depth(i);
+            if d.is_finite() && d >= near && d <= far {
+                out.push(self.transform.transform_point3(ray * d));
             }
         }
     }
@@ -164,11 +185,35 @@ impl Default for BodyFilter {
     }
 }
 
+/// A small multiplicative hasher for grid cells (the default SipHash dominates the filter's
+/// time, and the keys are not attacker-controlled).
+#[derive(Default)]
+struct CellHasher(u64);
+
+impl std::hash::Hasher for CellHasher {
+    fn finish(&self) -> u64 {
+        self.0
+    }
+    fn write(&mut self, bytes: &[u8]) {
+        for &b in bytes {
+            self.write_u32(b as u32);
+        }
+    }
+    fn write_i32(&mut self, i: i32) {
+        self.write_u32(i as u32);
+    }
+    fn write_u32(&mut self, i: u32) {
+        self.0 = (self.0.rotate_left(5) ^ i as u64).wrapping_mul(0x517c_c1b7_2722_0a95);
+    }
+}
+
+type CellCounts = HashMap<(i32, i32, i32), usize, std::hash::BuildHasherDefault<CellHasher>>;
+
 /// Buffers of the body filter, kept between frames so filtering allocates nothing once warm.
 #[derive(Clone, Debug, Default)]
 pub struct FilterScratch {
     near: Vec<usize>,
-    counts: HashMap<(i32, i32, i32), usize>,
+    counts: CellCounts,
 }
 
 impl BodyFilter {
@@ -470,7 +515,14 @@ mod tests {
             transform: Mat4::from_rotation_translation(sensor.rotation, sensor.position),
         };
         let mut got = Vec::new();
-        view.backproject(|i| depth[i], 0.1, 4.0, usize::MAX, &mut got);
+        view.backproject(
+            |i| depth[i],
+            0.1,
+            4.0,
+            usize::MAX,
+            &mut DepthRays::default(),
+            &mut got,
+        );
         assert_eq!(got.len(), expected.len());
         let worst = got
             .iter()
@@ -490,7 +542,14 @@ mod tests {
             ..view
         };
         let mut again = Vec::new();
-        view_flipped.backproject(|i| flipped[i], 0.1, 4.0, usize::MAX, &mut again);
+        view_flipped.backproject(
+            |i| flipped[i],
+            0.1,
+            4.0,
+            usize::MAX,
+            &mut DepthRays::default(),
+            &mut again,
+        );
         let mut a: Vec<[i64; 3]> = again
             .iter()
             .map(|p| (*p * 1e3).round().as_i64vec3().to_array())
@@ -508,7 +567,14 @@ mod tests {
             height: 1000,
             ..view
         };
-        big.backproject(|_| 1.0, 0.1, 4.0, 10_000, &mut got);
+        big.backproject(
+            |_| 1.0,
+            0.1,
+            4.0,
+            10_000,
+            &mut DepthRays::default(),
+            &mut got,
+        );
         assert!(got.len() <= 10_000 && got.len() > 5_000, "{}", got.len());
     }
 }

@@ -1,4 +1,62 @@
-//! CPU kernels on row-major f32 slices (matrixmultiply's sgemm for the products).
+//! CPU kernels on row-major f32 slices. Matrix products: matrixmultiply natively (its AVX/FMA
+//! kernels), gemm with SIMD128 in wasm.
+
+/// c[m × n] += a[m × k] · b[k × n], row-major with the given row strides.
+///
+/// # Safety
+/// The slices must hold the `m × k`, `k × n` and `m × n` elements the strides describe.
+#[allow(clippy::too_many_arguments)]
+unsafe fn matmul_acc(
+    m: usize,
+    k: usize,
+    n: usize,
+    a: *const f32,
+    a_rs: usize,
+    b: *const f32,
+    b_rs: usize,
+    c: *mut f32,
+    c_rs: usize,
+) {
+    #[cfg(target_arch = "wasm32")]
+    gemm::gemm(
+        m,
+        n,
+        k,
+        c,
+        1,
+        c_rs as isize,
+        true,
+        a,
+        1,
+        a_rs as isize,
+        b,
+        1,
+        b_rs as isize,
+        1.0f32,
+        1.0f32,
+        false,
+        false,
+        false,
+        gemm::Parallelism::None,
+    );
+    #[cfg(not(target_arch = "wasm32"))]
+    matrixmultiply::sgemm(
+        m,
+        k,
+        n,
+        1.0,
+        a,
+        a_rs as isize,
+        1,
+        b,
+        b_rs as isize,
+        1,
+        1.0,
+        c,
+        c_rs as isize,
+        1,
+    );
+}
 
 /// y[rows × out] = x[rows × inp] · w[inp × out] + b[out].
 pub fn linear(x: &[f32], rows: usize, w: &[f32], b: &[f32], inp: usize, out: usize, y: &mut [f32]) {
@@ -11,21 +69,16 @@ pub fn linear(x: &[f32], rows: usize, w: &[f32], b: &[f32], inp: usize, out: usi
     // SAFETY: the slices are at least as long as the strides and sizes passed describe
     // (checked above in debug builds, guaranteed by every caller's buffer sizing).
     unsafe {
-        matrixmultiply::sgemm(
+        matmul_acc(
             rows,
             inp,
             out,
-            1.0,
             x.as_ptr(),
-            inp as isize,
-            1,
+            inp,
             w.as_ptr(),
-            out as isize,
-            1,
-            1.0,
+            out,
             y.as_mut_ptr(),
-            out as isize,
-            1,
+            out,
         );
     }
 }
@@ -38,22 +91,7 @@ pub fn time_mix(m: &[f32], b: &[f32], x: &[f32], wo: usize, wi: usize, d: usize,
     }
     // SAFETY: as in `linear`.
     unsafe {
-        matrixmultiply::sgemm(
-            wo,
-            wi,
-            d,
-            1.0,
-            m.as_ptr(),
-            wi as isize,
-            1,
-            x.as_ptr(),
-            d as isize,
-            1,
-            1.0,
-            y.as_mut_ptr(),
-            d as isize,
-            1,
-        );
+        matmul_acc(wo, wi, d, m.as_ptr(), wi, x.as_ptr(), d, y.as_mut_ptr(), d);
     }
 }
 
@@ -70,8 +108,23 @@ pub fn layer_norm(x: &[f32], rows: usize, dim: usize, gamma: &[f32], beta: &[f32
     }
 }
 
+/// eˣ in f32 to about 2 ulp, branch-free so that loops over it vectorise (wasm has no exp
+/// instruction; libm's `expf` made SiLU a third of the synthesis time there).
+#[inline(always)]
+pub fn exp(x: f32) -> f32 {
+    let x = x.clamp(-87.0, 88.0);
+    let n = (x * std::f32::consts::LOG2_E).round();
+    // Cody–Waite: ln 2 split in two so that r = x − n·ln 2 keeps its precision.
+    let r = x - n * 0.693_145_75 - n * 1.428_606_8e-6;
+    let p = 1.0
+        + r * (1.0
+            + r * (0.5
+                + r * (0.166_666_57 + r * (0.041_666_93 + r * (0.008_333_79 + r * 0.001_388_9)))));
+    p * f32::from_bits(((n as i32 + 127) as u32) << 23)
+}
+
 pub fn silu(v: f32) -> f32 {
-    v / (1.0 + (-v).exp())
+    v / (1.0 + exp(-v))
 }
 
 pub fn silu_inplace(x: &mut [f32]) {

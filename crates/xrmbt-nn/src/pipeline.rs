@@ -130,6 +130,22 @@ impl Pipeline {
         self.nets.synthesis.config.window
     }
 
+    /// Multiply-adds per model frame of each stage: synthesis (all its sampling steps), SPC,
+    /// MPE. A FLOP is two of them.
+    pub fn macs_per_frame(&self) -> [usize; 3] {
+        let s = &self.nets.synthesis;
+        let evaluations = if s.config.diffusion {
+            s.config.sampling_steps
+        } else {
+            1
+        };
+        [
+            s.macs_per_evaluation() * evaluations,
+            self.nets.spc.as_ref().map_or(0, |n| n.macs_per_frame()),
+            self.nets.mpe.as_ref().map_or(0, |n| n.macs_per_window()),
+        ]
+    }
+
     pub fn has_depth_networks(&self) -> bool {
         self.nets.spc.is_some() && self.nets.mpe.is_some()
     }

@@ -6,5 +6,6 @@ pub mod eval;
 pub mod model;
 pub mod render;
 pub mod spc_mpe;
+pub mod track;
 pub mod train;
 pub mod windows;

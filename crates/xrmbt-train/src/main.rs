@@ -1,6 +1,6 @@
 //! `xrmbt`: the project's command line.
 
-use xrmbt_train::{cli_data, eval, spc_mpe, train};
+use xrmbt_train::{cli_data, eval, spc_mpe, track, train};
 
 use std::process::ExitCode;
 
@@ -17,7 +17,9 @@ const USAGE: &str = "usage:
         [--minutes M] [--pos-weight 0.01] [--ce-weight 0.1] [--spc-weight 0.01]
                                                SPC + MPE on the frozen synthesis (resumes RUN)
   xrmbt eval --weights DIR --mocap DIR --out results.json [--action-table] [--subjects a,b]
-        [--max-frames N] [--seed S]            IK baseline, AGRoL and XR-MBT on simulated headsets";
+        [--max-frames N] [--seed S]            IK baseline, AGRoL and XR-MBT on simulated headsets
+  xrmbt track SEQUENCE_DIR --out FILE.json [--weights DIR] [--no-depth]
+                                               the SDK tracker, natively, over a sequence";
 
 fn main() -> ExitCode {
     let args: Vec<String> = std::env::args().skip(1).collect();
@@ -35,6 +37,7 @@ fn main() -> ExitCode {
         ["train", "synthesis", rest @ ..] => train::synthesis(rest),
         ["train", "spc-mpe", rest @ ..] => spc_mpe::train(rest),
         ["eval", rest @ ..] => eval::eval(rest),
+        ["track", rest @ ..] => track::track(rest),
         ["--help"] | ["-h"] | ["help"] => {
             println!("{USAGE}");
             Ok(())

@@ -20,13 +20,14 @@ extern "C" {
     fn now() -> f64;
 }
 
+/// Milliseconds from a monotonic clock: `performance.now()` in wasm, `Instant` natively.
 #[cfg(target_arch = "wasm32")]
-fn clock_ms() -> f64 {
+pub fn clock_ms() -> f64 {
     now()
 }
 
 #[cfg(not(target_arch = "wasm32"))]
-fn clock_ms() -> f64 {
+pub fn clock_ms() -> f64 {
     use std::sync::OnceLock;
     use std::time::Instant;
     static START: OnceLock<Instant> = OnceLock::new();
@@ -178,6 +179,12 @@ impl WasmTracker {
         self.inner.reset();
     }
 
+    /// Multiply-adds per model frame: synthesis, SPC, MPE.
+    #[wasm_bindgen(js_name = macsPerFrame)]
+    pub fn macs_per_frame(&self) -> Vec<f64> {
+        self.inner.macs_per_frame().map(|m| m as f64).to_vec()
+    }
+
     /// Pointer to the output record (`outputLayout()[9]` floats) in the module's memory.
     #[wasm_bindgen(js_name = outputPtr)]
     pub fn output_ptr(&self) -> *const f32 {
@@ -292,4 +299,19 @@ impl WasmTracker {
             .map(|_| ())
             .map_err(|e| JsError::new(&e.0))
     }
+}
+
+/// Kernel benchmark: milliseconds per `linear` of `rows × inp → out` (for docs/PERF.md).
+#[wasm_bindgen(js_name = benchLinear)]
+pub fn bench_linear(rows: u32, inp: u32, out: u32, iterations: u32) -> f64 {
+    let (rows, inp, out) = (rows as usize, inp as usize, out as usize);
+    let x = vec![0.5f32; rows * inp];
+    let w = vec![0.01f32; inp * out];
+    let b = vec![0.0f32; out];
+    let mut y = vec![0.0f32; rows * out];
+    let start = clock_ms();
+    for _ in 0..iterations.max(1) {
+        xrmbt_nn::cpu::linear(&x, rows, &w, &b, inp, out, &mut y);
+    }
+    (clock_ms() - start) / iterations.max(1) as f64
 }

@@ -6,7 +6,7 @@ use xrmbt_core::devices::DeviceConfig;
 use xrmbt_core::features::{RigidPose, ThreePoint};
 use xrmbt_core::glam::{Mat4, Quat, Vec3};
 use xrmbt_core::heading::HeadingFrame;
-use xrmbt_core::points::{BodyPoints, DepthView, NUM_POINTS};
+use xrmbt_core::points::{BodyPoints, DepthRays, DepthView, NUM_POINTS};
 use xrmbt_core::skeleton::NUM_JOINTS;
 use xrmbt_core::Rng;
 use xrmbt_nn::config::NUM_CLASSES;
@@ -176,6 +176,7 @@ pub struct Tracker {
     clock: fn() -> f64,
     /// Back-projected depth of the current frame, world space (reused).
     world_points: Vec<Vec3>,
+    rays: DepthRays,
     /// Body points waiting for the next model frame, and the sensor position.
     pending: Vec<Vec3>,
     pending_sensor: Option<Vec3>,
@@ -200,6 +201,7 @@ impl Tracker {
             seed,
             clock,
             world_points: Vec::with_capacity(MAX_DEPTH_SAMPLES),
+            rays: DepthRays::default(),
             pending: Vec::with_capacity(NUM_POINTS),
             pending_sensor: None,
             previous: None,
@@ -214,6 +216,11 @@ impl Tracker {
     /// Whether the model has SPC + MPE (uses depth) or is 3-point only.
     pub fn uses_depth(&self) -> bool {
         self.pipeline.has_depth_networks()
+    }
+
+    /// Multiply-adds per model frame: synthesis, SPC, MPE.
+    pub fn macs_per_frame(&self) -> [usize; 3] {
+        self.pipeline.macs_per_frame()
     }
 
     /// Forget the session (a new user, a teleport): the next frame starts afresh.
@@ -298,6 +305,7 @@ impl Tracker {
                         near,
                         far,
                         MAX_DEPTH_SAMPLES,
+                        &mut self.rays,
                         &mut self.world_points,
                     ),
                     DepthData::Uint16(d) => view.backproject(
@@ -305,6 +313,7 @@ impl Tracker {
                         near,
                         far,
                         MAX_DEPTH_SAMPLES,
+                        &mut self.rays,
                         &mut self.world_points,
                     ),
                 }

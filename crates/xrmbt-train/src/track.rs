@@ -1,0 +1,104 @@
+//! `xrmbt track SEQUENCE_DIR --weights DIR --out FILE.json [--no-depth]`: runs the SDK's
+//! tracker natively over a sequence from `xrmbt data sequence`, exactly as the npm package
+//! does in wasm (same code, same inputs): the reference the package's parity test compares
+//! against, and the native per-stage timings.
+
+use crate::cli_data::flag;
+use serde_json::Value;
+use std::path::Path;
+use xrmbt_nn::model::load_networks_dir;
+use xrmbt_web::tracker::{out, DepthData, DepthImage, DepthInput, PoseInput, TrackInput, Tracker};
+
+fn floats<const N: usize>(v: &Value, field: &str) -> Result<[f32; N], String> {
+    let a = v
+        .as_array()
+        .filter(|a| a.len() == N)
+        .ok_or(format!("{field}: expected {N} numbers"))?;
+    let mut out = [0.0; N];
+    for (o, x) in out.iter_mut().zip(a) {
+        *o = x.as_f64().ok_or(format!("{field}: not a number"))? as f32;
+    }
+    Ok(out)
+}
+
+fn pose(v: &Value, field: &str) -> Result<PoseInput, String> {
+    Ok(PoseInput {
+        position: floats(&v["position"], &format!("{field}.position"))?,
+        orientation: floats(&v["orientation"], &format!("{field}.orientation"))?,
+    })
+}
+
+pub fn track(args: &[&str]) -> Result<(), String> {
+    let dir = Path::new(
+        args.first()
+            .filter(|a| !a.starts_with("--"))
+            .ok_or("track needs a sequence folder (from `xrmbt data sequence`)")?,
+    );
+    let weights = flag(args, "--weights").unwrap_or("pkg/models/default");
+    let out_path = flag(args, "--out").ok_or("track needs --out FILE.json")?;
+    let with_depth = !args.contains(&"--no-depth");
+    let seq: Value = serde_json::from_str(
+        &std::fs::read_to_string(dir.join("sequence.json")).map_err(|e| e.to_string())?,
+    )
+    .map_err(|e| e.to_string())?;
+    let bytes = std::fs::read(dir.join("depth.f32")).map_err(|e| e.to_string())?;
+    let depth: Vec<f32> = bytes
+        .chunks_exact(4)
+        .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+        .collect();
+    let (w, h) = (
+        seq["width"].as_u64().unwrap_or(0) as usize,
+        seq["height"].as_u64().unwrap_or(0) as usize,
+    );
+    let projection: [f32; 16] = floats(&seq["projectionMatrix"], "projectionMatrix")?;
+    let norm: [f32; 16] = floats(
+        &seq["normDepthBufferFromNormView"],
+        "normDepthBufferFromNormView",
+    )?;
+    let frames = seq["frames"].as_array().ok_or("sequence has no frames")?;
+    if depth.len() != frames.len() * w * h {
+        return Err(format!(
+            "depth.f32 has {} values, expected {} frames × {w} × {h}",
+            depth.len(),
+            frames.len()
+        ));
+    }
+    let nets = load_networks_dir(Path::new(weights), with_depth)?;
+    let mut tracker = Tracker::new(nets, 1, xrmbt_web::clock_ms);
+    let (mut joints, mut stage_ms) = (Vec::new(), Vec::new());
+    for (t, f) in frames.iter().enumerate() {
+        let input = TrackInput {
+            time: f["time"].as_f64().ok_or("frame without time")?,
+            head: pose(&f["head"], "head")?,
+            left: Some(pose(&f["left"], "left")?),
+            right: Some(pose(&f["right"], "right")?),
+            depth: DepthInput::Image(DepthImage {
+                data: DepthData::Float32(&depth[t * w * h..(t + 1) * w * h]),
+                width: w,
+                height: h,
+                raw_value_to_meters: 1.0,
+                norm_depth_buffer_from_norm_view: norm,
+                projection_matrix: projection,
+                transform: floats(&f["transform"], "transform")?,
+            }),
+        };
+        let o = tracker.track(&input).map_err(|e| e.0)?;
+        joints.push(o[out::JOINTS..out::JOINTS + 66].to_vec());
+        stage_ms.push(o[out::STAGE_MS..out::STAGE_MS + 5].to_vec());
+    }
+    let median = |k: usize| {
+        let mut v: Vec<f32> = stage_ms.iter().map(|s| s[k]).collect();
+        v.sort_by(f32::total_cmp);
+        v[v.len() / 2]
+    };
+    let stages = ["depth", "features", "synthesis", "spc", "mpe"];
+    let medians: serde_json::Map<String, Value> = stages
+        .iter()
+        .enumerate()
+        .map(|(k, s)| (s.to_string(), Value::from(median(k))))
+        .collect();
+    eprintln!("median ms per stage (native, one thread): {medians:?}");
+    let json = serde_json::json!({ "joints": joints, "median_ms": medians });
+    std::fs::write(out_path, json.to_string()).map_err(|e| e.to_string())?;
+    Ok(())
+}

@@ -1,0 +1,127 @@
+// Hand-written types of the xr-mbt public API (index.js).
+
+/** [x, y, z] in metres, in the reference space (`local-floor`: y up, floor at 0). */
+export type Vec3Like = ArrayLike<number> | { x: number; y: number; z: number };
+/** Quaternion [x, y, z, w]. */
+export type QuatLike = ArrayLike<number> | { x: number; y: number; z: number; w: number };
+/** 16 numbers, column-major (WebXR), or an XRRigidTransform. */
+export type Mat4Like = ArrayLike<number> | { matrix: ArrayLike<number> };
+
+export interface PoseInput {
+  position: Vec3Like;
+  orientation: QuatLike;
+}
+
+/** Reference-space points (N × 3), already back-projected. */
+export interface DepthPoints {
+  points: Float32Array | number[];
+}
+
+/** An XRCPUDepthInformation-shaped depth frame. */
+export interface DepthImage {
+  data: ArrayBuffer | ArrayBufferView;
+  width: number;
+  height: number;
+  /** Default 'float32'. 'luminance-alpha' is read as one little-endian u16 per pixel. */
+  format?: 'float32' | 'luminance-alpha' | 'unsigned-short';
+  /** Default 1. */
+  rawValueToMeters?: number;
+  normDepthBufferFromNormView: Mat4Like;
+  /** The depth view's projection matrix. */
+  projectionMatrix: Mat4Like;
+  /** The depth view's pose in the reference space. */
+  transform: Mat4Like;
+}
+
+export interface TrackInput {
+  /** Seconds, increasing (e.g. XRFrame.predictedDisplayTime / 1000). */
+  time: number;
+  /** Viewer (headset) pose. */
+  head: PoseInput;
+  /** Controller grip poses; null while a controller is not tracked. */
+  left?: PoseInput | null;
+  right?: PoseInput | null;
+  depth?: DepthPoints | DepthImage | null;
+}
+
+export interface StageMilliseconds {
+  depth: number;
+  features: number;
+  synthesis: number;
+  spc: number;
+  mpe: number;
+  total: number;
+}
+
+export interface Body {
+  time: number;
+  /** 22 × (x, y, z, w): local joint rotations of the canonical skeleton (JOINT_NAMES order;
+   * the pelvis's is its world rotation). Rest pose: T-pose facing −Z, frames world-aligned. */
+  rotations: Float32Array;
+  /** Pelvis world position. */
+  root: Float32Array;
+  /** 22 × 3 world joint positions. */
+  joints: Float32Array;
+  /** 22 values: 0 = synthesised … 1 = seen in this frame's depth. */
+  evidence: Float32Array;
+  /** The sampled body points the networks used this frame (N × 3, world). */
+  points: Float32Array;
+  /** Their most likely SPC class: joint index, or BACKGROUND_LABEL. */
+  labels: Int8Array;
+  /** Model frames (60 Hz) run by this call: 0 when the display runs faster than the model. */
+  modelFrames: number;
+  milliseconds: StageMilliseconds;
+}
+
+export interface TrackerOptions {
+  /** 'auto' (default): WebGPU where available, else CPU. This release runs on the CPU. */
+  backend?: 'auto' | 'webgpu' | 'cpu';
+  /** A model directory URL (default: the bundled models/default/). */
+  model?: string | URL;
+  /** Seed of the session's diffusion noise (default 1). */
+  seed?: number;
+  /** false: the 3-point synthesis only, ignoring depth (default true). */
+  depth?: boolean;
+}
+
+export interface XRFrameOptions {
+  /** The session's WebGL2 context: needed for 'gpu-optimized' depth (Quest Browser). */
+  gl?: WebGL2RenderingContext;
+}
+
+export interface BodyTracker {
+  readonly backend: 'webgpu' | 'cpu';
+  readonly usesDepth: boolean;
+  readonly modelRate: number;
+  readonly restOffsets: number[];
+  readonly macsPerFrame: { synthesis: number; spc: number; mpe: number };
+  /** Throws an Error naming the field on malformed input; the tracker stays usable. */
+  track(input: TrackInput): Body;
+  /** Reads the viewer, controller grips and depth itself. Null before the first pose. */
+  trackXRFrame(frame: XRFrame, referenceSpace: XRReferenceSpace, options?: XRFrameOptions): Body | null;
+  reset(): void;
+  dispose(): void;
+}
+
+export function createBodyTracker(options?: TrackerOptions): Promise<BodyTracker>;
+
+export const JOINT_NAMES: readonly string[];
+export const JOINT_PARENTS: readonly number[];
+export const BACKGROUND_LABEL: number;
+
+export interface RetargetOptions {
+  /** The rig's forward at rest: '+z' (default: glTF, VRM 1.0, Mixamo) or '-z'. */
+  facing?: '+z' | '-z';
+  /** Put the hips at body.root, scaled to the rig's hip height (default true). */
+  moveRoot?: boolean;
+}
+
+/** Canonical joint name → rig bone name. */
+export type BoneMap = Readonly<Record<string, string>>;
+export const MIXAMO_BONE_MAP: BoneMap;
+export const VRM_BONE_MAP: BoneMap;
+
+/** Pose a three.js Skeleton; call it the first time with the rig in its bind pose. */
+export function applyToSkeleton(skeleton: unknown, body: Body, boneMap?: BoneMap, options?: RetargetOptions): void;
+/** Pose a three-vrm VRM through its normalised humanoid bones (then call vrm.update(dt)). */
+export function applyToVRM(vrm: unknown, body: Body, options?: RetargetOptions): void;
