@@ -17,4 +17,5 @@ scripts/fetch-clips.sh > /dev/null
 cargo build --release -p xrmbt-train
 ./target/release/xrmbt data sequence .cache/motions/humanoid3d_kick.txt --out .cache/sequences/kick 2> /dev/null
 ./target/release/xrmbt track .cache/sequences/kick --out .cache/sequences/kick/reference.json 2> /dev/null
+(cd tests && npm install --silent --no-audit --no-fund)
 XRMBT_SEQUENCE=.cache/sequences/kick node --test tests/node/

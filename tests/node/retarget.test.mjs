@@ -1,0 +1,68 @@
+// applyToSkeleton on a Mixamo-named three.js rig that faces +Z and whose bones have arbitrary
+// rest frames (as exported rigs do): after posing, every bone points where the tracked body's
+// bone points.
+import { test } from 'node:test';
+import assert from 'node:assert/strict';
+import * as THREE from 'three';
+import { applyToSkeleton, createBodyTracker, JOINT_NAMES, JOINT_PARENTS, MIXAMO_BONE_MAP } from '../../pkg/index.js';
+
+function rig(restOffsets) {
+  const half = new THREE.Quaternion().setFromAxisAngle(new THREE.Vector3(0, 1, 0), Math.PI);
+  const world = [];
+  const bones = [];
+  for (let j = 0; j < 22; j++) {
+    const p = JOINT_PARENTS[j];
+    const offset = new THREE.Vector3(...restOffsets.slice(3 * j, 3 * j + 3)).applyQuaternion(half);
+    const position = p < 0 ? new THREE.Vector3(0, 0.97, 0) : world[p].position.clone().add(offset);
+    // An arbitrary rest frame per bone.
+    const rotation = new THREE.Quaternion().setFromEuler(new THREE.Euler(0.3 * j, -0.2 * j, 0.1 * j + 0.5));
+    world.push({ position, rotation });
+    const bone = new THREE.Bone();
+    bone.name = `mixamorig:${MIXAMO_BONE_MAP[JOINT_NAMES[j]]}`;
+    if (p < 0) {
+      bone.position.copy(position);
+      bone.quaternion.copy(rotation);
+    } else {
+      const parentInv = world[p].rotation.clone().invert();
+      bone.position.copy(position.clone().sub(world[p].position).applyQuaternion(parentInv));
+      bone.quaternion.copy(parentInv.multiply(rotation));
+      bones[p].add(bone);
+    }
+    bones.push(bone);
+  }
+  const armature = new THREE.Group();
+  armature.add(bones[0]);
+  armature.updateMatrixWorld(true);
+  return { armature, skeleton: new THREE.Skeleton(bones) };
+}
+
+test('applyToSkeleton poses a +Z-facing rig with arbitrary bone frames like the body', async () => {
+  const tracker = await createBodyTracker({ backend: 'cpu' });
+  const { armature, skeleton } = rig(tracker.restOffsets);
+  applyToSkeleton(skeleton, tracker.track({ time: 0, head: { position: [0, 1.6, 0], orientation: [0, 0, 0, 1] } }));
+  let body;
+  for (let i = 1; i < 40; i++) {
+    const s = Math.sin(i / 6) * 0.3;
+    body = tracker.track({
+      time: i / 60,
+      head: { position: [0.2, 1.5, -0.1], orientation: [-0.2, 0.3, 0, 0.93] },
+      left: { position: [-0.1, 1.2 + s, -0.45], orientation: [0, 0, 0, 1] },
+      right: { position: [0.45, 0.9 - s, -0.2], orientation: [0, 0, 0, 1] },
+    });
+  }
+  applyToSkeleton(skeleton, body);
+  armature.updateMatrixWorld(true);
+  const at = (j) => skeleton.bones[j].getWorldPosition(new THREE.Vector3());
+  const joint = (j) => new THREE.Vector3(...body.joints.slice(3 * j, 3 * j + 3));
+  let worst = 0;
+  for (let j = 1; j < 22; j++) {
+    const p = JOINT_PARENTS[j];
+    const a = at(j).sub(at(p)).normalize();
+    const b = joint(j).sub(joint(p)).normalize();
+    worst = Math.max(worst, a.angleTo(b));
+  }
+  assert.ok(worst < 1e-3, `worst bone direction difference ${worst} rad`);
+  // The hips follow the body's root.
+  assert.ok(at(0).distanceTo(joint(0)) < 0.05, `hips ${at(0).toArray()} vs ${joint(0).toArray()}`);
+  assert.throws(() => applyToSkeleton(skeleton, { rotations: [] }), /body must be a Body/);
+});
