@@ -1,15 +1,28 @@
 #!/usr/bin/env bash
-# The main job on a fresh machine, until the web demo exists: fetch a registry clip and the
-# body model, build the CLI, and render what the simulator sees (body, skeleton, headset
-# frustum, labelled points, headset depth image) for a few clips into out/demo/.
+# The demo on a fresh machine: builds the npm package (wasm + bundled weights), the CLI, the
+# demo's clips (DeepMimic motions from PyPI pybullet, played through the simulated headset,
+# controllers and depth sensor into web/assets/sequences) and three.js, then serves the page.
+#   scripts/demo.sh [--port 8080] [--host 127.0.0.1] [--build-only]
 set -euo pipefail
 cd "$(dirname "$0")/.."
 scripts/fetch-anny.sh > /dev/null
 clips=$(scripts/fetch-clips.sh)
+scripts/build-pkg.sh
 cargo build --release -p xrmbt-train
-mkdir -p out/demo
-for name in walk kick dance_a crawl; do
-  ./target/release/xrmbt data inspect "$clips/humanoid3d_$name.txt" > "out/demo/$name.json"
-  ./target/release/xrmbt data render "$clips/humanoid3d_$name.txt" --frame legs --body-seed 3 --out "out/demo/$name.png"
+out=web/assets/sequences
+mkdir -p "$out"
+entries=()
+for name in kick walk dance_a punch spinkick jump; do
+  if [ ! -f "$out/$name/depth.u16" ]; then
+    ./target/release/xrmbt data sequence "$clips/humanoid3d_$name.txt" --out "$out/$name" --depth-u16 --body-seed 3
+  fi
+  action=$(./target/release/xrmbt data inspect "$clips/humanoid3d_$name.txt" | python3 -c 'import json,sys; print(json.load(sys.stdin)["action"])')
+  entries+=("{\"name\": \"$name\", \"action\": \"$action\"}")
 done
-echo "Pictures and clip checks are in out/demo/ (open the PNGs)."
+(IFS=,; echo "[${entries[*]}]") > "$out/index.json"
+(cd web && npm install --silent --no-audit --no-fund)
+if [[ " $* " == *" --build-only "* ]]; then
+  exit 0
+fi
+args=("$@")
+exec node scripts/serve.mjs "${args[@]}"

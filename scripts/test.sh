@@ -19,3 +19,6 @@ cargo build --release -p xrmbt-train
 ./target/release/xrmbt track .cache/sequences/kick --out .cache/sequences/kick/reference.json 2> /dev/null
 (cd tests && npm install --silent --no-audit --no-fund)
 XRMBT_SEQUENCE=.cache/sequences/kick node --test tests/node/
+# End to end: the demo page in headless Chromium (skips with a message without /usr/bin/chromium).
+scripts/demo.sh --build-only > /dev/null
+node --test tests/e2e/

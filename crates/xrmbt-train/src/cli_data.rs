@@ -324,11 +324,12 @@ pub fn build(args: &[&str]) -> Result<(), String> {
     Ok(())
 }
 
-/// `xrmbt data sequence CLIP --out DIR [--frames N] [--body-seed S]`: what a WebXR page would
+/// `xrmbt data sequence CLIP --out DIR [--frames N] [--body-seed S] [--depth-u16]`: what a WebXR page would
 /// see while the clip plays, for the SDK's own tests and benchmarks — `DIR/sequence.json`
 /// (per frame: time, viewer and grip poses, the depth view's transform, ground-truth joints)
 /// and `DIR/depth.f32` (per frame the sensor's width × height view depths, little-endian f32,
-/// 0 = no reading, row 0 at the top, as `XRCPUDepthInformation` `float32` data).
+/// 0 = no reading, row 0 at the top, as `XRCPUDepthInformation` `float32` data; with
+/// `--depth-u16`, `DIR/depth.u16`: millimetres as `unsigned-short` data, half the size).
 pub fn sequence(args: &[&str]) -> Result<(), String> {
     let file = args
         .first()
@@ -342,6 +343,7 @@ pub fn sequence(args: &[&str]) -> Result<(), String> {
         })
     };
     let seed = number("--body-seed", 1)?;
+    let u16_depth = args.contains(&"--depth-u16");
     let scene = Scene::new(Path::new(file), Some(seed))?;
     let frames = (number("--frames", u64::MAX)? as usize).min(scene.clip.frames());
     std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
@@ -369,7 +371,12 @@ pub fn sequence(args: &[&str]) -> Result<(), String> {
                 sensed.depth.len()
             ));
         }
-        depth.extend(sensed.depth.iter().flat_map(|v| v.to_le_bytes()));
+        if u16_depth {
+            let mm = |v: f32| (v * 1000.0).round().clamp(0.0, u16::MAX as f32) as u16;
+            depth.extend(sensed.depth.iter().flat_map(|v| mm(*v).to_le_bytes()));
+        } else {
+            depth.extend(sensed.depth.iter().flat_map(|v| v.to_le_bytes()));
+        }
         list.push(serde_json::json!({
             "time": t as f64 / scene.clip.fps as f64,
             "head": pose_json(&d.headset),
@@ -377,6 +384,7 @@ pub fn sequence(args: &[&str]) -> Result<(), String> {
             "right": pose_json(&d.right),
             "transform": xrmbt_core::glam::Mat4::from_rotation_translation(view.rotation, view.position).to_cols_array(),
             "joints": pose.positions.iter().flat_map(|p| p.to_array()).collect::<Vec<f32>>(),
+            "rotations": scene.clip.local[t].iter().flat_map(|q| q.to_array()).collect::<Vec<f32>>(),
         }));
     }
     let c = &scene.sensor;
@@ -404,14 +412,18 @@ pub fn sequence(args: &[&str]) -> Result<(), String> {
         "clip": scene.clip.name,
         "action": scene.clip.action,
         "fps": scene.clip.fps,
+        "offsets": scene.body.skeleton.offsets.iter().flat_map(|o| o.to_array()).collect::<Vec<f32>>(),
         "width": c.width,
         "height": c.height,
         "projectionMatrix": projection,
         "normDepthBufferFromNormView": xrmbt_core::glam::Mat4::IDENTITY.to_cols_array(),
+        "depthFormat": if u16_depth { "unsigned-short" } else { "float32" },
+        "rawValueToMeters": if u16_depth { 0.001 } else { 1.0 },
         "frames": list,
     });
     std::fs::write(out.join("sequence.json"), json.to_string()).map_err(|e| e.to_string())?;
-    std::fs::write(out.join("depth.f32"), &depth).map_err(|e| e.to_string())?;
+    let name = if u16_depth { "depth.u16" } else { "depth.f32" };
+    std::fs::write(out.join(name), &depth).map_err(|e| e.to_string())?;
     eprintln!("wrote {frames} frames of {file} to {}", out.display());
     Ok(())
 }

@@ -9,7 +9,7 @@ const USAGE: &str = "usage:
   xrmbt data render FILE --frame N --out OUT.png [--body-seed S]
   xrmbt data table DIR [--out docs/DATA-table.md]  the checks of every clip under DIR
   xrmbt data build DIR --out OUT_DIR [--shapes K] [--seed S] [--val-subjects a,b]
-  xrmbt data sequence CLIP --out DIR [--frames N] [--body-seed S]
+  xrmbt data sequence CLIP --out DIR [--frames N] [--body-seed S] [--depth-u16]
   xrmbt train synthesis --data DATASET --out RUN [--preset realtime|paper|regression]
         [--latent D] [--blocks N] [--window W] [--sampling-steps K] [--batch B] [--iters N]
         [--minutes M] [--lr 3e-4] [--seed S]     pre-train AGRoL's DiffMLP (resumes RUN)

@@ -1,0 +1,313 @@
+// The xr-mbt demo. Simulator mode (default): plays motion clips through the real SDK — the
+// headset, controller and depth-sensor streams were simulated from the clip at build time
+// (`xrmbt data sequence`) and are fed to `tracker.track` frame by frame, next to a 3-point-only
+// tracker and the ground truth. WebXR mode: "Enter AR" tracks the user with `trackXRFrame` and
+// shows their avatar mirrored in front of them.
+import * as THREE from 'three';
+import { OrbitControls } from 'three/addons/controls/OrbitControls.js';
+import { createBodyTracker, JOINT_NAMES, BACKGROUND_LABEL } from 'xr-mbt';
+import { Avatar } from './avatar.js';
+import { Recorder } from './recorder.js';
+
+const $ = (id) => document.getElementById(id);
+const LOWER = ['l_hip', 'r_hip', 'l_knee', 'r_knee', 'l_ankle', 'r_ankle', 'l_foot', 'r_foot'].map((n) => JOINT_NAMES.indexOf(n));
+const params = new URLSearchParams(location.search);
+
+// --- scene ---------------------------------------------------------------------------------
+const renderer = new THREE.WebGLRenderer({ canvas: $('view'), antialias: true, preserveDrawingBuffer: true });
+renderer.setPixelRatio(Math.min(devicePixelRatio, 2));
+renderer.xr.enabled = true;
+const scene = new THREE.Scene();
+scene.background = new THREE.Color(0x15171c);
+const camera = new THREE.PerspectiveCamera(50, 1, 0.05, 50);
+camera.position.set(2.2, 1.6, 2.6);
+const controls = new OrbitControls(camera, renderer.domElement);
+controls.target.set(0, 1, 0);
+scene.add(new THREE.HemisphereLight(0xffffff, 0x334455, 2.2));
+const sun = new THREE.DirectionalLight(0xffffff, 1.5);
+sun.position.set(2, 4, 3);
+scene.add(sun);
+const grid = new THREE.GridHelper(10, 20, 0x556070, 0x2a303a);
+scene.add(grid);
+
+function resize() {
+  const w = innerWidth;
+  const h = innerHeight;
+  renderer.setSize(w, h, false);
+  camera.aspect = w / h;
+  camera.updateProjectionMatrix();
+}
+addEventListener('resize', resize);
+resize();
+
+// Point colours by SPC label: left side warm, right side cool, centre grey-white, background dim.
+const labelColors = JOINT_NAMES.map((name) => new THREE.Color(name.startsWith('l_') ? 0xff8a3d : name.startsWith('r_') ? 0x3da5ff : 0xe8e8e8));
+labelColors[BACKGROUND_LABEL] = new THREE.Color(0x555555);
+const pointGeometry = new THREE.BufferGeometry();
+pointGeometry.setAttribute('position', new THREE.BufferAttribute(new Float32Array(300), 3));
+pointGeometry.setAttribute('color', new THREE.BufferAttribute(new Float32Array(300), 3));
+const points = new THREE.Points(pointGeometry, new THREE.PointsMaterial({ size: 0.03, vertexColors: true }));
+points.frustumCulled = false;
+scene.add(points);
+
+const frustum = new THREE.LineSegments(new THREE.BufferGeometry(), new THREE.LineBasicMaterial({ color: 0x8fd0ff, transparent: true, opacity: 0.6 }));
+frustum.geometry.setAttribute('position', new THREE.BufferAttribute(new Float32Array(16 * 3), 3));
+frustum.frustumCulled = false;
+scene.add(frustum);
+
+const deviceMaterial = new THREE.MeshStandardMaterial({ color: 0x222222, roughness: 0.4 });
+const headset = new THREE.Mesh(new THREE.BoxGeometry(0.18, 0.1, 0.1), deviceMaterial);
+const grips = [0, 1].map(() => new THREE.Mesh(new THREE.CylinderGeometry(0.02, 0.02, 0.12, 12), deviceMaterial));
+scene.add(headset, ...grips);
+
+function updatePoints(body) {
+  const n = body.points.length / 3;
+  const pos = pointGeometry.attributes.position.array;
+  const col = pointGeometry.attributes.color.array;
+  pos.set(body.points);
+  for (let i = 0; i < n; i++) labelColors[body.labels[i]]?.toArray(col, 3 * i);
+  pointGeometry.setDrawRange(0, n);
+  pointGeometry.attributes.position.needsUpdate = true;
+  pointGeometry.attributes.color.needsUpdate = true;
+}
+
+function updateFrustum(projection, transform, far = 1.6) {
+  const m = new THREE.Matrix4().fromArray(transform);
+  const tx = far / projection[0];
+  const ty = far / projection[5];
+  const o = new THREE.Vector3().applyMatrix4(m);
+  const c = [[-tx, ty], [tx, ty], [tx, -ty], [-tx, -ty]].map(([x, y]) => new THREE.Vector3(x, y, -far).applyMatrix4(m));
+  const segments = [o, c[0], o, c[1], o, c[2], o, c[3], c[0], c[1], c[1], c[2], c[2], c[3], c[3], c[0]];
+  const a = frustum.geometry.attributes.position;
+  segments.forEach((v, i) => v.toArray(a.array, 3 * i));
+  a.needsUpdate = true;
+}
+
+function setDevice(mesh, pose) {
+  mesh.position.fromArray(pose.position);
+  mesh.quaternion.fromArray(pose.orientation);
+}
+
+// --- trackers --------------------------------------------------------------------------------
+let full = null;
+let threePoint = null;
+async function makeTrackers(backend) {
+  full?.dispose();
+  threePoint?.dispose();
+  try {
+    full = await createBodyTracker({ backend });
+    threePoint = await createBodyTracker({ backend, depth: false });
+    $('backend-used').textContent = `running on: ${full.backend}`;
+  } catch (e) {
+    $('backend-used').textContent = `${e.message} — using auto`;
+    $('backend').value = 'auto';
+    full = await createBodyTracker({ backend: 'auto' });
+    threePoint = await createBodyTracker({ backend: 'auto', depth: false });
+  }
+  xrAvatar?.group.removeFromParent();
+  xrAvatar = new Avatar(full.restOffsets, { color: 0x4d8dff });
+}
+
+// --- simulator mode --------------------------------------------------------------------------
+const clips = await (await fetch('./assets/sequences/index.json')).json();
+for (const c of clips) $('clip').add(new Option(`${c.name} (${c.action})`, c.name));
+let clip = null;
+let avatars = null;
+let frame = 0;
+let playing = !params.has('paused');
+let sums = null;
+let xrAvatar = null;
+await makeTrackers(params.get('backend') ?? 'auto');
+
+async function loadClip(name) {
+  const entry = clips.find((c) => c.name === name) ?? clips[0];
+  const seq = await (await fetch(`./assets/sequences/${entry.name}/sequence.json`)).json();
+  const raw = await (await fetch(`./assets/sequences/${entry.name}/depth.u16`)).arrayBuffer();
+  seq.depth = new Uint16Array(raw);
+  clip = seq;
+  avatars?.forEach((a) => a.group.removeFromParent());
+  avatars = {
+    gt: new Avatar(seq.offsets, { color: 0xffffff, opacity: 0.35 }),
+    threePoint: new Avatar(full.restOffsets, { color: 0xff9a3d }),
+    xrmbt: new Avatar(full.restOffsets, { color: 0x4d8dff }),
+  };
+  Object.values(avatars).forEach((a) => scene.add(a.group));
+  $('scrub').max = String(seq.frames.length - 1);
+  seek(0);
+}
+
+function seek(k) {
+  frame = k;
+  full.reset();
+  threePoint.reset();
+  sums = { n: 0, threePoint: [0, 0], xrmbt: [0, 0] };
+}
+
+function errors(body, gt) {
+  const e = (j) => Math.hypot(body.joints[3 * j] - gt[3 * j], body.joints[3 * j + 1] - gt[3 * j + 1], body.joints[3 * j + 2] - gt[3 * j + 2]);
+  let all = 0;
+  for (let j = 0; j < 22; j++) all += e(j);
+  return [all / 22, LOWER.reduce((s, j) => s + e(j), 0) / LOWER.length];
+}
+
+function stepClip() {
+  const f = clip.frames[frame];
+  const pixels = clip.width * clip.height;
+  const time = f.time;
+  const input = {
+    time, head: f.head, left: f.left, right: f.right,
+    depth: {
+      data: clip.depth.subarray(frame * pixels, (frame + 1) * pixels), width: clip.width, height: clip.height,
+      format: clip.depthFormat, rawValueToMeters: clip.rawValueToMeters,
+      normDepthBufferFromNormView: clip.normDepthBufferFromNormView, projectionMatrix: clip.projectionMatrix, transform: f.transform,
+    },
+  };
+  const body = full.track(input);
+  const body3 = threePoint.track({ ...input, depth: null });
+  avatars.gt.setPose(f.rotations, f.joints.slice(0, 3));
+  avatars.xrmbt.setPose(body.rotations, body.root);
+  avatars.xrmbt.setEvidence(body.evidence);
+  avatars.threePoint.setPose(body3.rotations, body3.root);
+  updatePoints(body);
+  updateFrustum(clip.projectionMatrix, f.transform);
+  setDevice(headset, f.head);
+  setDevice(grips[0], f.left);
+  setDevice(grips[1], f.right);
+  const [a3, l3] = errors(body3, f.joints);
+  const [ax, lx] = errors(body, f.joints);
+  sums.n++;
+  sums.threePoint[0] += a3; sums.threePoint[1] += l3;
+  sums.xrmbt[0] += ax; sums.xrmbt[1] += lx;
+  const cm = (v) => (100 * v / sums.n).toFixed(1);
+  $('e-3pt-all').textContent = cm(sums.threePoint[0]);
+  $('e-3pt-lower').textContent = cm(sums.threePoint[1]);
+  $('e-xrmbt-all').textContent = cm(sums.xrmbt[0]);
+  $('e-xrmbt-lower').textContent = cm(sums.xrmbt[1]);
+  const ms = body.milliseconds;
+  $('timings').textContent = `ms per frame (${full.backend})\n` +
+    `depth → points ${ms.depth.toFixed(2)}\nsynthesis      ${ms.synthesis.toFixed(2)}\n` +
+    `SPC            ${ms.spc.toFixed(2)}\nMPE            ${ms.mpe.toFixed(2)}\ntotal          ${ms.total.toFixed(2)}`;
+  $('frame').textContent = String(frame);
+  $('scrub').value = String(frame);
+  window.__xrmbtDemo = {
+    frame, frames: clip.frames.length, clip: clip.clip, backend: full.backend,
+    mpjpe: { threePoint: sums.threePoint.map((v) => v / sums.n), xrmbt: sums.xrmbt.map((v) => v / sums.n) },
+    bones: avatars.xrmbt.bones.map((b) => b.quaternion.toArray()),
+    steps: (window.__xrmbtDemo?.steps ?? 0) + 1,
+  };
+  frame++;
+  if (frame >= clip.frames.length) seek(0);
+}
+
+$('clip').addEventListener('change', (e) => loadClip(e.target.value));
+$('play').addEventListener('click', () => {
+  playing = !playing;
+  $('play').textContent = playing ? 'Pause' : 'Play';
+});
+$('scrub').addEventListener('input', (e) => {
+  seek(Number(e.target.value));
+  stepClip();
+});
+$('backend').addEventListener('change', async (e) => {
+  await makeTrackers(e.target.value);
+  seek(frame);
+});
+for (const [id, key] of [['show-gt', 'gt'], ['show-3pt', 'threePoint'], ['show-xrmbt', 'xrmbt']]) {
+  $(id).addEventListener('change', (e) => { avatars[key].group.visible = e.target.checked; });
+}
+$('show-points').addEventListener('change', (e) => { points.visible = e.target.checked; });
+$('show-frustum').addEventListener('change', (e) => { frustum.visible = e.target.checked; });
+$('play').textContent = playing ? 'Pause' : 'Play';
+await loadClip(params.get('clip') ?? clips[0].name);
+
+// --- WebXR mode ------------------------------------------------------------------------------
+const recorder = new Recorder();
+let xrSpace = null;
+let mirror = null;
+async function setUpXR() {
+  const status = $('xr-status');
+  if (!navigator.xr) {
+    status.textContent = 'WebXR is not available in this browser: simulator mode only.';
+    $('enter-ar').disabled = true;
+    return;
+  }
+  const ar = await navigator.xr.isSessionSupported('immersive-ar').catch(() => false);
+  if (!ar) {
+    status.textContent = 'This device has no immersive-ar sessions (open the page in Quest Browser).';
+    $('enter-ar').disabled = true;
+    return;
+  }
+  $('enter-ar').addEventListener('click', async () => {
+    const session = await navigator.xr.requestSession('immersive-ar', {
+      requiredFeatures: ['local-floor'],
+      optionalFeatures: ['depth-sensing'],
+      depthSensing: { usagePreference: ['cpu-optimized', 'gpu-optimized'], dataFormatPreference: ['float32', 'luminance-alpha', 'unsigned-short'] },
+    });
+    renderer.xr.setReferenceSpaceType('local-floor');
+    await renderer.xr.setSession(session);
+    xrSpace = renderer.xr.getReferenceSpace();
+    full.reset();
+    status.textContent = session.depthUsage ? `depth sensing: ${session.depthUsage}, ${session.depthDataFormat}` : 'no depth sensing: 3-point synthesis only';
+    scene.background = null;
+    grid.visible = false;
+    avatars && Object.values(avatars).forEach((a) => { a.group.visible = false; });
+    // The avatar mirrored 1.2 m in front of where the user starts (a mirror plane).
+    mirror = new THREE.Group();
+    mirror.add(xrAvatar.group);
+    scene.add(mirror);
+    $('record').disabled = false;
+    session.addEventListener('end', () => {
+      xrSpace = null;
+      mirror.removeFromParent();
+      scene.background = new THREE.Color(0x15171c);
+      grid.visible = true;
+      avatars && Object.values(avatars).forEach((a) => { a.group.visible = true; });
+      $('record').disabled = true;
+    });
+  });
+  $('record').addEventListener('click', () => {
+    if (recorder.recording) {
+      recorder.download();
+      $('record').textContent = 'Record';
+    } else {
+      recorder.start();
+      $('record').textContent = 'Stop + download';
+    }
+  });
+}
+setUpXR();
+
+function xrFrame(frameXR) {
+  const body = full.trackXRFrame(frameXR, xrSpace, { gl: renderer.getContext() });
+  if (!body) return;
+  if (mirror && !mirror.userData.placed) {
+    // Mirror plane 1.2 m ahead of the user's first pose, facing them.
+    const head = new THREE.Vector3(...body.joints.slice(45, 48));
+    mirror.position.set(0, 0, 2 * (head.z - 1.2));
+    mirror.scale.set(1, 1, -1);
+    mirror.userData.placed = true;
+  }
+  xrAvatar.setPose(body.rotations, body.root);
+  xrAvatar.setEvidence(body.evidence);
+  updatePoints(body);
+  recorder.add(body, frameXR, xrSpace);
+}
+
+// --- loop ------------------------------------------------------------------------------------
+let last = performance.now();
+let debt = 0;
+renderer.setAnimationLoop((now, frameXR) => {
+  if (frameXR && xrSpace) {
+    xrFrame(frameXR);
+  } else if (clip && playing) {
+    debt += Math.min(now - last, 100);
+    // The clips are 60 fps: one model frame per 1/60 s of wall time.
+    while (debt >= 1000 / 60) {
+      stepClip();
+      debt -= 1000 / 60;
+    }
+  }
+  last = now;
+  controls.update();
+  renderer.render(scene, camera);
+});
