@@ -88,11 +88,14 @@ pub struct DepthView {
     pub transform: Mat4,
 }
 
+/// What the rays depend on: width, height, stride, `normDepthBufferFromNormView`, projection.
+type RayKey = (usize, usize, usize, [f32; 16], [f32; 16]);
+
 /// The view-space rays of a depth buffer's sample grid (z = −1), cached between frames:
 /// they change only with the buffer size, `normDepthBufferFromNormView` or the projection.
 #[derive(Clone, Debug, Default)]
 pub struct DepthRays {
-    key: Option<(usize, usize, usize, [f32; 16], [f32; 16])>,
+    key: Option<RayKey>,
     /// (buffer index, ray) per grid pixel.
     rays: Vec<(usize, Vec3)>,
 }
