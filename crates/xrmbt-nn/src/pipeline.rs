@@ -50,6 +50,12 @@ struct SpcFrame {
     has_depth: bool,
 }
 
+/// α of the residual's exponential smoothing at 60 Hz (time constant ≈ 1 / (60 α) s).
+pub const DEFAULT_RESIDUAL_SMOOTHING: f32 = 0.1;
+
+/// α of the output pose's exponential smoothing at 60 Hz (1 = none).
+pub const DEFAULT_OUTPUT_SMOOTHING: f32 = 1.0;
+
 /// Milliseconds spent in each stage of the last `step` (zero without a clock).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct StageTimes {
@@ -70,6 +76,13 @@ pub struct Pipeline {
     /// Pin the wrists to the controllers by two-bone arm IK after the networks (the controllers
     /// are measured, the networks' hands are not exact). On by default.
     pub align_hands: bool,
+    /// Exponential smoothing of MPE's residual z − y over frames (1 = none): the depth-driven
+    /// correction changes with every noisy depth frame, the synthesis under it does not.
+    pub residual_smoothing: f32,
+    residual: Vec<f32>,
+    /// Exponential smoothing of the output pose (6D per joint) over frames (1 = none).
+    pub output_smoothing: f32,
+    smoothed: Vec<f32>,
     history: VecDeque<ThreePoint>,
     spc_history: VecDeque<SpcFrame>,
     /// The session's initial diffusion noise, drawn at the start of each session.
@@ -111,6 +124,10 @@ impl Pipeline {
             nets,
             skeleton,
             align_hands: true,
+            residual_smoothing: DEFAULT_RESIDUAL_SMOOTHING,
+            residual: Vec::new(),
+            output_smoothing: DEFAULT_OUTPUT_SMOOTHING,
+            smoothed: Vec::new(),
             clock: None,
             timings: StageTimes::default(),
         };
@@ -154,6 +171,8 @@ impl Pipeline {
     pub fn reset(&mut self) {
         self.history.clear();
         self.spc_history.clear();
+        self.residual.clear();
+        self.smoothed.clear();
         self.noise = Self::draw_noise(self.window(), self.seed);
     }
 
@@ -271,7 +290,20 @@ impl Pipeline {
                 row[in_dim - 1] = if f.has_depth { 1.0 } else { 0.0 };
             }
             mpe.forward(&self.mpe_input, &self.y, ms, &mut self.z);
-            last = self.z[(w - 1) * MOTION_DIM..].to_vec();
+            let (y, z) = (
+                &self.y[(w - 1) * MOTION_DIM..],
+                &self.z[(w - 1) * MOTION_DIM..],
+            );
+            let a = self.residual_smoothing.clamp(0.0, 1.0);
+            if self.residual.len() != MOTION_DIM {
+                // A new session starts from this frame's residual.
+                self.residual = z.iter().zip(y).map(|(z, y)| z - y).collect();
+            } else {
+                for ((r, z), y) in self.residual.iter_mut().zip(z).zip(y) {
+                    *r += a * (z - y - *r);
+                }
+            }
+            last = y.iter().zip(&self.residual).map(|(y, r)| y + r).collect();
         }
         let t4 = clock();
         self.timings = StageTimes {
@@ -281,6 +313,15 @@ impl Pipeline {
             mpe_ms: t4 - t3,
         };
 
+        if self.smoothed.len() != last.len() {
+            self.smoothed = last.clone();
+        } else {
+            let a = self.output_smoothing.clamp(0.0, 1.0);
+            for (s, v) in self.smoothed.iter_mut().zip(&last) {
+                *s += a * (v - *s);
+            }
+        }
+        let last = &self.smoothed;
         let mut local: [Quat; NUM_JOINTS] =
             std::array::from_fn(|j| quat_from_6d(&last[6 * j..6 * j + 6]));
         local[0] = heading.rotation_to_world(local[0]).normalize();

@@ -100,8 +100,21 @@ pub fn eval(args: &[&str]) -> Result<(), String> {
         .spc
         .is_some()
         .then(|| Pipeline::new(full_nets, Default::default(), seed));
+    let smoothing: f32 = number(
+        args,
+        "--residual-smoothing",
+        xrmbt_nn::pipeline::DEFAULT_RESIDUAL_SMOOTHING,
+    )?;
+    let output_smoothing: f32 = number(
+        args,
+        "--output-smoothing",
+        xrmbt_nn::pipeline::DEFAULT_OUTPUT_SMOOTHING,
+    )?;
+    synth_only.output_smoothing = output_smoothing;
     if let Some(p) = &mut full {
         p.align_hands = false;
+        p.residual_smoothing = smoothing;
+        p.output_smoothing = output_smoothing;
     }
     if full.as_ref().is_some_and(|p| !p.has_depth_networks()) {
         return Err(format!(

@@ -17,7 +17,7 @@ const USAGE: &str = "usage:
         [--minutes M] [--pos-weight 0.01] [--ce-weight 0.1] [--spc-weight 0.01]
                                                SPC + MPE on the frozen synthesis (resumes RUN)
   xrmbt eval --weights DIR --mocap DIR --out results.json [--action-table] [--subjects a,b]
-        [--max-frames N] [--seed S]            IK baseline, AGRoL and XR-MBT on simulated headsets
+        [--max-frames N] [--seed S] [--residual-smoothing A]   IK baseline, AGRoL and XR-MBT on simulated headsets
   xrmbt track SEQUENCE_DIR --out FILE.json [--weights DIR] [--no-depth]
                                                the SDK tracker, natively, over a sequence";
 
