@@ -180,9 +180,16 @@ export class DepthReadback {
     gl.bindBuffer(gl.PIXEL_PACK_BUFFER, this.pack);
     gl.getBufferSubData(gl.PIXEL_PACK_BUFFER, 0, this.bytes);
     gl.bindBuffer(gl.PIXEL_PACK_BUFFER, saved);
+    // Texture row 0 is the bottom of the depth image (GL convention, as IWER and Quest upload
+    // it); the CPU buffer the tracker takes has row 0 at the top.
     const b = this.bytes;
-    for (let i = 0; i < this.metres.length; i++) {
-      this.metres[i] = (b[4 * i] | (b[4 * i + 1] << 8) | (b[4 * i + 2] << 16)) / 1000;
+    const { width: w, height: h } = p;
+    for (let r = 0; r < h; r++) {
+      const src = (h - 1 - r) * w;
+      for (let c = 0; c < w; c++) {
+        const i = 4 * (src + c);
+        this.metres[r * w + c] = (b[i] | (b[i + 1] << 8) | (b[i + 2] << 16)) / 1000;
+      }
     }
     return {
       data: this.metres,

@@ -309,6 +309,7 @@ class BodyTracker {
       points: all.slice(L[4], L[4] + 3 * n),
       labels: Int8Array.from(all.subarray(L[5], L[5] + n)),
       modelFrames: all[L[8]],
+      depthSamples: all[L[10]],
       milliseconds: ms,
     };
   }

@@ -70,6 +70,8 @@ export interface Body {
   labels: Int8Array;
   /** Model frames (60 Hz) run by this call: 0 when the display runs faster than the model. */
   modelFrames: number;
+  /** Depth readings back-projected this call (0 without depth): is depth reaching the tracker? */
+  depthSamples: number;
   milliseconds: StageMilliseconds;
 }
 

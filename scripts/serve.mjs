@@ -1,4 +1,4 @@
-// Static server for the demo: web/ at /, the npm package (pkg/) at /pkg/. Only this machine's
+// Static server for the demo: web/ at /, the npm package (pkg/) at /pkg/, tests/ at /tests/. Only this machine's
 // files, no network access. HTTPS when given a certificate (Quest Browser needs a secure
 // context: use `adb reverse tcp:PORT tcp:PORT` and http://localhost:PORT, or --cert/--key).
 //   node scripts/serve.mjs [--port 8080] [--host 127.0.0.1] [--cert cert.pem --key key.pem]
@@ -19,7 +19,9 @@ const types = {
 
 function resolvePath(url) {
   const path = normalize(decodeURIComponent(new URL(url, 'http://x').pathname));
-  const [base, rest] = path.startsWith('/pkg/') ? ['pkg', path.slice(5)] : ['web', path.slice(1)];
+  // The package at /pkg/, the tests' pages and modules at /tests/, the demo everywhere else.
+  const [base, rest] = path.startsWith('/pkg/') ? ['pkg', path.slice(5)]
+    : path.startsWith('/tests/') ? ['tests', path.slice(7)] : ['web', path.slice(1)];
   const file = resolve(root, base, rest || 'index.html');
   return file.startsWith(resolve(root, base)) ? file : null;
 }

@@ -92,7 +92,7 @@ pub fn rest_offsets() -> Vec<f32> {
 }
 
 /// Offsets into the output record: rotations, root, joints, evidence, points, labels,
-/// point count, stage milliseconds, model frames, length.
+/// point count, stage milliseconds, model frames, length, depth samples.
 #[wasm_bindgen(js_name = outputLayout)]
 pub fn output_layout() -> Vec<u32> {
     [
@@ -106,6 +106,7 @@ pub fn output_layout() -> Vec<u32> {
         out::STAGE_MS,
         out::MODEL_FRAMES,
         out::LEN,
+        out::DEPTH_SAMPLES,
     ]
     .map(|v| v as u32)
     .to_vec()

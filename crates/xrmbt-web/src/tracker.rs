@@ -35,7 +35,8 @@ pub mod out {
     pub const POINT_COUNT: usize = LABELS + NUM_POINTS;
     pub const STAGE_MS: usize = POINT_COUNT + 1; // depth, features, synthesis, spc, mpe
     pub const MODEL_FRAMES: usize = STAGE_MS + 5; // model frames run by the last call
-    pub const LEN: usize = MODEL_FRAMES + 1;
+    pub const DEPTH_SAMPLES: usize = MODEL_FRAMES + 1; // depth readings back-projected this call
+    pub const LEN: usize = DEPTH_SAMPLES + 1;
 }
 
 /// A pose as WebXR gives it: position and orientation quaternion (x, y, z, w).
@@ -392,6 +393,11 @@ impl Tracker {
             o[out::STAGE_MS + 1 + k] = *v as f32;
         }
         o[out::MODEL_FRAMES] = frames as f32;
+        o[out::DEPTH_SAMPLES] = if sensor.is_some() {
+            self.world_points.len() as f32
+        } else {
+            0.0
+        };
         Ok(&self.output)
     }
 

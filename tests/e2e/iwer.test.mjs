@@ -1,0 +1,56 @@
+// WebXR end to end under IWER (an emulated Quest 3 in headless Chromium): trackXRFrame reads
+// the viewer and controller poses and the depth itself — cpu-optimized, and gpu-optimized
+// (a texture array read back by the SDK's WebGL2 pass); the wrists follow the controllers.
+import { test } from 'node:test';
+import assert from 'node:assert/strict';
+import { spawn } from 'node:child_process';
+import { existsSync } from 'node:fs';
+import { resolve } from 'node:path';
+import { chromium } from 'playwright-core';
+
+const root = resolve(import.meta.dirname, '../..');
+const browserPath = process.env.CHROMIUM ?? '/usr/bin/chromium';
+const ready = existsSync(browserPath) && existsSync(resolve(root, 'tests/node_modules/iwer')) && existsSync(resolve(root, 'pkg/wasm'));
+const flags = ['--headless', '--no-sandbox', '--disable-quic', '--no-first-run', '--disable-background-networking', '--disable-component-update', '--disable-sync', '--use-gl=angle', '--use-angle=swiftshader'];
+
+for (const usage of (process.env.XRMBT_IWER_USAGE ?? 'cpu-optimized,gpu-optimized').split(',')) {
+  test(`trackXRFrame under IWER (${usage})`, { skip: !ready && 'needs /usr/bin/chromium, tests/node_modules and pkg/wasm', timeout: 300_000 }, async () => {
+    const port = 9000 + Math.floor(Math.random() * 900);
+    const server = spawn('node', [resolve(root, 'scripts/serve.mjs'), '--port', String(port)], { stdio: 'pipe' });
+    await new Promise((ok) => server.stdout.once('data', ok));
+    const browser = await chromium.launch({ executablePath: browserPath, args: flags });
+    try {
+      const page = await browser.newPage();
+      const problems = [];
+      page.on('pageerror', (e) => problems.push(String(e)));
+      page.on('console', (m) => { if (m.type() === 'error') problems.push(m.text()); });
+      await page.goto(`http://127.0.0.1:${port}/tests/e2e/iwer.html?usage=${usage}`);
+      await page.waitForFunction(() => window.__iwer?.state.frames >= 60, null, { timeout: 240_000 });
+      const before = await page.evaluate(() => window.__iwer.state);
+      assert.equal(before.error, null);
+      assert.equal(before.usage, usage);
+      assert.ok(before.body.finite);
+      assert.ok(before.depthFrames > 0, `no depth frame reached the tracker (${before.frames} frames, usage ${before.usage}, last depth ${JSON.stringify(before.lastDepth)})`);
+      // Move both controllers 20 cm (left up, right sideways) and let the tracker follow.
+      await page.evaluate(() => {
+        const { device, state } = window.__iwer;
+        device.controllers.left.position.set(-0.25, 1.3, -0.3);
+        device.controllers.right.position.set(0.45, 1.1, -0.3);
+        state.moveFrame = state.frames;
+      });
+      await page.waitForFunction(() => window.__iwer.state.frames >= window.__iwer.state.moveFrame + 30, null, { timeout: 120_000 });
+      const after = await page.evaluate(() => window.__iwer.state);
+      assert.deepEqual(problems, []);
+      assert.equal(after.error, null);
+      const wrist = (s, j) => s.body.joints.slice(3 * j, 3 * j + 3);
+      const moved = (j) => wrist(after, j).map((v, k) => v - wrist(before, j)[k]);
+      const miss = (d, expected) => Math.hypot(...d.map((v, k) => v - expected[k]));
+      console.log(`${usage}: ${after.depthFrames}/${after.frames} frames with depth; left wrist moved ${moved(20).map((v) => v.toFixed(3))}, right ${moved(21).map((v) => v.toFixed(3))}`);
+      assert.ok(miss(moved(20), [0, 0.2, 0]) < 0.03, `left wrist moved ${moved(20)}`);
+      assert.ok(miss(moved(21), [0.2, 0, 0]) < 0.03, `right wrist moved ${moved(21)}`);
+    } finally {
+      await browser.close();
+      server.kill();
+    }
+  });
+}
