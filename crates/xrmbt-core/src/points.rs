@@ -88,6 +88,19 @@ pub struct DepthView {
     pub transform: Mat4,
 }
 
+/// The OpenGL projection matrix WebXR reports for a symmetric field of view (radians;
+/// column-major, looking down −Z).
+pub fn gl_projection(fov_x: f32, fov_y: f32, near: f32, far: f32) -> Mat4 {
+    let (a, b) = ((far + near) / (near - far), 2.0 * far * near / (near - far));
+    let (sx, sy) = (1.0 / (fov_x / 2.0).tan(), 1.0 / (fov_y / 2.0).tan());
+    Mat4::from_cols(
+        Vec4::new(sx, 0.0, 0.0, 0.0),
+        Vec4::new(0.0, sy, 0.0, 0.0),
+        Vec4::new(0.0, 0.0, a, -1.0),
+        Vec4::new(0.0, 0.0, b, 0.0),
+    )
+}
+
 /// What the rays depend on: width, height, stride, `normDepthBufferFromNormView`, projection.
 type RayKey = (usize, usize, usize, [f32; 16], [f32; 16]);
 
@@ -473,30 +486,6 @@ mod tests {
         assert!(s.is_empty());
     }
 
-    /// An OpenGL/WebXR projection matrix (column-major).
-    fn gl_perspective(fov_y: f32, aspect: f32, near: f32, far: f32) -> Mat4 {
-        let f = 1.0 / (fov_y / 2.0).tan();
-        let (a, b) = ((far + near) / (near - far), 2.0 * far * near / (near - far));
-        Mat4::from_cols_array(&[
-            f / aspect,
-            0.0,
-            0.0,
-            0.0,
-            0.0,
-            f,
-            0.0,
-            0.0,
-            0.0,
-            0.0,
-            a,
-            -1.0,
-            0.0,
-            0.0,
-            b,
-            0.0,
-        ])
-    }
-
     /// A WebXR-style depth view (GL projection, identity buffer transform) back-projects like
     /// the pinhole model of the simulator, and `normDepthBufferFromNormView` is honoured.
     #[test]
@@ -514,7 +503,7 @@ mod tests {
             width: w,
             height: h,
             norm_depth_buffer_from_norm_view: Mat4::IDENTITY,
-            projection: gl_perspective(fov_y, aspect, 0.1, 100.0),
+            projection: gl_projection(fov_x, fov_y, 0.1, 100.0),
             transform: Mat4::from_rotation_translation(sensor.rotation, sensor.position),
         };
         let mut got = Vec::new();

@@ -388,26 +388,9 @@ pub fn sequence(args: &[&str]) -> Result<(), String> {
         }));
     }
     let c = &scene.sensor;
-    let (near, far) = (c.near, 100.0f32);
     // The OpenGL projection WebXR reports for this field of view.
-    let projection = [
-        1.0 / (c.fov_x / 2.0).tan(),
-        0.0,
-        0.0,
-        0.0,
-        0.0,
-        1.0 / (c.fov_y / 2.0).tan(),
-        0.0,
-        0.0,
-        0.0,
-        0.0,
-        (far + near) / (near - far),
-        -1.0,
-        0.0,
-        0.0,
-        2.0 * far * near / (near - far),
-        0.0,
-    ];
+    let projection =
+        xrmbt_core::points::gl_projection(c.fov_x, c.fov_y, c.near, 100.0).to_cols_array();
     let json = serde_json::json!({
         "clip": scene.clip.name,
         "action": scene.clip.action,

@@ -6,6 +6,7 @@
 use std::path::PathBuf;
 use std::time::Instant;
 use xrmbt_core::glam::{Mat4, Quat, Vec3};
+use xrmbt_core::points::gl_projection;
 use xrmbt_nn::model::load_networks_dir;
 use xrmbt_web::tracker::{out, DepthData, DepthImage, DepthInput, PoseInput, TrackInput, Tracker};
 
@@ -22,13 +23,8 @@ fn main() {
     );
     let (w, h) = (160usize, 160usize);
     let depth: Vec<f32> = (0..w * h).map(|i| 1.5 + 0.01 * ((i % 7) as f32)).collect();
-    let projection = {
-        let (n, f) = (0.1f32, 100.0f32);
-        let (a, b) = ((f + n) / (n - f), 2.0 * f * n / (n - f));
-        [
-            1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, a, -1.0, 0.0, 0.0, b, 0.0,
-        ]
-    };
+    let quarter = std::f32::consts::FRAC_PI_2;
+    let projection = gl_projection(quarter, quarter, 0.1, 100.0).to_cols_array();
     let transform = Mat4::from_rotation_translation(
         Quat::from_rotation_x(-std::f32::consts::FRAC_PI_2),
         Vec3::new(0.0, 1.6, 0.0),

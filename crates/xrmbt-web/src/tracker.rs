@@ -505,6 +505,7 @@ impl Tracker {
 mod tests {
     use super::*;
     use std::path::PathBuf;
+    use xrmbt_core::points::gl_projection;
     use xrmbt_nn::model::load_networks_dir;
 
     fn tracker() -> Tracker {
@@ -533,27 +534,10 @@ mod tests {
 
     /// A view 1.6 m up looking straight down, 90° field of view.
     fn down_view(width: usize, height: usize) -> ([f32; 16], [f32; 16], [f32; 16]) {
-        let (near, far) = (0.1f32, 100.0f32);
-        let (a, b) = ((far + near) / (near - far), 2.0 * far * near / (near - far));
-        let aspect = width as f32 / height as f32;
-        let projection = [
-            1.0 / aspect,
-            0.0,
-            0.0,
-            0.0,
-            0.0,
-            1.0,
-            0.0,
-            0.0,
-            0.0,
-            0.0,
-            a,
-            -1.0,
-            0.0,
-            0.0,
-            b,
-            0.0,
-        ];
+        // Square pixels: the horizontal field of view follows the buffer's aspect.
+        let fov_y = std::f32::consts::FRAC_PI_2;
+        let fov_x = 2.0 * ((width as f32 / height as f32) * (fov_y / 2.0).tan()).atan();
+        let projection = gl_projection(fov_x, fov_y, 0.1, 100.0).to_cols_array();
         let transform = Mat4::from_rotation_translation(
             Quat::from_rotation_x(-std::f32::consts::FRAC_PI_2),
             Vec3::new(0.0, 1.6, 0.0),
