@@ -39,10 +39,9 @@ pub struct FrameOutput {
     pub joints: [Vec3; NUM_JOINTS],
     /// Per joint: 0 = synthesised … 1 = seen in this frame's depth.
     pub evidence: [f32; NUM_JOINTS],
-    /// Soft labels of the frame's points `[P × 23]` (empty without depth).
-    pub point_labels: Vec<f32>,
 }
 
+/// One frame's SPC outputs, kept for the temporal mean and MPE's window.
 #[derive(Clone)]
 struct SpcFrame {
     global: Vec<f32>,
@@ -80,11 +79,22 @@ pub struct Pipeline {
     /// correction changes with every noisy depth frame, the synthesis under it does not.
     pub residual_smoothing: f32,
     residual: Vec<f32>,
+    residual_valid: bool,
     /// Exponential smoothing of the output pose (6D per joint) over frames (1 = none).
     pub output_smoothing: f32,
     smoothed: Vec<f32>,
+    smoothed_valid: bool,
     history: VecDeque<ThreePoint>,
-    spc_history: VecDeque<SpcFrame>,
+    /// SPC outputs of the window's frames: a ring, `spc_oldest` its oldest slot; filled at the
+    /// first frame of a session (`spc_filled`). Slots are overwritten in place.
+    spc_ring: Vec<SpcFrame>,
+    spc_oldest: usize,
+    spc_filled: bool,
+    /// The temporal mean of the global features, the last frame's pose (6D), and whether the
+    /// last frame's `logits` hold point labels.
+    mean: Vec<f32>,
+    last: Vec<f32>,
+    labels_valid: bool,
     /// The session's initial diffusion noise, drawn at the start of each session.
     noise: Vec<f32>,
     seed: u64,
@@ -106,6 +116,19 @@ impl Pipeline {
         let in_dim = nets.mpe.as_ref().map_or(0, |m| m.config.input_dim());
         let spc_scratch = nets.spc.as_ref().map(|s| s.scratch());
         let mpe_scratch = nets.mpe.as_ref().map(|m| m.scratch());
+        let global_dim = nets.spc.as_ref().map_or(0, |s| s.config.global_dim());
+        let spc_ring = nets
+            .spc
+            .as_ref()
+            .map(|s| {
+                let frame = SpcFrame {
+                    global: vec![0.0; s.config.global_dim()],
+                    feature: vec![0.0; s.config.feature],
+                    has_depth: false,
+                };
+                vec![frame; w]
+            })
+            .unwrap_or_default();
         let mut p = Self {
             synth: nets.synthesis.scratch(),
             spc_scratch,
@@ -118,16 +141,23 @@ impl Pipeline {
             logits: vec![0.0; NUM_POINTS * NUM_CLASSES],
             zero_global: Vec::new(),
             history: VecDeque::with_capacity(w + 1),
-            spc_history: VecDeque::with_capacity(w),
             noise: Self::draw_noise(w, seed),
             seed,
             nets,
             skeleton,
             align_hands: true,
             residual_smoothing: DEFAULT_RESIDUAL_SMOOTHING,
-            residual: Vec::new(),
+            residual: vec![0.0; MOTION_DIM],
+            residual_valid: false,
             output_smoothing: DEFAULT_OUTPUT_SMOOTHING,
-            smoothed: Vec::new(),
+            smoothed: vec![0.0; MOTION_DIM],
+            smoothed_valid: false,
+            spc_ring,
+            spc_oldest: 0,
+            spc_filled: false,
+            mean: vec![0.0; global_dim],
+            last: vec![0.0; MOTION_DIM],
+            labels_valid: false,
             clock: None,
             timings: StageTimes::default(),
         };
@@ -163,6 +193,12 @@ impl Pipeline {
         ]
     }
 
+    /// Soft SPC labels `[P × 23]` of the last frame's points; `None` when it had no depth.
+    pub fn point_labels(&self) -> Option<&[f32]> {
+        let p = self.nets.spc.as_ref()?.config.points;
+        self.labels_valid.then(|| &self.logits[..p * NUM_CLASSES])
+    }
+
     pub fn has_depth_networks(&self) -> bool {
         self.nets.spc.is_some() && self.nets.mpe.is_some()
     }
@@ -170,9 +206,10 @@ impl Pipeline {
     /// Forget the session: the next frame starts a new window.
     pub fn reset(&mut self) {
         self.history.clear();
-        self.spc_history.clear();
-        self.residual.clear();
-        self.smoothed.clear();
+        self.spc_filled = false;
+        self.residual_valid = false;
+        self.smoothed_valid = false;
+        self.labels_valid = false;
         self.noise = Self::draw_noise(self.window(), self.seed);
     }
 
@@ -205,8 +242,9 @@ impl Pipeline {
         let mut t3 = t2;
 
         let mut evidence = [0.0f32; NUM_JOINTS];
-        let mut point_labels = Vec::new();
-        let mut last = self.y[(w - 1) * MOTION_DIM..].to_vec();
+        self.labels_valid = false;
+        self.last
+            .copy_from_slice(&self.y[(w - 1) * MOTION_DIM..w * MOTION_DIM]);
         if let (Some(spc), Some(mpe), Some(ss), Some(ms)) = (
             &self.nets.spc,
             &self.nets.mpe,
@@ -216,51 +254,52 @@ impl Pipeline {
             let p = spc.config.points;
             let frame_features = &self.sparse[(w - 1) * FEATURE_DIM..w * FEATURE_DIM];
             let depth = input.depth.filter(|(pts, _)| pts.len() == p);
-            let global = match depth {
+            // This frame's slot: the oldest one, overwritten in place.
+            let slot = &mut self.spc_ring[self.spc_oldest];
+            match depth {
                 Some((pts, sensor)) => {
                     for (i, q) in pts.iter().enumerate() {
                         let r = heading.vector_to_local(*q - sensor);
                         self.points_rel[i * 3..i * 3 + 3].copy_from_slice(&r.to_array());
                     }
-                    spc.encode(&self.points_rel[..p * 3], ss).to_vec()
+                    slot.global
+                        .copy_from_slice(spc.encode(&self.points_rel[..p * 3], ss));
+                    spc.feature(&slot.global, &mut slot.feature);
                 }
                 None => {
                     ss.global.copy_from_slice(&self.zero_global);
-                    self.zero_global.clone()
-                }
-            };
-            let mut feature = vec![0.0; spc.config.feature];
-            if depth.is_some() {
-                spc.feature(&global, &mut feature);
-            }
-            let frame = SpcFrame {
-                global,
-                feature,
-                has_depth: depth.is_some(),
-            };
-            if self.spc_history.is_empty() {
-                for _ in 0..w {
-                    self.spc_history.push_back(SpcFrame {
-                        has_depth: false,
-                        feature: vec![0.0; spc.config.feature],
-                        ..frame.clone()
-                    });
+                    slot.global.copy_from_slice(&self.zero_global);
+                    slot.feature.fill(0.0);
                 }
             }
-            self.spc_history.push_back(frame);
-            while self.spc_history.len() > w {
-                self.spc_history.pop_front();
+            slot.has_depth = depth.is_some();
+            if !self.spc_filled {
+                // A new session: the earlier frames of the window had no depth.
+                let first = slot.clone();
+                for (k, f) in self.spc_ring.iter_mut().enumerate() {
+                    if k != self.spc_oldest {
+                        f.global.copy_from_slice(&first.global);
+                        f.feature.fill(0.0);
+                        f.has_depth = false;
+                    }
+                }
+                self.spc_filled = true;
             }
+            // The newest frame is now the slot just written; the oldest is the next one.
+            let newest = self.spc_oldest;
+            self.spc_oldest = (self.spc_oldest + 1) % w;
             if depth.is_some() {
                 let t = spc.config.temporal_frames.min(w);
-                let recent: Vec<&SpcFrame> = self.spc_history.iter().rev().take(t).collect();
-                let g = spc.config.global_dim();
-                let mean: Vec<f32> = (0..g)
-                    .map(|k| recent.iter().map(|f| f.global[k]).sum::<f32>() / recent.len() as f32)
-                    .collect();
+                self.mean.fill(0.0);
+                for back in 0..t {
+                    let f = &self.spc_ring[(newest + w - back) % w];
+                    for (m, g) in self.mean.iter_mut().zip(&f.global) {
+                        *m += g / t as f32;
+                    }
+                }
                 // `encode` above left this frame's per-point local features in the scratch.
                 spc.decode(
-                    &mean,
+                    &self.mean,
                     frame_features,
                     ss,
                     &mut self.logits[..p * NUM_CLASSES],
@@ -275,7 +314,7 @@ impl Pipeline {
                 evidence
                     .iter_mut()
                     .for_each(|e| *e = (*e / (0.1 * p as f32)).min(1.0));
-                point_labels = self.logits[..p * NUM_CLASSES].to_vec();
+                self.labels_valid = true;
             }
             t3 = clock();
             let in_dim = mpe.config.input_dim();
@@ -285,7 +324,8 @@ impl Pipeline {
                     .copy_from_slice(&self.sparse[k * FEATURE_DIM..(k + 1) * FEATURE_DIM]);
                 row[FEATURE_DIM..FEATURE_DIM + MOTION_DIM]
                     .copy_from_slice(&self.y[k * MOTION_DIM..(k + 1) * MOTION_DIM]);
-                let f = &self.spc_history[k];
+                // Window frame k (oldest first) is ring slot oldest + k.
+                let f = &self.spc_ring[(self.spc_oldest + k) % w];
                 row[FEATURE_DIM + MOTION_DIM..in_dim - 1].copy_from_slice(&f.feature);
                 row[in_dim - 1] = if f.has_depth { 1.0 } else { 0.0 };
             }
@@ -294,16 +334,18 @@ impl Pipeline {
                 &self.y[(w - 1) * MOTION_DIM..],
                 &self.z[(w - 1) * MOTION_DIM..],
             );
-            let a = self.residual_smoothing.clamp(0.0, 1.0);
-            if self.residual.len() != MOTION_DIM {
-                // A new session starts from this frame's residual.
-                self.residual = z.iter().zip(y).map(|(z, y)| z - y).collect();
+            let a = if self.residual_valid {
+                self.residual_smoothing.clamp(0.0, 1.0)
             } else {
-                for ((r, z), y) in self.residual.iter_mut().zip(z).zip(y) {
-                    *r += a * (z - y - *r);
-                }
+                1.0 // a new session starts from this frame's residual
+            };
+            for ((r, z), y) in self.residual.iter_mut().zip(z).zip(y) {
+                *r += a * (z - y - *r);
             }
-            last = y.iter().zip(&self.residual).map(|(y, r)| y + r).collect();
+            self.residual_valid = true;
+            for ((l, y), r) in self.last.iter_mut().zip(y).zip(&self.residual) {
+                *l = y + r;
+            }
         }
         let t4 = clock();
         self.timings = StageTimes {
@@ -313,14 +355,15 @@ impl Pipeline {
             mpe_ms: t4 - t3,
         };
 
-        if self.smoothed.len() != last.len() {
-            self.smoothed = last.clone();
+        let a = if self.smoothed_valid {
+            self.output_smoothing.clamp(0.0, 1.0)
         } else {
-            let a = self.output_smoothing.clamp(0.0, 1.0);
-            for (s, v) in self.smoothed.iter_mut().zip(&last) {
-                *s += a * (v - *s);
-            }
+            1.0
+        };
+        for (s, v) in self.smoothed.iter_mut().zip(&self.last) {
+            *s += a * (v - *s);
         }
+        self.smoothed_valid = true;
         let last = &self.smoothed;
         let mut local: [Quat; NUM_JOINTS] =
             std::array::from_fn(|j| quat_from_6d(&last[6 * j..6 * j + 6]));
@@ -344,7 +387,6 @@ impl Pipeline {
             root,
             joints,
             evidence,
-            point_labels,
         }
     }
 }
@@ -443,7 +485,10 @@ mod tests {
                 if depth.is_none() {
                     assert!(out.evidence.iter().all(|e| *e == 0.0));
                 } else {
-                    assert_eq!(out.point_labels.len(), NUM_POINTS * NUM_CLASSES);
+                    assert_eq!(
+                        p.point_labels().map(|l| l.len()),
+                        Some(NUM_POINTS * NUM_CLASSES)
+                    );
                 }
                 outputs.push(out);
             }

@@ -478,6 +478,7 @@ impl Tracker {
     }
 
     fn write_output(&mut self, body: &xrmbt_nn::pipeline::FrameOutput, had_depth: bool) {
+        let labels = self.pipeline.point_labels();
         let o = &mut self.output;
         for j in 0..NUM_JOINTS {
             o[out::ROTATIONS + 4 * j..out::ROTATIONS + 4 * j + 4]
@@ -490,9 +491,7 @@ impl Tracker {
         let n = if had_depth { self.pending.len() } else { 0 };
         for (i, p) in self.pending.iter().take(n).enumerate() {
             o[out::POINTS + 3 * i..out::POINTS + 3 * i + 3].copy_from_slice(&p.to_array());
-            let row = body
-                .point_labels
-                .get(i * NUM_CLASSES..(i + 1) * NUM_CLASSES);
+            let row = labels.and_then(|l| l.get(i * NUM_CLASSES..(i + 1) * NUM_CLASSES));
             o[out::LABELS + i] = row.map_or(-1.0, |r| {
                 (0..NUM_CLASSES).fold(0, |b, c| if r[c] > r[b] { c } else { b }) as f32
             });
