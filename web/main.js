@@ -134,12 +134,18 @@ async function loadClip(name) {
   Object.values(avatars).forEach((a) => scene.add(a.group));
   $('scrub').max = String(seq.frames.length - 1);
   seek(0);
+  resetErrors();
 }
 
+// Restart both trackers at frame k (a new session: the clip loops, or the user scrubbed).
 function seek(k) {
   frame = k;
   full.reset();
   threePoint.reset();
+}
+
+// The error readout averages every frame played since the clip was chosen or scrubbed.
+function resetErrors() {
   sums = { n: 0, threePoint: [0, 0], xrmbt: [0, 0] };
 }
 
@@ -206,11 +212,13 @@ $('play').addEventListener('click', () => {
 });
 $('scrub').addEventListener('input', (e) => {
   seek(Number(e.target.value));
+  resetErrors();
   stepClip();
 });
 $('backend').addEventListener('change', async (e) => {
   await makeTrackers(e.target.value);
   seek(frame);
+  resetErrors();
 });
 for (const [id, key] of [['show-gt', 'gt'], ['show-3pt', 'threePoint'], ['show-xrmbt', 'xrmbt']]) {
   $(id).addEventListener('change', (e) => { avatars[key].group.visible = e.target.checked; });

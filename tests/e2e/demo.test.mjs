@@ -54,9 +54,9 @@ for (const [mode, extra] of [['cpu', []], ['webgpu', ['--enable-unsafe-webgpu']]
   });
 }
 
-// The method's point on a clip with leg motion. Reported as TODO, not failed, while the
-// shipped weights are interim (docs/RESULTS.md has the evaluation): remove `todo` once they win.
-test('XR-MBT lower-body error is below 3-point only on the kick', { todo: 'interim weights: XR-MBT does not beat 3-point yet' }, () => {
+// The method's point on a clip with leg motion (the page averages every frame played, ≥ 300
+// model frames here, i.e. more than three loops of the 92-frame kick).
+test('XR-MBT lower-body error is below 3-point only on the kick', () => {
   assert.ok(results.cpu, 'the CPU run produced errors');
   const [, lower3] = results.cpu.threePoint;
   const [, lowerX] = results.cpu.xrmbt;
