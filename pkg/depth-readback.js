@@ -85,16 +85,6 @@ export class DepthReadback {
     return result;
   }
 
-  /** Render + queue the read-back of one depth texture. */
-  readTexture(info, view, format) {
-    this.#submit(info, view, format);
-  }
-
-  /** The last queued read-back if the GPU has finished it (never waits). */
-  collect() {
-    return this.#collect();
-  }
-
   #submit(info, view, format) {
     const gl = this.gl;
     const scale = Math.min(1, MAX_SIZE / Math.max(info.width, info.height));
@@ -168,6 +158,7 @@ export class DepthReadback {
     }
   }
 
+  /** The last queued read-back if the GPU has finished it (never waits). */
   #collect() {
     const gl = this.gl;
     const p = this.pending;

@@ -324,8 +324,8 @@ pub fn build(args: &[&str]) -> Result<(), String> {
     Ok(())
 }
 
-/// `xrmbt data sequence CLIP --out DIR [--frames N] [--body-seed S] [--depth-u16]`: what a WebXR page would
-/// see while the clip plays, for the SDK's own tests and benchmarks — `DIR/sequence.json`
+/// `xrmbt data sequence CLIP --out DIR [--frames N] [--body-seed S] [--depth-u16]`: what a
+/// WebXR page would see while the clip plays, for the SDK's own tests and benchmarks — `DIR/sequence.json`
 /// (per frame: time, viewer and grip poses, the depth view's transform, ground-truth joints)
 /// and `DIR/depth.f32` (per frame the sensor's width × height view depths, little-endian f32,
 /// 0 = no reading, row 0 at the top, as `XRCPUDepthInformation` `float32` data; with
@@ -336,16 +336,10 @@ pub fn sequence(args: &[&str]) -> Result<(), String> {
         .filter(|a| !a.starts_with("--"))
         .ok_or("data sequence needs a clip file")?;
     let out = Path::new(flag(args, "--out").ok_or("data sequence needs --out DIR")?);
-    let number = |name: &str, default: u64| -> Result<u64, String> {
-        flag(args, name).map_or(Ok(default), |v| {
-            v.parse()
-                .map_err(|_| format!("{name}: `{v}` is not a number"))
-        })
-    };
-    let seed = number("--body-seed", 1)?;
+    let seed: u64 = crate::train::number(args, "--body-seed", 1)?;
     let u16_depth = args.contains(&"--depth-u16");
     let scene = Scene::new(Path::new(file), Some(seed))?;
-    let frames = (number("--frames", u64::MAX)? as usize).min(scene.clip.frames());
+    let frames = crate::train::number(args, "--frames", usize::MAX)?.min(scene.clip.frames());
     std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
     let mut sensor = DepthSensor::new(scene.sensor);
     let mut rng = Rng::new(seed);

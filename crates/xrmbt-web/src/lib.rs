@@ -224,15 +224,17 @@ impl WasmTracker {
         raw_value_to_meters: f32,
         matrices_packed: &[f32],
     ) -> Result<(), JsError> {
-        let m = matrices(matrices_packed)?;
-        let image = image(
-            DepthData::Float32(data),
+        let depth = DepthData::Float32(data);
+        self.run_image(
+            time,
+            poses_packed,
+            mask,
+            depth,
             width,
             height,
             raw_value_to_meters,
-            m,
-        );
-        self.run(time, poses_packed, mask, DepthInput::Image(image))
+            matrices_packed,
+        )
     }
 
     /// With a 16-bit depth buffer (`unsigned-short`, or `luminance-alpha` viewed as u16).
@@ -249,37 +251,47 @@ impl WasmTracker {
         raw_value_to_meters: f32,
         matrices_packed: &[f32],
     ) -> Result<(), JsError> {
-        let m = matrices(matrices_packed)?;
-        let image = image(
-            DepthData::Uint16(data),
+        let depth = DepthData::Uint16(data);
+        self.run_image(
+            time,
+            poses_packed,
+            mask,
+            depth,
             width,
             height,
             raw_value_to_meters,
-            m,
-        );
-        self.run(time, poses_packed, mask, DepthInput::Image(image))
-    }
-}
-
-fn image(
-    data: DepthData,
-    width: u32,
-    height: u32,
-    raw_value_to_meters: f32,
-    m: [[f32; 16]; 3],
-) -> DepthImage {
-    DepthImage {
-        data,
-        width: width as usize,
-        height: height as usize,
-        raw_value_to_meters,
-        norm_depth_buffer_from_norm_view: m[0],
-        projection_matrix: m[1],
-        transform: m[2],
+            matrices_packed,
+        )
     }
 }
 
 impl WasmTracker {
+    /// A depth image of either data type; `matrices_packed` as in `trackDepthFloat32`.
+    #[allow(clippy::too_many_arguments)]
+    fn run_image(
+        &mut self,
+        time: f64,
+        poses_packed: &[f32],
+        mask: u32,
+        data: DepthData,
+        width: u32,
+        height: u32,
+        raw_value_to_meters: f32,
+        matrices_packed: &[f32],
+    ) -> Result<(), JsError> {
+        let [norm, projection, transform] = matrices(matrices_packed)?;
+        let image = DepthImage {
+            data,
+            width: width as usize,
+            height: height as usize,
+            raw_value_to_meters,
+            norm_depth_buffer_from_norm_view: norm,
+            projection_matrix: projection,
+            transform,
+        };
+        self.run(time, poses_packed, mask, DepthInput::Image(image))
+    }
+
     fn run(
         &mut self,
         time: f64,

@@ -61,6 +61,14 @@ impl DepthData<'_> {
             DepthData::Uint16(d) => d.len(),
         }
     }
+
+    /// The raw value at buffer index `i` (in range: checked against width × height first).
+    fn raw(&self, i: usize) -> f32 {
+        match self {
+            DepthData::Float32(d) => d[i],
+            DepthData::Uint16(d) => d[i] as f32,
+        }
+    }
 }
 
 /// An `XRCPUDepthInformation`-shaped depth frame; matrices column-major as WebXR gives them.
@@ -299,25 +307,14 @@ impl Tracker {
             }
             (DepthInput::Image(img), Some(view)) => {
                 let (near, far) = DEPTH_RANGE;
-                let scale = img.raw_value_to_meters;
-                match img.data {
-                    DepthData::Float32(d) => view.backproject(
-                        |i| d[i] * scale,
-                        near,
-                        far,
-                        MAX_DEPTH_SAMPLES,
-                        &mut self.rays,
-                        &mut self.world_points,
-                    ),
-                    DepthData::Uint16(d) => view.backproject(
-                        |i| d[i] as f32 * scale,
-                        near,
-                        far,
-                        MAX_DEPTH_SAMPLES,
-                        &mut self.rays,
-                        &mut self.world_points,
-                    ),
-                }
+                view.backproject(
+                    |i| img.data.raw(i) * img.raw_value_to_meters,
+                    near,
+                    far,
+                    MAX_DEPTH_SAMPLES,
+                    &mut self.rays,
+                    &mut self.world_points,
+                );
                 Some(view.transform.w_axis.truncate())
             }
             _ => None,
