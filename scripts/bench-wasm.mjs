@@ -1,8 +1,10 @@
 // Benchmark of the npm package in Node (wasm, CPU backend, one thread): per-stage and
 // whole-frame milliseconds over a simulated sequence with depth, and memory over a long run.
-//   node scripts/bench-wasm.mjs SEQUENCE_DIR [--frames N] [--long N]
+//   node scripts/bench-wasm.mjs SEQUENCE_DIR [--frames N] [--long N] [--model DIR]
 // SEQUENCE_DIR from `xrmbt data sequence`; the sequence is replayed in a loop at 60 Hz.
 import { readFileSync } from 'node:fs';
+import { resolve } from 'node:path';
+import { pathToFileURL } from 'node:url';
 import { createBodyTracker } from '../pkg/index.js';
 
 const args = process.argv.slice(2);
@@ -14,6 +16,8 @@ const option = (name, fallback) => {
 };
 const measured = option('--frames', 2000);
 const long = option('--long', 0);
+const modelAt = args.indexOf('--model');
+const model = modelAt < 0 ? undefined : pathToFileURL(`${resolve(args[modelAt + 1])}/`);
 const seq = JSON.parse(readFileSync(`${dir}/sequence.json`, 'utf8'));
 const depth = readFileSync(`${dir}/depth.f32`);
 const pixels = seq.width * seq.height;
@@ -27,7 +31,7 @@ const inputs = seq.frames.map((f, t) => ({
   },
 }));
 
-const tracker = await createBodyTracker({ backend: 'cpu' });
+const tracker = await createBodyTracker({ backend: 'cpu', model });
 let frame = 0;
 const step = () => {
   const input = inputs[frame % inputs.length];

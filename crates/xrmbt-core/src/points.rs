@@ -223,13 +223,16 @@ impl std::hash::Hasher for CellHasher {
     }
 }
 
-type CellCounts = HashMap<(i32, i32, i32), usize, std::hash::BuildHasherDefault<CellHasher>>;
+type Cell = (i32, i32, i32);
+/// Per grid cell: its point count, then the count of its 3×3×3 neighbourhood.
+type CellCounts = HashMap<Cell, (usize, usize), std::hash::BuildHasherDefault<CellHasher>>;
 
 /// Buffers of the body filter, kept between frames so filtering allocates nothing once warm.
 #[derive(Clone, Debug, Default)]
 pub struct FilterScratch {
-    near: Vec<usize>,
+    near: Vec<(usize, Cell)>,
     counts: CellCounts,
+    totals: Vec<(Cell, usize)>,
 }
 
 impl BodyFilter {
@@ -243,36 +246,50 @@ impl BodyFilter {
     ) {
         keep.clear();
         let r2 = self.radius * self.radius;
-        let FilterScratch { near, counts } = scratch;
+        let FilterScratch {
+            near,
+            counts,
+            totals,
+        } = scratch;
+        let inv_cell = 1.0 / self.density_cell;
         near.clear();
-        near.extend((0..points.len()).filter(|&i| {
-            let p = points[i];
+        near.extend(points.iter().enumerate().filter_map(|(i, &p)| {
             let dx = p.x - head.x;
             let dz = p.z - head.z;
-            dx * dx + dz * dz <= r2 && p.y >= self.min_height && p.y <= head.y + self.max_above_head
+            let inside = dx * dx + dz * dz <= r2
+                && p.y >= self.min_height
+                && p.y <= head.y + self.max_above_head;
+            let c = (p * inv_cell).floor();
+            inside.then_some((i, (c.x as i32, c.y as i32, c.z as i32)))
         }));
-        let cell = |p: Vec3| {
-            let c = (p / self.density_cell).floor();
-            (c.x as i32, c.y as i32, c.z as i32)
-        };
         counts.clear();
-        for &i in near.iter() {
-            *counts.entry(cell(points[i])).or_insert(0) += 1;
+        for &(_, c) in near.iter() {
+            counts.entry(c).or_insert((0, 0)).0 += 1;
         }
-        for &i in near.iter() {
-            let (x, y, z) = cell(points[i]);
+        // Neighbourhood totals once per occupied cell (points share cells, so this is far
+        // fewer lookups than 27 per point).
+        totals.clear();
+        totals.extend(counts.keys().map(|&(x, y, z)| {
             let mut n = 0;
             for dx in -1..=1 {
                 for dy in -1..=1 {
                     for dz in -1..=1 {
-                        n += counts.get(&(x + dx, y + dy, z + dz)).copied().unwrap_or(0);
+                        n += counts.get(&(x + dx, y + dy, z + dz)).map_or(0, |c| c.0);
                     }
                 }
             }
-            if n > self.min_neighbours {
-                keep.push(i);
+            ((x, y, z), n)
+        }));
+        for &(c, n) in totals.iter() {
+            if let Some(v) = counts.get_mut(&c) {
+                v.1 = n;
             }
         }
+        keep.extend(
+            near.iter()
+                .filter(|(_, c)| counts.get(c).is_some_and(|v| v.1 > self.min_neighbours))
+                .map(|&(i, _)| i),
+        );
     }
 }
 

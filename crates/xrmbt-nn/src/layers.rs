@@ -145,9 +145,35 @@ impl MlpBlock {
         b: &mut [f32],
         e: &mut [f32],
     ) {
+        let embedding = match (&self.embed, silu_emb) {
+            (Some(embed), Some(emb)) => {
+                embed.forward(emb, 1, e);
+                Some(&*e)
+            }
+            _ => None,
+        };
+        self.forward_embedded(h, embedding, a, b);
+    }
+
+    /// This block's projection of SiLU(timestep embedding), `[dim]`, for [`forward_embedded`]
+    /// (a sampler with fixed timesteps computes it once at load).
+    pub fn embedding(&self, silu_emb: &[f32], e: &mut [f32]) {
+        match &self.embed {
+            Some(embed) => embed.forward(silu_emb, 1, e),
+            None => e.fill(0.0),
+        }
+    }
+
+    /// [`forward`] with the block's embedding already projected (`None`: no embedding).
+    pub fn forward_embedded(
+        &self,
+        h: &mut [f32],
+        embedding: Option<&[f32]>,
+        a: &mut [f32],
+        b: &mut [f32],
+    ) {
         let (frames, dim) = (self.time.frames, self.norm0.dim);
-        if let (Some(embed), Some(emb)) = (&self.embed, silu_emb) {
-            embed.forward(emb, 1, e);
+        if let Some(e) = embedding {
             for t in 0..frames {
                 cpu::add_inplace(&mut h[t * dim..(t + 1) * dim], e);
             }
@@ -160,5 +186,40 @@ impl MlpBlock {
         self.fc.forward(a, frames, b);
         cpu::silu_inplace(b);
         cpu::add_inplace(h, b);
+    }
+
+    /// [`forward_embedded`] for the last frame only: after it, only the last row of `h` is
+    /// the block's output (the time mix reads every frame, everything else is per frame, so a
+    /// network's last block costs one row when only the newest frame is wanted).
+    pub fn forward_last_frame(
+        &self,
+        h: &mut [f32],
+        embedding: Option<&[f32]>,
+        a: &mut [f32],
+        b: &mut [f32],
+    ) {
+        let (frames, dim) = (self.time.frames, self.norm0.dim);
+        if let Some(e) = embedding {
+            for t in 0..frames {
+                cpu::add_inplace(&mut h[t * dim..(t + 1) * dim], e);
+            }
+        }
+        let last = (frames - 1) * dim..frames * dim;
+        self.norm0.forward(h, frames, a);
+        // Row `frames − 1` of the time mix: Σ_k m[last, k] · a[k] + bias[last].
+        let row = &self.time.m[(frames - 1) * frames..frames * frames];
+        let out = &mut b[last.clone()];
+        out.fill(self.time.b[frames - 1]);
+        for (k, &m) in row.iter().enumerate() {
+            for (o, &v) in out.iter_mut().zip(&a[k * dim..(k + 1) * dim]) {
+                *o += m * v;
+            }
+        }
+        cpu::silu_inplace(out);
+        cpu::add_inplace(&mut h[last.clone()], out);
+        self.norm1.forward(&h[last.clone()], 1, &mut a[..dim]);
+        self.fc.forward(&a[..dim], 1, &mut b[..dim]);
+        cpu::silu_inplace(&mut b[..dim]);
+        cpu::add_inplace(&mut h[last], &b[..dim]);
     }
 }

@@ -77,6 +77,20 @@ impl Mpe {
         cpu::add_inplace(z, &y[..w * MOTION_DIM]);
     }
 
+    /// [`forward`] for the newest frame only (what the streaming pipeline uses): z `[132]` of
+    /// the window's last frame. Same maths; the last block and the output run on one row.
+    pub fn forward_last(&self, input: &[f32], y: &[f32], s: &mut MpeScratch, z: &mut [f32]) {
+        let (w, d) = (self.config.window, self.config.latent);
+        self.input.forward(input, w, &mut s.h);
+        let (last, rest) = self.blocks.split_last().expect("validated: blocks ≥ 1");
+        for block in rest {
+            block.forward_embedded(&mut s.h, None, &mut s.a, &mut s.b);
+        }
+        last.forward_last_frame(&mut s.h, None, &mut s.a, &mut s.b);
+        self.output.forward(&s.h[(w - 1) * d..w * d], 1, z);
+        cpu::add_inplace(z, &y[(w - 1) * MOTION_DIM..w * MOTION_DIM]);
+    }
+
     pub fn num_parameters(&self) -> usize {
         Self::parameter_shapes(&self.config)
             .iter()
@@ -84,10 +98,14 @@ impl Mpe {
             .sum()
     }
 
-    pub fn macs_per_window(&self) -> usize {
+    /// Multiply-adds of [`forward_last`].
+    pub fn macs_per_frame(&self) -> usize {
         let (w, d) = (self.config.window, self.config.latent);
-        w * (self.config.input_dim() * d + d * MOTION_DIM)
-            + self.config.blocks * (w * w * d + w * d * d)
+        let full_block = w * w * d + w * d * d;
+        w * self.config.input_dim() * d
+            + (self.config.blocks - 1) * full_block
+            + (w * d + d * d)
+            + d * MOTION_DIM
     }
 }
 
@@ -128,5 +146,37 @@ mod tests {
             (1_500_000..2_500_000).contains(&total),
             "MPE has {total} parameters"
         );
+    }
+
+    #[test]
+    fn newest_frame_path_equals_the_last_row_of_the_window() {
+        let c = MpeConfig {
+            latent: 24,
+            blocks: 3,
+            window: 7,
+            feature: 8,
+        };
+        let net = Mpe::load(
+            &c,
+            &Weights::random(&Mpe::parameter_shapes(&c), &mut Rng::new(4)),
+        )
+        .unwrap();
+        let mut rng = Rng::new(9);
+        let input: Vec<f32> = (0..c.window * c.input_dim())
+            .map(|_| rng.normal())
+            .collect();
+        let y: Vec<f32> = (0..c.window * MOTION_DIM).map(|_| rng.normal()).collect();
+        let mut full = vec![0.0; y.len()];
+        net.forward(&input, &y, &mut net.scratch(), &mut full);
+        let mut last = vec![0.0; MOTION_DIM];
+        net.forward_last(&input, &y, &mut net.scratch(), &mut last);
+        let newest = &full[(c.window - 1) * MOTION_DIM..];
+        let max = newest
+            .iter()
+            .zip(&last)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f32::max);
+        assert!(max < 1e-5, "max difference {max}");
+        assert_ne!(newest, &y[(c.window - 1) * MOTION_DIM..]);
     }
 }

@@ -135,7 +135,7 @@ impl Pipeline {
             mpe_scratch,
             sparse: vec![0.0; w * FEATURE_DIM],
             y: vec![0.0; w * MOTION_DIM],
-            z: vec![0.0; w * MOTION_DIM],
+            z: vec![0.0; MOTION_DIM],
             mpe_input: vec![0.0; w * in_dim],
             points_rel: vec![0.0; NUM_POINTS * 3],
             logits: vec![0.0; NUM_POINTS * NUM_CLASSES],
@@ -180,16 +180,10 @@ impl Pipeline {
     /// Multiply-adds per model frame of each stage: synthesis (all its sampling steps), SPC,
     /// MPE. A FLOP is two of them.
     pub fn macs_per_frame(&self) -> [usize; 3] {
-        let s = &self.nets.synthesis;
-        let evaluations = if s.config.diffusion {
-            s.config.sampling_steps
-        } else {
-            1
-        };
         [
-            s.macs_per_evaluation() * evaluations,
+            self.nets.synthesis.macs_per_sample(),
             self.nets.spc.as_ref().map_or(0, |n| n.macs_per_frame()),
-            self.nets.mpe.as_ref().map_or(0, |n| n.macs_per_window()),
+            self.nets.mpe.as_ref().map_or(0, |n| n.macs_per_frame()),
         ]
     }
 
@@ -329,11 +323,8 @@ impl Pipeline {
                 row[FEATURE_DIM + MOTION_DIM..in_dim - 1].copy_from_slice(&f.feature);
                 row[in_dim - 1] = if f.has_depth { 1.0 } else { 0.0 };
             }
-            mpe.forward(&self.mpe_input, &self.y, ms, &mut self.z);
-            let (y, z) = (
-                &self.y[(w - 1) * MOTION_DIM..],
-                &self.z[(w - 1) * MOTION_DIM..],
-            );
+            mpe.forward_last(&self.mpe_input, &self.y, ms, &mut self.z);
+            let (y, z) = (&self.y[(w - 1) * MOTION_DIM..], &self.z[..]);
             let a = if self.residual_valid {
                 self.residual_smoothing.clamp(0.0, 1.0)
             } else {

@@ -40,28 +40,57 @@ pub fn timestep_embedding(t: usize, dim: usize, out: &mut [f32]) {
     }
 }
 
+/// AGRoL projects the noisy motion and the sparse features separately, concatenates them and
+/// applies one linear layer. All three are linear, so at load they are folded into two:
+/// `h = x_t · (I · C_motion) + sparse · (S · C_sparse) + b`, whose sparse half does not depend
+/// on the diffusion step and runs once per sample (same maths, about a fifth fewer FLOPs).
 pub struct Synthesis {
     pub config: SynthesisConfig,
-    input: Linear,
-    sparse: Linear,
-    concat: Linear,
+    /// Noisy motion → latent: the input layer folded with the concat layer's motion rows.
+    motion_in: Linear,
+    /// Sparse features → latent: the sparse layer folded with the concat layer's sparse rows
+    /// (it carries the three biases).
+    sparse_in: Linear,
     blocks: Vec<MlpBlock>,
     output: Linear,
     alphas_cumprod: Vec<f64>,
     steps: Vec<usize>,
+    /// Per respaced step, every block's projected timestep embedding `[blocks × latent]`.
+    step_embeddings: Vec<Vec<f32>>,
 }
 
 /// Reusable buffers for one window.
 pub struct SynthesisScratch {
     h: Vec<f32>,
-    cat: Vec<f32>,
+    sparse_h: Vec<f32>,
     a: Vec<f32>,
     b: Vec<f32>,
-    e: Vec<f32>,
-    emb: Vec<f32>,
+    embeddings: Vec<f32>,
     x: Vec<f32>,
     xt: Vec<f32>,
     x0: Vec<f32>,
+}
+
+/// `y = (x · A + a) · C + c` as one layer: `x · (A·C) + (a·C + c)`.
+fn compose(first: &Linear, c: &[f32], c_bias: &[f32], out: usize) -> Linear {
+    let mut w = vec![0.0; first.inp * out];
+    cpu::linear(
+        &first.w,
+        first.inp,
+        c,
+        &vec![0.0; out],
+        first.out,
+        out,
+        &mut w,
+    );
+    let mut b = vec![0.0; out];
+    cpu::linear(&first.b, 1, c, c_bias, first.out, out, &mut b);
+    Linear {
+        w,
+        b,
+        inp: first.inp,
+        out,
+    }
 }
 
 impl Synthesis {
@@ -80,29 +109,59 @@ impl Synthesis {
     pub fn load(config: &SynthesisConfig, w: &Weights) -> Result<Self, WeightsError> {
         config.validate().map_err(WeightsError::Format)?;
         let d = config.latent;
+        let input = Linear::load(w, "input", MOTION_DIM, d)?;
+        let sparse = Linear::load(w, "sparse", FEATURE_DIM, d)?;
+        let concat = Linear::load(w, "concat", 2 * d, d)?;
+        // The concat layer's rows: [sparse ‖ motion], as AGRoL concatenates them.
+        let (c_sparse, c_motion) = concat.w.split_at(d * d);
+        let blocks: Vec<MlpBlock> = (0..config.blocks)
+            .map(|i| MlpBlock::load(w, &format!("blocks.{i}"), d, config.window, true))
+            .collect::<Result<_, _>>()?;
+        // The regression variant is one pass at t = 0.
+        let steps = if config.diffusion {
+            respaced_steps(config.diffusion_steps, config.sampling_steps)
+        } else {
+            vec![0]
+        };
+        let step_embeddings = steps
+            .iter()
+            .map(|&t| {
+                let mut e = Vec::new();
+                Self::block_embeddings(&blocks, t, d, &mut e);
+                e
+            })
+            .collect();
         Ok(Self {
-            input: Linear::load(w, "input", MOTION_DIM, d)?,
-            sparse: Linear::load(w, "sparse", FEATURE_DIM, d)?,
-            concat: Linear::load(w, "concat", 2 * d, d)?,
-            blocks: (0..config.blocks)
-                .map(|i| MlpBlock::load(w, &format!("blocks.{i}"), d, config.window, true))
-                .collect::<Result<_, _>>()?,
+            motion_in: compose(&input, c_motion, &vec![0.0; d], d),
+            sparse_in: compose(&sparse, c_sparse, &concat.b, d),
+            blocks,
             output: Linear::load(w, "output", d, MOTION_DIM)?,
             alphas_cumprod: cosine_alphas_cumprod(config.diffusion_steps),
-            steps: respaced_steps(config.diffusion_steps, config.sampling_steps),
+            steps,
+            step_embeddings,
             config: config.clone(),
         })
+    }
+
+    /// Every block's projection of SiLU(embedding(t)), `[blocks × d]`.
+    fn block_embeddings(blocks: &[MlpBlock], t: usize, d: usize, out: &mut Vec<f32>) {
+        let mut emb = vec![0.0; d];
+        timestep_embedding(t, d, &mut emb);
+        cpu::silu_inplace(&mut emb);
+        out.resize(blocks.len() * d, 0.0);
+        for (block, e) in blocks.iter().zip(out.chunks_mut(d)) {
+            block.embedding(&emb, e);
+        }
     }
 
     pub fn scratch(&self) -> SynthesisScratch {
         let (w, d) = (self.config.window, self.config.latent);
         SynthesisScratch {
             h: vec![0.0; w * d],
-            cat: vec![0.0; w * 2 * d],
+            sparse_h: vec![0.0; w * d],
             a: vec![0.0; w * d],
             b: vec![0.0; w * d],
-            e: vec![0.0; d],
-            emb: vec![0.0; d],
+            embeddings: vec![0.0; self.config.blocks * d],
             x: vec![0.0; w * MOTION_DIM],
             xt: vec![0.0; w * MOTION_DIM],
             x0: vec![0.0; w * MOTION_DIM],
@@ -119,19 +178,21 @@ impl Synthesis {
         s: &mut SynthesisScratch,
         out: &mut [f32],
     ) {
+        self.sparse_in
+            .forward(sparse, self.config.window, &mut s.sparse_h);
+        let mut embeddings = std::mem::take(&mut s.embeddings);
+        Self::block_embeddings(&self.blocks, t, self.config.latent, &mut embeddings);
+        self.evaluate(x_t, &embeddings, s, out);
+        s.embeddings = embeddings;
+    }
+
+    /// The network on `x_t` with `s.sparse_h` already projected and the blocks' embeddings.
+    fn evaluate(&self, x_t: &[f32], embeddings: &[f32], s: &mut SynthesisScratch, out: &mut [f32]) {
         let (w, d) = (self.config.window, self.config.latent);
-        // [sparse ‖ motion] per frame, as AGRoL concatenates them.
-        self.sparse.forward(sparse, w, &mut s.a);
-        self.input.forward(x_t, w, &mut s.b);
-        for f in 0..w {
-            s.cat[f * 2 * d..f * 2 * d + d].copy_from_slice(&s.a[f * d..(f + 1) * d]);
-            s.cat[f * 2 * d + d..(f + 1) * 2 * d].copy_from_slice(&s.b[f * d..(f + 1) * d]);
-        }
-        self.concat.forward(&s.cat, w, &mut s.h);
-        timestep_embedding(t, d, &mut s.emb);
-        cpu::silu_inplace(&mut s.emb);
-        for block in &self.blocks {
-            block.forward(&mut s.h, Some(&s.emb), &mut s.a, &mut s.b, &mut s.e);
+        self.motion_in.forward(x_t, w, &mut s.h);
+        cpu::add_inplace(&mut s.h, &s.sparse_h);
+        for (block, e) in self.blocks.iter().zip(embeddings.chunks(d)) {
+            block.forward_embedded(&mut s.h, Some(e), &mut s.a, &mut s.b);
         }
         self.output.forward(&s.h, w, out);
     }
@@ -157,14 +218,16 @@ impl Synthesis {
     ) {
         let mut x0 = std::mem::take(&mut s.x0);
         let mut x = std::mem::take(&mut s.xt);
+        self.sparse_in
+            .forward(sparse, self.config.window, &mut s.sparse_h);
         if !self.config.diffusion {
             x.fill(0.0);
-            self.denoise(&x, sparse, 0, s, out);
+            self.evaluate(&x, &self.step_embeddings[0], s, out);
         } else {
             x.copy_from_slice(noise);
             for i in (0..self.steps.len()).rev() {
                 let t = self.steps[i];
-                self.denoise(&x, sparse, t, s, &mut x0);
+                self.evaluate(&x, &self.step_embeddings[i], s, &mut x0);
                 if i == 0 {
                     out.copy_from_slice(&x0);
                     break;
@@ -185,11 +248,13 @@ impl Synthesis {
         s.xt = x;
     }
 
-    /// Multiply-adds of one network evaluation (for the FLOP tables).
-    pub fn macs_per_evaluation(&self) -> usize {
+    /// Multiply-adds of one [`sample_from`] (for the FLOP tables): the sparse projection once,
+    /// then per step the motion projection, the blocks and the output.
+    pub fn macs_per_sample(&self) -> usize {
         let (w, d) = (self.config.window, self.config.latent);
-        w * (MOTION_DIM * d + FEATURE_DIM * d + 2 * d * d + d * MOTION_DIM)
-            + self.config.blocks * (d * d + w * w * d + w * d * d)
+        let per_step =
+            w * (MOTION_DIM * d + d * MOTION_DIM) + self.config.blocks * (w * w * d + w * d * d);
+        w * FEATURE_DIM * d + per_step * self.steps.len()
     }
 }
 

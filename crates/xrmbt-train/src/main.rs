@@ -14,7 +14,8 @@ const USAGE: &str = "usage:
         [--latent D] [--blocks N] [--window W] [--sampling-steps K] [--batch B] [--iters N]
         [--minutes M] [--lr 3e-4] [--seed S]     pre-train AGRoL's DiffMLP (resumes RUN)
   xrmbt train spc-mpe --data DATASET --synthesis SYNTH_RUN --out RUN [--batch B] [--iters N]
-        [--minutes M] [--pos-weight 0.01] [--ce-weight 0.1] [--spc-weight 0.01]
+        [--minutes M] [--mpe-latent D] [--mpe-blocks N] [--spc-encoder 64,128,256]
+        [--spc-decoder 128,64] [--spc-feature F] [--pos-weight 0.01] [--ce-weight 0.1] [--spc-weight 0.01]
                                                SPC + MPE on the frozen synthesis (resumes RUN)
   xrmbt eval --weights DIR --mocap DIR --out results.json [--action-table] [--subjects a,b]
         [--max-frames N] [--seed S] [--residual-smoothing A]   IK baseline, AGRoL and XR-MBT on simulated headsets

@@ -144,6 +144,19 @@ fn scalar(t: Tensor<1>) -> f32 {
     values(t)[0]
 }
 
+/// A comma-separated list of layer widths, e.g. `--spc-encoder 32,64,128`.
+fn widths(args: &[&str], name: &str, default: &[usize]) -> Result<Vec<usize>, String> {
+    flag(args, name).map_or(Ok(default.to_vec()), |v| {
+        v.split(',')
+            .map(|w| {
+                w.trim()
+                    .parse()
+                    .map_err(|_| format!("{name}: `{v}` is not a list of widths like 64,128,256"))
+            })
+            .collect()
+    })
+}
+
 pub fn train(args: &[&str]) -> Result<(), String> {
     let out = PathBuf::from(flag(args, "--out").ok_or("train spc-mpe needs --out RUN_DIR")?);
     std::fs::create_dir_all(&out).map_err(|e| format!("{}: {e}", out.display()))?;
@@ -160,10 +173,15 @@ pub fn train(args: &[&str]) -> Result<(), String> {
             flag(args, "--synthesis").ok_or("train spc-mpe needs --synthesis SYNTHESIS_RUN")?,
         );
         let sc: SynthesisConfig = read_json(&synthesis.join("synthesis.json"))?;
+        let default = SpcConfig::default();
         let spc = SpcConfig {
-            temporal_frames: number(args, "--temporal-frames", 8)?,
-            ..SpcConfig::default()
+            temporal_frames: number(args, "--temporal-frames", default.temporal_frames)?,
+            encoder: widths(args, "--spc-encoder", &default.encoder)?,
+            decoder: widths(args, "--spc-decoder", &default.decoder)?,
+            feature: number(args, "--spc-feature", default.feature)?,
+            ..default
         };
+        spc.validate()?;
         let mpe = MpeConfig {
             latent: number(args, "--mpe-latent", MpeConfig::default().latent)?,
             blocks: number(args, "--mpe-blocks", MpeConfig::default().blocks)?,
