@@ -1,6 +1,6 @@
 //! The three XR-MBT networks for inference — AGRoL's DiffMLP synthesis with its DDIM sampler,
 //! the SPC PointNet encoder–decoder and the residual MPE — with their configs, safetensors
-//! weights and CPU kernels. Pure Rust, builds for wasm32; the WebGPU kernels join here.
+//! weights, CPU kernels and (feature `webgpu`) WebGPU kernels. Builds for wasm32.
 //!
 //! Weight layout: a linear layer `name` is `name.weight` `[in, out]` (so `y = x · W + b` on
 //! row-major activations) and `name.bias` `[out]`; a time-mixing layer is `[W_out, W_in]`;
@@ -8,6 +8,8 @@
 
 pub mod config;
 pub mod cpu;
+#[cfg(feature = "webgpu")]
+pub mod gpu;
 pub mod layers;
 pub mod model;
 pub mod mpe;

@@ -8,9 +8,9 @@ use crate::weights::{Weights, WeightsError};
 
 pub struct Mpe {
     pub config: MpeConfig,
-    input: Linear,
-    blocks: Vec<MlpBlock>,
-    output: Linear,
+    pub(crate) input: Linear,
+    pub(crate) blocks: Vec<MlpBlock>,
+    pub(crate) output: Linear,
 }
 
 pub struct MpeScratch {

@@ -55,6 +55,18 @@ pub const DEFAULT_RESIDUAL_SMOOTHING: f32 = 0.1;
 /// α of the output pose's exponential smoothing at 60 Hz (1 = none).
 pub const DEFAULT_OUTPUT_SMOOTHING: f32 = 1.0;
 
+/// One model frame between `prepare` and the networks.
+struct PreparedFrame {
+    three_point: ThreePoint,
+    heading: HeadingFrame,
+    /// The frame has exactly P body points (now in `points_rel`).
+    has_points: bool,
+    /// The SPC ring slot this frame writes.
+    slot: usize,
+    /// The first frame of a session.
+    session_start: bool,
+}
+
 /// Milliseconds spent in each stage of the last `step` (zero without a clock).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct StageTimes {
@@ -62,6 +74,8 @@ pub struct StageTimes {
     pub synthesis_ms: f64,
     pub spc_ms: f64,
     pub mpe_ms: f64,
+    /// The WebGPU backend: all three networks, submit to read-back (the others are then 0).
+    pub gpu_ms: f64,
 }
 
 pub struct Pipeline {
@@ -86,10 +100,9 @@ pub struct Pipeline {
     smoothed_valid: bool,
     history: VecDeque<ThreePoint>,
     /// SPC outputs of the window's frames: a ring, `spc_oldest` its oldest slot; filled at the
-    /// first frame of a session (`spc_filled`). Slots are overwritten in place.
+    /// first frame of a session. Slots are overwritten in place.
     spc_ring: Vec<SpcFrame>,
     spc_oldest: usize,
-    spc_filled: bool,
     /// The temporal mean of the global features, the last frame's pose (6D), and whether the
     /// last frame's `logits` hold point labels.
     mean: Vec<f32>,
@@ -154,7 +167,6 @@ impl Pipeline {
             smoothed_valid: false,
             spc_ring,
             spc_oldest: 0,
-            spc_filled: false,
             mean: vec![0.0; global_dim],
             last: vec![0.0; MOTION_DIM],
             labels_valid: false,
@@ -200,18 +212,74 @@ impl Pipeline {
     /// Forget the session: the next frame starts a new window.
     pub fn reset(&mut self) {
         self.history.clear();
-        self.spc_filled = false;
         self.residual_valid = false;
         self.smoothed_valid = false;
         self.labels_valid = false;
         self.noise = Self::draw_noise(self.window(), self.seed);
     }
 
+    /// One model frame on the CPU backend.
     pub fn step(&mut self, input: &FrameInput) -> FrameOutput {
         let clock = self.clock.unwrap_or(|| 0.0);
         let t0 = clock();
+        let frame = self.prepare(input);
+        let t1 = clock();
+        let [synthesis_ms, spc_ms, mpe_ms] = self.run_networks(&frame);
+        self.timings = StageTimes {
+            features_ms: t1 - t0,
+            synthesis_ms,
+            spc_ms,
+            mpe_ms,
+            gpu_ms: 0.0,
+        };
+        self.finish(&frame)
+    }
+
+    /// One model frame with the networks on the WebGPU backend (`gpu` made from this
+    /// pipeline's networks). Its outputs match [`step`]'s within the kernels' rounding.
+    #[cfg(feature = "webgpu")]
+    pub async fn step_gpu(
+        &mut self,
+        gpu: &mut crate::gpu::GpuNetworks,
+        input: &FrameInput<'_>,
+    ) -> Result<FrameOutput, crate::gpu::GpuError> {
+        let clock = self.clock.unwrap_or(|| 0.0);
+        let t0 = clock();
+        let frame = self.prepare(input);
+        let t1 = clock();
+        let result = gpu
+            .run(&crate::gpu::GpuFrame {
+                sparse: &self.sparse,
+                points: frame.has_points.then_some(&self.points_rel[..]),
+                slot: frame.slot,
+                session_start: frame.session_start,
+                noise: frame.session_start.then_some(&self.noise[..]),
+            })
+            .await?;
+        self.last.copy_from_slice(&result.y_last);
+        if result.z_last.len() == MOTION_DIM {
+            self.z.copy_from_slice(&result.z_last);
+        }
+        self.labels_valid = false;
+        if let Some(logits) = result.logits {
+            let n = logits.len().min(self.logits.len());
+            self.logits[..n].copy_from_slice(&logits[..n]);
+            self.labels_valid = true;
+        }
+        self.timings = StageTimes {
+            features_ms: t1 - t0,
+            gpu_ms: clock() - t1,
+            ..Default::default()
+        };
+        Ok(self.finish(&frame))
+    }
+
+    /// The 3-point window and its features in the current heading frame, the frame's points
+    /// in that frame, and the SPC ring slot it takes.
+    fn prepare(&mut self, input: &FrameInput) -> PreparedFrame {
         let w = self.window();
-        if self.history.is_empty() {
+        let session_start = self.history.is_empty();
+        if session_start {
             // A new session: the window starts filled with the first frame.
             for _ in 0..=w {
                 self.history.push_back(input.three_point);
@@ -228,123 +296,142 @@ impl Pipeline {
             let f = three_point_features(&self.history[k], &self.history[k + 1], &heading);
             self.sparse[k * FEATURE_DIM..(k + 1) * FEATURE_DIM].copy_from_slice(&f);
         }
+        let p = self.nets.spc.as_ref().map_or(0, |s| s.config.points);
+        let depth = input.depth.filter(|(pts, _)| p > 0 && pts.len() == p);
+        if let Some((pts, sensor)) = depth {
+            // Points relative to the sensor, in the heading frame (as in training).
+            for (i, q) in pts.iter().enumerate() {
+                let r = heading.vector_to_local(*q - sensor);
+                self.points_rel[i * 3..i * 3 + 3].copy_from_slice(&r.to_array());
+            }
+        }
+        // This frame's ring slot is the oldest one; the next frame's is the one after.
+        let slot = if session_start { 0 } else { self.spc_oldest };
+        self.spc_oldest = (slot + 1) % w;
+        PreparedFrame {
+            three_point: cur,
+            heading,
+            has_points: depth.is_some(),
+            slot,
+            session_start,
+        }
+    }
+
+    /// The networks on the CPU: the synthesis pose of the newest frame in `last`, and with
+    /// SPC + MPE the frame's ring slot, point logits and MPE pose `z`. Returns milliseconds of
+    /// synthesis, SPC and MPE.
+    fn run_networks(&mut self, frame: &PreparedFrame) -> [f64; 3] {
+        let clock = self.clock.unwrap_or(|| 0.0);
         let t1 = clock();
+        let w = self.window();
         self.nets
             .synthesis
             .sample_from(&self.sparse, &self.noise, &mut self.synth, &mut self.y);
         let t2 = clock();
-        let mut t3 = t2;
-
-        let mut evidence = [0.0f32; NUM_JOINTS];
         self.labels_valid = false;
         self.last
             .copy_from_slice(&self.y[(w - 1) * MOTION_DIM..w * MOTION_DIM]);
-        if let (Some(spc), Some(mpe), Some(ss), Some(ms)) = (
+        let (Some(spc), Some(mpe), Some(ss), Some(ms)) = (
             &self.nets.spc,
             &self.nets.mpe,
             &mut self.spc_scratch,
             &mut self.mpe_scratch,
-        ) {
-            let p = spc.config.points;
-            let frame_features = &self.sparse[(w - 1) * FEATURE_DIM..w * FEATURE_DIM];
-            let depth = input.depth.filter(|(pts, _)| pts.len() == p);
-            // This frame's slot: the oldest one, overwritten in place.
-            let slot = &mut self.spc_ring[self.spc_oldest];
-            match depth {
-                Some((pts, sensor)) => {
-                    for (i, q) in pts.iter().enumerate() {
-                        let r = heading.vector_to_local(*q - sensor);
-                        self.points_rel[i * 3..i * 3 + 3].copy_from_slice(&r.to_array());
-                    }
-                    slot.global
-                        .copy_from_slice(spc.encode(&self.points_rel[..p * 3], ss));
-                    spc.feature(&slot.global, &mut slot.feature);
-                }
-                None => {
-                    ss.global.copy_from_slice(&self.zero_global);
-                    slot.global.copy_from_slice(&self.zero_global);
-                    slot.feature.fill(0.0);
+        ) else {
+            return [t2 - t1, 0.0, 0.0];
+        };
+        let p = spc.config.points;
+        let frame_features = &self.sparse[(w - 1) * FEATURE_DIM..w * FEATURE_DIM];
+        let newest = frame.slot;
+        let slot = &mut self.spc_ring[newest];
+        if frame.has_points {
+            slot.global
+                .copy_from_slice(spc.encode(&self.points_rel[..p * 3], ss));
+            spc.feature(&slot.global, &mut slot.feature);
+        } else {
+            ss.global.copy_from_slice(&self.zero_global);
+            slot.global.copy_from_slice(&self.zero_global);
+            slot.feature.fill(0.0);
+        }
+        slot.has_depth = frame.has_points;
+        if frame.session_start {
+            // A new session: the earlier frames of the window had no depth.
+            let first = slot.clone();
+            for (k, f) in self.spc_ring.iter_mut().enumerate() {
+                if k != newest {
+                    f.global.copy_from_slice(&first.global);
+                    f.feature.fill(0.0);
+                    f.has_depth = false;
                 }
             }
-            slot.has_depth = depth.is_some();
-            if !self.spc_filled {
-                // A new session: the earlier frames of the window had no depth.
-                let first = slot.clone();
-                for (k, f) in self.spc_ring.iter_mut().enumerate() {
-                    if k != self.spc_oldest {
-                        f.global.copy_from_slice(&first.global);
-                        f.feature.fill(0.0);
-                        f.has_depth = false;
-                    }
+        }
+        if frame.has_points {
+            let t = spc.config.temporal_frames.min(w);
+            self.mean.fill(0.0);
+            for back in 0..t {
+                let f = &self.spc_ring[(newest + w - back) % w];
+                for (m, g) in self.mean.iter_mut().zip(&f.global) {
+                    *m += g / t as f32;
                 }
-                self.spc_filled = true;
             }
-            // The newest frame is now the slot just written; the oldest is the next one.
-            let newest = self.spc_oldest;
-            self.spc_oldest = (self.spc_oldest + 1) % w;
-            if depth.is_some() {
-                let t = spc.config.temporal_frames.min(w);
-                self.mean.fill(0.0);
-                for back in 0..t {
-                    let f = &self.spc_ring[(newest + w - back) % w];
-                    for (m, g) in self.mean.iter_mut().zip(&f.global) {
-                        *m += g / t as f32;
-                    }
-                }
-                // `encode` above left this frame's per-point local features in the scratch.
-                spc.decode(
-                    &self.mean,
-                    frame_features,
-                    ss,
-                    &mut self.logits[..p * NUM_CLASSES],
-                );
-                softmax_rows(&mut self.logits[..p * NUM_CLASSES]);
-                for row in self.logits[..p * NUM_CLASSES].chunks_exact(NUM_CLASSES) {
-                    for j in 0..NUM_JOINTS {
-                        evidence[j] += row[j];
-                    }
-                }
-                // Support of 10 % of the points (twice the SPC-loss threshold) counts as seen.
-                evidence
-                    .iter_mut()
-                    .for_each(|e| *e = (*e / (0.1 * p as f32)).min(1.0));
-                self.labels_valid = true;
-            }
-            t3 = clock();
-            let in_dim = mpe.config.input_dim();
-            for k in 0..w {
-                let row = &mut self.mpe_input[k * in_dim..(k + 1) * in_dim];
-                row[..FEATURE_DIM]
-                    .copy_from_slice(&self.sparse[k * FEATURE_DIM..(k + 1) * FEATURE_DIM]);
-                row[FEATURE_DIM..FEATURE_DIM + MOTION_DIM]
-                    .copy_from_slice(&self.y[k * MOTION_DIM..(k + 1) * MOTION_DIM]);
-                // Window frame k (oldest first) is ring slot oldest + k.
-                let f = &self.spc_ring[(self.spc_oldest + k) % w];
-                row[FEATURE_DIM + MOTION_DIM..in_dim - 1].copy_from_slice(&f.feature);
-                row[in_dim - 1] = if f.has_depth { 1.0 } else { 0.0 };
-            }
-            mpe.forward_last(&self.mpe_input, &self.y, ms, &mut self.z);
-            let (y, z) = (&self.y[(w - 1) * MOTION_DIM..], &self.z[..]);
+            // `encode` above left this frame's per-point local features in the scratch.
+            spc.decode(
+                &self.mean,
+                frame_features,
+                ss,
+                &mut self.logits[..p * NUM_CLASSES],
+            );
+            self.labels_valid = true;
+        }
+        let t3 = clock();
+        let in_dim = mpe.config.input_dim();
+        // Window frame k (oldest first) is ring slot oldest + k; the oldest is after the newest.
+        let oldest = (newest + 1) % w;
+        for k in 0..w {
+            let row = &mut self.mpe_input[k * in_dim..(k + 1) * in_dim];
+            row[..FEATURE_DIM]
+                .copy_from_slice(&self.sparse[k * FEATURE_DIM..(k + 1) * FEATURE_DIM]);
+            row[FEATURE_DIM..FEATURE_DIM + MOTION_DIM]
+                .copy_from_slice(&self.y[k * MOTION_DIM..(k + 1) * MOTION_DIM]);
+            let f = &self.spc_ring[(oldest + k) % w];
+            row[FEATURE_DIM + MOTION_DIM..in_dim - 1].copy_from_slice(&f.feature);
+            row[in_dim - 1] = if f.has_depth { 1.0 } else { 0.0 };
+        }
+        mpe.forward_last(&self.mpe_input, &self.y, ms, &mut self.z);
+        [t2 - t1, t3 - t2, clock() - t3]
+    }
+
+    /// From the networks' outputs to the posed body: the smoothed MPE residual on the
+    /// synthesis pose, per-joint evidence from the point labels, output smoothing, world pose
+    /// under the observed head, wrists pinned to the controllers.
+    fn finish(&mut self, frame: &PreparedFrame) -> FrameOutput {
+        let mut evidence = [0.0f32; NUM_JOINTS];
+        if self.has_depth_networks() {
             let a = if self.residual_valid {
                 self.residual_smoothing.clamp(0.0, 1.0)
             } else {
                 1.0 // a new session starts from this frame's residual
             };
-            for ((r, z), y) in self.residual.iter_mut().zip(z).zip(y) {
+            for ((r, z), y) in self.residual.iter_mut().zip(&self.z).zip(&self.last) {
                 *r += a * (z - y - *r);
             }
             self.residual_valid = true;
-            for ((l, y), r) in self.last.iter_mut().zip(y).zip(&self.residual) {
-                *l = y + r;
+            for (l, r) in self.last.iter_mut().zip(&self.residual) {
+                *l += r;
             }
         }
-        let t4 = clock();
-        self.timings = StageTimes {
-            features_ms: t1 - t0,
-            synthesis_ms: t2 - t1,
-            spc_ms: t3 - t2,
-            mpe_ms: t4 - t3,
-        };
+        if self.labels_valid {
+            let p = self.nets.spc.as_ref().map_or(0, |s| s.config.points);
+            softmax_rows(&mut self.logits[..p * NUM_CLASSES]);
+            for row in self.logits[..p * NUM_CLASSES].chunks_exact(NUM_CLASSES) {
+                for j in 0..NUM_JOINTS {
+                    evidence[j] += row[j];
+                }
+            }
+            // Support of 10 % of the points (twice the SPC-loss threshold) counts as seen.
+            evidence
+                .iter_mut()
+                .for_each(|e| *e = (*e / (0.1 * p as f32)).min(1.0));
+        }
 
         let a = if self.smoothed_valid {
             self.output_smoothing.clamp(0.0, 1.0)
@@ -355,6 +442,8 @@ impl Pipeline {
             *s += a * (v - *s);
         }
         self.smoothed_valid = true;
+        let cur = frame.three_point;
+        let heading = &frame.heading;
         let last = &self.smoothed;
         let mut local: [Quat; NUM_JOINTS] =
             std::array::from_fn(|j| quat_from_6d(&last[6 * j..6 * j + 6]));

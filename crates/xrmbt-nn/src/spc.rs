@@ -13,10 +13,10 @@ use xrmbt_core::features::FEATURE_DIM;
 
 pub struct Spc {
     pub config: SpcConfig,
-    encoder: Vec<Linear>,
-    decoder: Vec<Linear>,
-    logits: Linear,
-    feature: Linear,
+    pub(crate) encoder: Vec<Linear>,
+    pub(crate) decoder: Vec<Linear>,
+    pub(crate) logits: Linear,
+    pub(crate) feature: Linear,
 }
 
 pub struct SpcScratch {

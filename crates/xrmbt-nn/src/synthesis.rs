@@ -47,16 +47,16 @@ pub fn timestep_embedding(t: usize, dim: usize, out: &mut [f32]) {
 pub struct Synthesis {
     pub config: SynthesisConfig,
     /// Noisy motion → latent: the input layer folded with the concat layer's motion rows.
-    motion_in: Linear,
+    pub(crate) motion_in: Linear,
     /// Sparse features → latent: the sparse layer folded with the concat layer's sparse rows
     /// (it carries the three biases).
-    sparse_in: Linear,
-    blocks: Vec<MlpBlock>,
-    output: Linear,
-    alphas_cumprod: Vec<f64>,
-    steps: Vec<usize>,
+    pub(crate) sparse_in: Linear,
+    pub(crate) blocks: Vec<MlpBlock>,
+    pub(crate) output: Linear,
+    pub(crate) alphas_cumprod: Vec<f64>,
+    pub(crate) steps: Vec<usize>,
     /// Per respaced step, every block's projected timestep embedding `[blocks × latent]`.
-    step_embeddings: Vec<Vec<f32>>,
+    pub(crate) step_embeddings: Vec<Vec<f32>>,
 }
 
 /// Reusable buffers for one window.
