@@ -4,6 +4,7 @@
 import init, {
   ModelFiles,
   WasmTracker,
+  createWebGpuTracker,
   jointNames,
   jointParents,
   modelFileNames,
@@ -89,29 +90,60 @@ export async function createBodyTracker(options = {}) {
   if (!Number.isInteger(seed) || seed < 0 || seed > 0xffffffff) {
     throw new Error(`xr-mbt: options.seed is ${seed}, expected an integer in [0, 2^32)`);
   }
-  if (backend === 'webgpu') {
-    // The networks run on the CPU backend in this release (the WGSL kernels are not in yet):
-    // say so instead of silently running on the CPU.
-    const adapter = await webgpuAdapter();
-    throw new Error(adapter
-      ? "xr-mbt: the WebGPU backend is not available in this build; use backend 'cpu' or 'auto'"
-      : "xr-mbt: backend 'webgpu' was asked for but this browser gives no WebGPU adapter");
-  }
   const wasm = await loadModule();
   const base = new URL(model, typeof location !== 'undefined' ? location.href : undefined);
   const dir = base.href.endsWith('/') ? base : new URL(base.href + '/');
-  const files = new ModelFiles();
-  try {
-    for (const name of modelFileNames()) {
-      const bytes = await readBytes(new URL(name, dir));
-      if (bytes) files.add(name, bytes);
+  const load = async () => {
+    const files = new ModelFiles();
+    try {
+      for (const name of modelFileNames()) {
+        const bytes = await readBytes(new URL(name, dir));
+        if (bytes) files.add(name, bytes);
+      }
+    } catch (e) {
+      files.free();
+      throw new Error(`xr-mbt: could not load the model from ${dir}: ${e.message ?? e}`);
     }
-    return new BodyTracker(wasm, new WasmTracker(files, depth, seed));
+    return files;
+  };
+  let fallbackReason = null;
+  if (backend !== 'cpu') {
+    const adapter = await webgpuAdapter();
+    if (adapter) {
+      try {
+        // Takes ownership of the files.
+        const tracker = await createWebGpuTracker(await load(), depth, seed);
+        return new BodyTracker(wasm, tracker, 'webgpu', null);
+      } catch (e) {
+        const message = `xr-mbt: the WebGPU backend could not start: ${e.message ?? e}`;
+        if (backend === 'webgpu') throw new Error(message);
+        fallbackReason = message;
+      }
+    } else if (backend === 'webgpu') {
+      throw new Error("xr-mbt: backend 'webgpu' was asked for but this browser gives no WebGPU adapter");
+    } else {
+      fallbackReason = globalThis.navigator?.gpu ? 'no WebGPU adapter' : 'no WebGPU in this environment';
+    }
+  }
+  const files = await load();
+  try {
+    return new BodyTracker(wasm, new WasmTracker(files, depth, seed), 'cpu', fallbackReason);
   } catch (e) {
     throw new Error(`xr-mbt: could not load the model from ${dir}: ${e.message ?? e}`);
   } finally {
     files.free();
   }
+}
+
+/** A copy of a track() input whose buffers the caller may reuse (WebXR's depth buffers are
+ * only valid during their frame callback). */
+function copyInput(input) {
+  const copy = (v) => (v == null ? v : ArrayBuffer.isView(v) ? v.slice() : Array.isArray(v) ? v.slice() : v);
+  const pose = (p) => (p == null ? p : { position: copy(xyz(p.position)), orientation: copy(xyzw(p.orientation)) });
+  const depth = input.depth == null || typeof input.depth !== 'object'
+    ? input.depth
+    : Object.fromEntries(Object.entries(input.depth).map(([k, v]) => [k, v instanceof ArrayBuffer ? v.slice(0) : copy(v)]));
+  return { ...input, head: pose(input.head), left: pose(input.left), right: pose(input.right), depth };
 }
 
 const FORMATS = ['float32', 'luminance-alpha', 'unsigned-short'];
@@ -179,12 +211,20 @@ class BodyTracker {
   #readback = null;
   #body = null;
   #disposed = false;
+  /** WebGPU: the frame on the GPU, and the newest input that arrived meanwhile. */
+  #inflight = null;
+  #waiting = null;
+  #resetRequested = false;
 
-  constructor(wasm, tracker) {
+  constructor(wasm, tracker, backend, fallbackReason) {
     this.#wasm = wasm;
     this.#tracker = tracker;
-    /** The backend really in use. */
-    this.backend = 'cpu';
+    /** The backend really in use: 'webgpu' or 'cpu'. */
+    this.backend = backend;
+    /** With backend 'auto' on the CPU: why WebGPU was not used (null otherwise). */
+    this.fallbackReason = fallbackReason;
+    /** The GPU adapter the networks run on (null on the CPU). */
+    this.adapter = tracker.gpuAdapter() ?? null;
     /** Whether the model uses depth (SPC + MPE) or the 3 points only. */
     this.usesDepth = tracker.usesDepth();
     /** The canonical skeleton's rest offsets (joint from parent, metres, T-pose facing −Z). */
@@ -197,12 +237,59 @@ class BodyTracker {
   }
 
   /**
-   * Track one frame from plain arrays / typed arrays.
+   * Track one frame from plain arrays / typed arrays. On the CPU backend returns the body; on
+   * WebGPU a promise of it (a call while a frame is on the GPU keeps a copy of its input and
+   * runs after it; of several such calls only the newest runs, and all of them get its body).
    * @param {import('./xr-mbt').TrackInput} input
-   * @returns {import('./xr-mbt').Body}
+   * @returns {import('./xr-mbt').Body | Promise<import('./xr-mbt').Body>}
    */
   track(input) {
     if (this.#disposed) throw new Error('xr-mbt: the tracker was disposed');
+    if (this.backend === 'webgpu') return this.#trackGpu(input);
+    this.#submit(input);
+    return (this.#body = this.#read(input.time));
+  }
+
+  #trackGpu(input) {
+    if (this.#inflight) {
+      const copy = copyInput(input);
+      if (!this.#waiting) {
+        let resolve, reject;
+        const promise = new Promise((res, rej) => { resolve = res; reject = rej; });
+        this.#waiting = { input: copy, promise, resolve, reject };
+      } else {
+        this.#waiting.input = copy;
+      }
+      return this.#waiting.promise;
+    }
+    // Validation and depth → points now, while the caller's buffers are valid.
+    try {
+      this.#submit(input);
+    } catch (e) {
+      return Promise.reject(e);
+    }
+    const run = async () => {
+      try {
+        await this.#tracker.finishGpu();
+        return (this.#body = this.#read(input.time));
+      } catch (e) {
+        const message = e?.message ?? String(e);
+        throw new Error(message.startsWith('xr-mbt:') ? message : `xr-mbt: ${message}`);
+      } finally {
+        this.#inflight = null;
+        if (this.#resetRequested && !this.#disposed) this.#tracker.reset();
+        this.#resetRequested = false;
+        const next = this.#waiting;
+        this.#waiting = null;
+        if (next && !this.#disposed) this.#trackGpu(next.input).then(next.resolve, next.reject);
+        else next?.reject(new Error('xr-mbt: the tracker was disposed'));
+      }
+    };
+    return (this.#inflight = run());
+  }
+
+  /** Validate and hand one frame to the wasm tracker (on WebGPU: up to the GPU work). */
+  #submit(input) {
     if (input == null || typeof input !== 'object') throw new Error('xr-mbt: track() needs an input object');
     const { time, head, left = null, right = null, depth = null } = input;
     if (typeof time !== 'number') throw new Error(`xr-mbt: time is ${typeof time}, expected seconds`);
@@ -245,7 +332,6 @@ class BodyTracker {
       const message = e?.message ?? String(e);
       throw new Error(message.startsWith('xr-mbt:') ? message : `xr-mbt: ${message}`);
     }
-    return (this.#body = this.#read(time));
   }
 
   /**
@@ -298,8 +384,8 @@ class BodyTracker {
     const all = new Float32Array(this.#wasm.memory.buffer, this.#tracker.outputPtr(), L[9]);
     const n = all[L[6]];
     const s = L[7];
-    const ms = { depth: all[s], features: all[s + 1], synthesis: all[s + 2], spc: all[s + 3], mpe: all[s + 4] };
-    ms.total = ms.depth + ms.features + ms.synthesis + ms.spc + ms.mpe;
+    const ms = { depth: all[s], features: all[s + 1], synthesis: all[s + 2], spc: all[s + 3], mpe: all[s + 4], gpu: all[s + 5] };
+    ms.total = ms.depth + ms.features + ms.synthesis + ms.spc + ms.mpe + ms.gpu;
     return {
       time,
       rotations: all.slice(L[0], L[0] + 88),
@@ -314,10 +400,15 @@ class BodyTracker {
     };
   }
 
-  /** Forget the session: the next frame starts a new one. */
+  /** Forget the session: the next frame starts a new one (on WebGPU, once the frame on the
+   * GPU is done; inputs queued meanwhile belong to the new session). */
   reset() {
     if (this.#disposed) throw new Error('xr-mbt: the tracker was disposed');
-    this.#tracker.reset();
+    if (this.#inflight) {
+      this.#resetRequested = true;
+    } else {
+      this.#tracker.reset();
+    }
     this.#body = null;
   }
 

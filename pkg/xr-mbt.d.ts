@@ -50,6 +50,8 @@ export interface StageMilliseconds {
   synthesis: number;
   spc: number;
   mpe: number;
+  /** WebGPU: the three networks, submit to read-back (synthesis, spc, mpe are then 0). */
+  gpu: number;
   total: number;
 }
 
@@ -76,7 +78,8 @@ export interface Body {
 }
 
 export interface TrackerOptions {
-  /** 'auto' (default): WebGPU where available, else CPU. This release runs on the CPU. */
+  /** 'auto' (default): WebGPU where the browser gives an adapter and the kernels build, else
+   * the CPU (see `fallbackReason`); 'webgpu' fails instead of falling back. */
   backend?: 'auto' | 'webgpu' | 'cpu';
   /** A model directory URL (default: the bundled models/default/). */
   model?: string | URL;
@@ -93,14 +96,26 @@ export interface XRFrameOptions {
 
 export interface BodyTracker {
   readonly backend: 'webgpu' | 'cpu';
+  /** With backend 'auto' on the CPU: why WebGPU was not used; null otherwise. */
+  readonly fallbackReason: string | null;
+  /** The GPU adapter the networks run on; null on the CPU. */
+  readonly adapter: string | null;
   readonly usesDepth: boolean;
   readonly modelRate: number;
   readonly restOffsets: number[];
   readonly macsPerFrame: { synthesis: number; spc: number; mpe: number };
-  /** Throws an Error naming the field on malformed input; the tracker stays usable. */
-  track(input: TrackInput): Body;
-  /** Reads the viewer, controller grips and depth itself. Null before the first pose. */
-  trackXRFrame(frame: XRFrame, referenceSpace: XRReferenceSpace, options?: XRFrameOptions): Body | null;
+  /** Throws (CPU) or rejects (WebGPU) with an Error naming the field on malformed input; the
+   * tracker stays usable. On WebGPU the body comes as a promise and the call never blocks: a
+   * call while a frame is on the GPU keeps a copy of its input and runs next (the newest of
+   * such calls wins). */
+  track(input: TrackInput): Body | Promise<Body>;
+  /** Reads the viewer, controller grips and depth itself. Null before the first pose. A
+   * promise on WebGPU, like `track`. */
+  trackXRFrame(
+    frame: XRFrame,
+    referenceSpace: XRReferenceSpace,
+    options?: XRFrameOptions,
+  ): Body | null | Promise<Body | null>;
   reset(): void;
   dispose(): void;
 }

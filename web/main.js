@@ -90,6 +90,8 @@ function setDevice(mesh, pose) {
 
 // --- trackers --------------------------------------------------------------------------------
 let full = null;
+// One chain of clip steps at a time (on WebGPU each step awaits the GPU).
+let stepping = false;
 let threePoint = null;
 async function makeTrackers(backend) {
   full?.dispose();
@@ -156,7 +158,7 @@ function errors(body, gt) {
   return [all / 22, LOWER.reduce((s, j) => s + e(j), 0) / LOWER.length];
 }
 
-function stepClip() {
+async function stepClip() {
   const f = clip.frames[frame];
   const pixels = clip.width * clip.height;
   const time = f.time;
@@ -168,8 +170,8 @@ function stepClip() {
       normDepthBufferFromNormView: clip.normDepthBufferFromNormView, projectionMatrix: clip.projectionMatrix, transform: f.transform,
     },
   };
-  const body = full.track(input);
-  const body3 = threePoint.track({ ...input, depth: null });
+  // Bodies on the CPU, promises of them on WebGPU.
+  const [body, body3] = await Promise.all([full.track(input), threePoint.track({ ...input, depth: null })]);
   avatars.gt.setPose(f.rotations, f.joints.slice(0, 3));
   avatars.xrmbt.setPose(body.rotations, body.root);
   avatars.xrmbt.setEvidence(body.evidence);
@@ -192,7 +194,10 @@ function stepClip() {
   const ms = body.milliseconds;
   $('timings').textContent = `ms per frame (${full.backend})\n` +
     `depth → points ${ms.depth.toFixed(2)}\nsynthesis      ${ms.synthesis.toFixed(2)}\n` +
-    `SPC            ${ms.spc.toFixed(2)}\nMPE            ${ms.mpe.toFixed(2)}\ntotal          ${ms.total.toFixed(2)}`;
+    (full.backend === 'webgpu'
+      ? `networks (GPU) ${ms.gpu.toFixed(2)}\n`
+      : `SPC            ${ms.spc.toFixed(2)}\nMPE            ${ms.mpe.toFixed(2)}\n`) +
+    `total          ${ms.total.toFixed(2)}`;
   $('frame').textContent = String(frame);
   $('scrub').value = String(frame);
   window.__xrmbtDemo = {
@@ -205,7 +210,11 @@ function stepClip() {
   if (frame >= clip.frames.length) seek(0);
 }
 
-$('clip').addEventListener('change', (e) => loadClip(e.target.value));
+// Wait for the clip step in flight (WebGPU) before swapping trackers or clips under it.
+async function idle() {
+  while (stepping) await new Promise((ok) => setTimeout(ok, 5));
+}
+$('clip').addEventListener('change', async (e) => { await idle(); await loadClip(e.target.value); });
 $('play').addEventListener('click', () => {
   playing = !playing;
   $('play').textContent = playing ? 'Pause' : 'Play';
@@ -213,9 +222,10 @@ $('play').addEventListener('click', () => {
 $('scrub').addEventListener('input', (e) => {
   seek(Number(e.target.value));
   resetErrors();
-  stepClip();
+  if (!stepping) advance(1);
 });
 $('backend').addEventListener('change', async (e) => {
+  await idle();
   await makeTrackers(e.target.value);
   seek(frame);
   resetErrors();
@@ -285,9 +295,11 @@ async function setUpXR() {
 }
 setUpXR();
 
-function xrFrame(frameXR) {
-  const body = full.trackXRFrame(frameXR, xrSpace, { gl: renderer.getContext() });
-  if (!body) return;
+async function xrFrame(frameXR) {
+  // The poses are read now, during the XR callback; the body may come later (WebGPU).
+  const captured = recorder.capture(frameXR, xrSpace);
+  const body = await full.trackXRFrame(frameXR, xrSpace, { gl: renderer.getContext() });
+  if (!body || !mirror) return;
   if (mirror && !mirror.userData.placed) {
     // Mirror plane 1.2 m ahead of the user's first pose, facing them.
     const head = new THREE.Vector3(...body.joints.slice(45, 48));
@@ -298,21 +310,34 @@ function xrFrame(frameXR) {
   xrAvatar.setPose(body.rotations, body.root);
   xrAvatar.setEvidence(body.evidence);
   updatePoints(body);
-  recorder.add(body, frameXR, xrSpace);
+  recorder.addCaptured(captured, body);
 }
 
 // --- loop ------------------------------------------------------------------------------------
 let last = performance.now();
 let debt = 0;
+async function advance(steps) {
+  stepping = true;
+  try {
+    for (let i = 0; i < steps; i++) await stepClip();
+  } catch (e) {
+    playing = false;
+    $('timings').textContent = `error: ${e.message}`;
+    console.error(e);
+  } finally {
+    stepping = false;
+  }
+}
 renderer.setAnimationLoop((now, frameXR) => {
   if (frameXR && xrSpace) {
-    xrFrame(frameXR);
+    xrFrame(frameXR).catch((e) => { $('xr-status').textContent = `error: ${e.message}`; });
   } else if (clip && playing) {
     debt += Math.min(now - last, 100);
     // The clips are 60 fps: one model frame per 1/60 s of wall time.
-    while (debt >= 1000 / 60) {
-      stepClip();
-      debt -= 1000 / 60;
+    if (!stepping && debt >= 1000 / 60) {
+      const steps = Math.floor(debt / (1000 / 60));
+      debt -= steps * (1000 / 60);
+      advance(steps);
     }
   }
   last = now;

@@ -23,9 +23,15 @@ export class Recorder {
 
   /** Append one frame: the tracker's body (for its points) and the XR frame's poses. */
   add(body, frame, space) {
-    if (!this.recording) return;
+    this.addCaptured(this.capture(frame, space), body);
+  }
+
+  /** The frame's 3-point poses, read during its XR callback (WebXR poses are only valid there),
+   * for `addCaptured` once the body is known (on WebGPU it arrives later). */
+  capture(frame, space) {
+    if (!this.recording) return null;
     const viewer = frame.getViewerPose(space);
-    if (!viewer) return;
+    if (!viewer) return null;
     const poses = new Float32Array(21);
     const put = (k, t) => {
       poses.set([t.position.x, t.position.y, t.position.z], 7 * k);
@@ -38,7 +44,12 @@ export class Recorder {
       const grip = k && source.gripSpace ? frame.getPose(source.gripSpace, space) : null;
       if (grip) { put(k, grip.transform); flags |= k; }
     }
-    this.chunks.push(encodeFrame(body.time, flags, poses, body.points));
+    return { poses, flags };
+  }
+
+  addCaptured(captured, body) {
+    if (!this.recording || !captured || !body) return;
+    this.chunks.push(encodeFrame(body.time, captured.flags, captured.poses, body.points));
     this.frames++;
   }
 

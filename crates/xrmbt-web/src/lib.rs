@@ -5,9 +5,12 @@
 
 pub mod tracker;
 
+use std::cell::RefCell;
+use std::rc::Rc;
 use tracker::{out, DepthData, DepthImage, DepthInput, PoseInput, TrackInput, Tracker};
 use wasm_bindgen::prelude::*;
 use xrmbt_nn::model::load_networks;
+use xrmbt_nn::pipeline::Networks;
 
 /// Floats per packed pose: position (3) + orientation quaternion (4).
 const POSE_FLOATS: usize = 7;
@@ -112,9 +115,76 @@ pub fn output_layout() -> Vec<u32> {
     .to_vec()
 }
 
+/// WebGPU is compiled into the wasm module (natively the backend is tested in `xrmbt-nn`).
+const WEBGPU: bool = cfg!(target_arch = "wasm32");
+
 #[wasm_bindgen]
 pub struct WasmTracker {
-    inner: Tracker,
+    // Shared with the promise of a WebGPU frame in flight; every method borrows it with
+    // `try_borrow`, so a call during that frame is an error, not a panic.
+    state: Rc<RefCell<State>>,
+}
+
+struct State {
+    tracker: Tracker,
+    #[cfg(target_arch = "wasm32")]
+    gpu: Option<xrmbt_nn::gpu::GpuNetworks>,
+    /// A display frame validated and waiting for `finishGpu`.
+    #[cfg(target_arch = "wasm32")]
+    waiting: Option<tracker::DisplayFrame>,
+}
+
+impl State {
+    fn new(tracker: Tracker) -> Self {
+        Self {
+            tracker,
+            #[cfg(target_arch = "wasm32")]
+            gpu: None,
+            #[cfg(target_arch = "wasm32")]
+            waiting: None,
+        }
+    }
+}
+
+fn busy() -> JsError {
+    JsError::new("a WebGPU frame is still running: await the previous track() first")
+}
+
+fn networks_from(files: &ModelFiles, with_depth: bool) -> Result<Networks, JsError> {
+    let file = |name: &str| {
+        files
+            .files
+            .iter()
+            .find(|(n, _)| n == name)
+            .map(|(_, b)| b.as_slice())
+    };
+    load_networks(file, with_depth).map_err(|e| JsError::new(&e))
+}
+
+/// Whether this build has the WebGPU backend.
+#[wasm_bindgen(js_name = hasWebGpu)]
+pub fn has_webgpu() -> bool {
+    WEBGPU
+}
+
+/// A tracker with the networks on WebGPU (the CPU still does depth → points and the pose).
+/// Fails with a clear error where the browser has no adapter or the kernels do not build.
+#[cfg(target_arch = "wasm32")]
+#[wasm_bindgen(js_name = createWebGpuTracker)]
+pub async fn create_webgpu_tracker(
+    files: ModelFiles,
+    with_depth: bool,
+    seed: u32,
+) -> Result<WasmTracker, JsError> {
+    let networks = networks_from(&files, with_depth)?;
+    let gpu = xrmbt_nn::gpu::GpuNetworks::new(&networks)
+        .await
+        .map_err(|e| JsError::new(&e.to_string()))?;
+    let mut state = State::new(Tracker::new(networks, seed as u64, clock_ms));
+    state.gpu = Some(gpu);
+    Ok(WasmTracker {
+        state: Rc::new(RefCell::new(state)),
+    })
 }
 
 type Poses = (PoseInput, Option<PoseInput>, Option<PoseInput>);
@@ -158,38 +228,77 @@ impl WasmTracker {
     /// A tracker on a model's files; `with_depth = false` runs the 3-point synthesis only.
     #[wasm_bindgen(constructor)]
     pub fn new(files: &ModelFiles, with_depth: bool, seed: u32) -> Result<WasmTracker, JsError> {
-        let file = |name: &str| {
-            files
-                .files
-                .iter()
-                .find(|(n, _)| n == name)
-                .map(|(_, b)| b.as_slice())
-        };
-        let networks = load_networks(file, with_depth).map_err(|e| JsError::new(&e))?;
+        let networks = networks_from(files, with_depth)?;
         Ok(WasmTracker {
-            inner: Tracker::new(networks, seed as u64, clock_ms),
+            state: Rc::new(RefCell::new(State::new(Tracker::new(
+                networks,
+                seed as u64,
+                clock_ms,
+            )))),
         })
     }
 
-    #[wasm_bindgen(js_name = usesDepth)]
-    pub fn uses_depth(&self) -> bool {
-        self.inner.uses_depth()
+    /// The adapter the networks run on (e.g. "SwiftShader"), or `undefined` on the CPU.
+    #[wasm_bindgen(js_name = gpuAdapter)]
+    pub fn gpu_adapter(&self) -> Option<String> {
+        #[cfg(target_arch = "wasm32")]
+        if let Ok(s) = self.state.try_borrow() {
+            return s.gpu.as_ref().map(|g| g.adapter.clone());
+        }
+        None
     }
 
-    pub fn reset(&mut self) {
-        self.inner.reset();
+    #[wasm_bindgen(js_name = usesDepth)]
+    pub fn uses_depth(&self) -> Result<bool, JsError> {
+        Ok(self
+            .state
+            .try_borrow()
+            .map_err(|_| busy())?
+            .tracker
+            .uses_depth())
+    }
+
+    pub fn reset(&mut self) -> Result<(), JsError> {
+        let mut s = self.state.try_borrow_mut().map_err(|_| busy())?;
+        s.tracker.reset();
+        #[cfg(target_arch = "wasm32")]
+        {
+            s.waiting = None;
+        }
+        Ok(())
     }
 
     /// Multiply-adds per model frame: synthesis, SPC, MPE.
     #[wasm_bindgen(js_name = macsPerFrame)]
-    pub fn macs_per_frame(&self) -> Vec<f64> {
-        self.inner.macs_per_frame().map(|m| m as f64).to_vec()
+    pub fn macs_per_frame(&self) -> Result<Vec<f64>, JsError> {
+        let s = self.state.try_borrow().map_err(|_| busy())?;
+        Ok(s.tracker.macs_per_frame().map(|m| m as f64).to_vec())
     }
 
     /// Pointer to the output record (`outputLayout()[9]` floats) in the module's memory.
     #[wasm_bindgen(js_name = outputPtr)]
-    pub fn output_ptr(&self) -> *const f32 {
-        self.inner.output().as_ptr()
+    pub fn output_ptr(&self) -> Result<*const f32, JsError> {
+        let s = self.state.try_borrow().map_err(|_| busy())?;
+        Ok(s.tracker.output().as_ptr())
+    }
+
+    /// On a WebGPU tracker: run the model frames of the display frame the last `track*` call
+    /// validated; resolves when the output record is written.
+    #[cfg(target_arch = "wasm32")]
+    #[wasm_bindgen(js_name = finishGpu)]
+    pub fn finish_gpu(&self) -> js_sys::Promise {
+        let state = self.state.clone();
+        wasm_bindgen_futures::future_to_promise(async move {
+            let mut guard = state.try_borrow_mut().map_err(|_| JsValue::from(busy()))?;
+            let s = &mut *guard;
+            if let (Some(gpu), Some(frame)) = (s.gpu.as_mut(), s.waiting.take()) {
+                s.tracker
+                    .finish_on_gpu(gpu, frame)
+                    .await
+                    .map_err(|e| JsValue::from(JsError::new(&e.0)))?;
+            }
+            Ok(JsValue::UNDEFINED)
+        })
     }
 
     /// `poses`: head, left, right × (position, orientation); `mask` bit 0/1: left/right tracked.
@@ -307,7 +416,14 @@ impl WasmTracker {
             right,
             depth,
         };
-        self.inner
+        let mut guard = self.state.try_borrow_mut().map_err(|_| busy())?;
+        let s = &mut *guard;
+        #[cfg(target_arch = "wasm32")]
+        if s.gpu.is_some() {
+            s.waiting = Some(s.tracker.begin(&input).map_err(|e| JsError::new(&e.0))?);
+            return Ok(());
+        }
+        s.tracker
             .track(&input)
             .map(|_| ())
             .map_err(|e| JsError::new(&e.0))

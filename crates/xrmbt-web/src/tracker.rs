@@ -10,7 +10,7 @@ use xrmbt_core::points::{BodyPoints, DepthRays, DepthView, NUM_POINTS};
 use xrmbt_core::skeleton::NUM_JOINTS;
 use xrmbt_core::Rng;
 use xrmbt_nn::config::NUM_CLASSES;
-use xrmbt_nn::pipeline::{FrameInput, Networks, Pipeline};
+use xrmbt_nn::pipeline::{FrameInput, FrameOutput, Networks, Pipeline};
 
 /// The networks' frame rate: display frames (72–120 Hz on Quest) are resampled to it.
 pub const MODEL_RATE_HZ: f64 = 60.0;
@@ -33,8 +33,8 @@ pub mod out {
     pub const POINTS: usize = EVIDENCE + NUM_JOINTS; // the sampled body points, world
     pub const LABELS: usize = POINTS + NUM_POINTS * 3; // most likely SPC class per point
     pub const POINT_COUNT: usize = LABELS + NUM_POINTS;
-    pub const STAGE_MS: usize = POINT_COUNT + 1; // depth, features, synthesis, spc, mpe
-    pub const MODEL_FRAMES: usize = STAGE_MS + 5; // model frames run by the last call
+    pub const STAGE_MS: usize = POINT_COUNT + 1; // depth, features, synthesis, spc, mpe, gpu
+    pub const MODEL_FRAMES: usize = STAGE_MS + 6; // model frames run by the last call
     pub const DEPTH_SAMPLES: usize = MODEL_FRAMES + 1; // depth readings back-projected this call
     pub const LEN: usize = DEPTH_SAMPLES + 1;
 }
@@ -164,6 +164,18 @@ fn matrix(field: &str, m: &[f32; 16]) -> Result<Mat4, TrackError> {
 /// One input frame after validation: joint poses (device offsets removed) and which
 /// controllers were tracked.
 #[derive(Clone, Copy, Debug)]
+/// A display frame between [`Tracker::begin`] and its model frames.
+pub struct DisplayFrame {
+    previous: Sample,
+    sample: Sample,
+    depth_ms: f64,
+    had_sensor: bool,
+    frames: usize,
+    /// Summed over its model frames: features, synthesis, SPC, MPE, GPU.
+    times: [f64; 5],
+}
+
+#[derive(Clone, Copy, Debug)]
 struct Sample {
     time: f64,
     three_point: ThreePoint,
@@ -252,7 +264,48 @@ impl Tracker {
     }
 
     /// Track one display frame. On error nothing changes: the tracker keeps its session.
+    /// Track one display frame on the CPU backend: the record `out` describes.
     pub fn track(&mut self, input: &TrackInput) -> Result<&[f32; out::LEN], TrackError> {
+        let mut frame = self.begin(input)?;
+        while let Some(three_point) = self.next_model_frame(&mut frame) {
+            let depth = self
+                .pending_sensor
+                .take()
+                .map(|s| (self.pending.as_slice(), s));
+            let had_depth = depth.is_some();
+            let body = self.pipeline.step(&FrameInput { three_point, depth });
+            self.model_frame_done(&mut frame, &body, had_depth);
+        }
+        Ok(self.end(frame))
+    }
+
+    /// [`track`]'s second half on the WebGPU backend, after [`begin`]: the model frames of
+    /// `frame` through `gpu` (made from this tracker's networks).
+    #[cfg(any(target_arch = "wasm32", feature = "webgpu"))]
+    pub async fn finish_on_gpu(
+        &mut self,
+        gpu: &mut xrmbt_nn::gpu::GpuNetworks,
+        mut frame: DisplayFrame,
+    ) -> Result<&[f32; out::LEN], TrackError> {
+        while let Some(three_point) = self.next_model_frame(&mut frame) {
+            let depth = self
+                .pending_sensor
+                .take()
+                .map(|s| (self.pending.as_slice(), s));
+            let had_depth = depth.is_some();
+            let body = self
+                .pipeline
+                .step_gpu(gpu, &FrameInput { three_point, depth })
+                .await
+                .map_err(|e| TrackError(e.to_string()))?;
+            self.model_frame_done(&mut frame, &body, had_depth);
+        }
+        Ok(self.end(frame))
+    }
+
+    /// The first half of [`track`]: validate everything (an error leaves the tracker as it
+    /// was), turn the depth into body points and schedule the model frames up to `input.time`.
+    pub fn begin(&mut self, input: &TrackInput) -> Result<DisplayFrame, TrackError> {
         // Validate everything before touching the state.
         if !input.time.is_finite() {
             return fail(format!("time is {}, expected finite seconds", input.time));
@@ -348,54 +401,67 @@ impl Tracker {
                 sample
             }
         };
-        let mut frames = 0;
-        let mut times = [0.0f64; 4];
-        while self.next_tick <= input.time + 1e-9 {
-            let span = input.time - previous.time;
-            let t = if span > 1e-9 {
-                ((self.next_tick - previous.time) / span).clamp(0.0, 1.0) as f32
-            } else {
-                1.0
-            };
-            let (a, b) = (&previous.three_point, &sample.three_point);
-            let tp = ThreePoint {
-                head: lerp_pose(&a.head, &b.head, t),
-                left: lerp_pose(&a.left, &b.left, t),
-                right: lerp_pose(&a.right, &b.right, t),
-            };
-            let depth = self
-                .pending_sensor
-                .take()
-                .map(|s| (self.pending.as_slice(), s));
-            let body = self.pipeline.step(&FrameInput {
-                three_point: tp,
-                depth,
-            });
-            let st = self.pipeline.timings;
-            for (sum, v) in
-                times
-                    .iter_mut()
-                    .zip([st.features_ms, st.synthesis_ms, st.spc_ms, st.mpe_ms])
-            {
-                *sum += v;
-            }
-            self.write_output(&body, depth.is_some());
-            self.next_tick += 1.0 / MODEL_RATE_HZ;
-            frames += 1;
+        Ok(DisplayFrame {
+            previous,
+            sample,
+            depth_ms,
+            had_sensor: sensor.is_some(),
+            frames: 0,
+            times: [0.0; 5],
+        })
+    }
+
+    /// The next model frame's 3-point pose, interpolated between the display frames.
+    fn next_model_frame(&self, frame: &mut DisplayFrame) -> Option<ThreePoint> {
+        if self.next_tick > frame.sample.time + 1e-9 {
+            return None;
         }
-        self.previous = Some(sample);
+        let (previous, sample) = (&frame.previous, &frame.sample);
+        let span = sample.time - previous.time;
+        let t = if span > 1e-9 {
+            ((self.next_tick - previous.time) / span).clamp(0.0, 1.0) as f32
+        } else {
+            1.0
+        };
+        let (a, b) = (&previous.three_point, &sample.three_point);
+        Some(ThreePoint {
+            head: lerp_pose(&a.head, &b.head, t),
+            left: lerp_pose(&a.left, &b.left, t),
+            right: lerp_pose(&a.right, &b.right, t),
+        })
+    }
+
+    fn model_frame_done(&mut self, frame: &mut DisplayFrame, body: &FrameOutput, had_depth: bool) {
+        let st = self.pipeline.timings;
+        let stages = [
+            st.features_ms,
+            st.synthesis_ms,
+            st.spc_ms,
+            st.mpe_ms,
+            st.gpu_ms,
+        ];
+        for (sum, v) in frame.times.iter_mut().zip(stages) {
+            *sum += v;
+        }
+        self.write_output(body, had_depth);
+        self.next_tick += 1.0 / MODEL_RATE_HZ;
+        frame.frames += 1;
+    }
+
+    fn end(&mut self, frame: DisplayFrame) -> &[f32; out::LEN] {
+        self.previous = Some(frame.sample);
         let o = &mut self.output;
-        o[out::STAGE_MS] = depth_ms as f32;
-        for (k, v) in times.iter().enumerate() {
+        o[out::STAGE_MS] = frame.depth_ms as f32;
+        for (k, v) in frame.times.iter().enumerate() {
             o[out::STAGE_MS + 1 + k] = *v as f32;
         }
-        o[out::MODEL_FRAMES] = frames as f32;
-        o[out::DEPTH_SAMPLES] = if sensor.is_some() {
+        o[out::MODEL_FRAMES] = frame.frames as f32;
+        o[out::DEPTH_SAMPLES] = if frame.had_sensor {
             self.world_points.len() as f32
         } else {
             0.0
         };
-        Ok(&self.output)
+        &self.output
     }
 
     fn check_image(&self, img: &DepthImage) -> Result<DepthView, TrackError> {
