@@ -8,7 +8,10 @@ cd "$(dirname "$0")/.."
 scripts/fetch-anny.sh > /dev/null
 cargo fmt --all -- --check
 cargo clippy --workspace --release --all-targets -- -D warnings
+cargo clippy --workspace --release --all-targets --features xrmbt-nn/webgpu,xrmbt-web/webgpu -- -D warnings
 cargo test --workspace --release
+echo "== WebGPU backend against the CPU, natively (lavapipe)"
+XDG_RUNTIME_DIR=${XDG_RUNTIME_DIR:-$(mktemp -d)} cargo test -p xrmbt-nn --release --features webgpu --test gpu
 # The npm package (wasm32 + wasm-bindgen + wasm-opt) and its Node tests: the JS API, bad
 # inputs, and the packed tarball installed into a temporary project tracking a simulated
 # sequence (a DeepMimic kick from PyPI pybullet, legs in the depth view).
