@@ -97,7 +97,10 @@ pub fn track(args: &[&str]) -> Result<(), String> {
         .enumerate()
         .map(|(k, s)| (s.to_string(), Value::from(median(k))))
         .collect();
-    eprintln!("median ms per stage (native, one thread): {medians:?}");
+    eprintln!(
+        "median ms per stage (native, one thread): {}",
+        Value::Object(medians.clone())
+    );
     let json = serde_json::json!({ "joints": joints, "median_ms": medians });
     std::fs::write(out_path, json.to_string()).map_err(|e| e.to_string())?;
     Ok(())
