@@ -255,7 +255,13 @@ async function setUpXR() {
     $('enter-ar').disabled = true;
     return;
   }
-  $('enter-ar').addEventListener('click', async () => {
+  $('enter-ar').addEventListener('click', () => enterAR().catch((e) => {
+    status.textContent = `could not start the AR session: ${e.message ?? e}`;
+  }));
+  // Enabled only now that it does something (the page starts with it disabled).
+  $('enter-ar').disabled = false;
+  status.textContent = 'immersive-ar is available: Enter AR tracks you with the headset.';
+  async function enterAR() {
     const session = await navigator.xr.requestSession('immersive-ar', {
       requiredFeatures: ['local-floor'],
       optionalFeatures: ['depth-sensing'],
@@ -282,7 +288,7 @@ async function setUpXR() {
       avatars && Object.values(avatars).forEach((a) => { a.group.visible = true; });
       $('record').disabled = true;
     });
-  });
+  }
   $('record').addEventListener('click', () => {
     if (recorder.recording) {
       recorder.download();
@@ -311,6 +317,14 @@ async function xrFrame(frameXR) {
   xrAvatar.setEvidence(body.evidence);
   updatePoints(body);
   recorder.addCaptured(captured, body);
+  const xr = window.__xrmbtXR ?? { frames: 0, depthFrames: 0 };
+  window.__xrmbtXR = {
+    frames: xr.frames + 1,
+    depthFrames: xr.depthFrames + (body.depthSamples > 0 ? 1 : 0),
+    depthUsage: frameXR.session.depthUsage ?? null,
+    joints: Array.from(body.joints),
+    recorded: recorder.frames,
+  };
 }
 
 // --- loop ------------------------------------------------------------------------------------

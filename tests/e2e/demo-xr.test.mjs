@@ -1,0 +1,77 @@
+// The demo page's own WebXR mode under IWER (an emulated Quest 3 with a synthetic room for
+// depth): "Enter AR" starts an immersive-ar session, the page tracks the user with
+// trackXRFrame, depth frames reach the tracker, the wrists follow a 20 cm controller move
+// within 3 cm, and the recorder records. Needs `scripts/demo.sh --build-only` first.
+import { test } from 'node:test';
+import assert from 'node:assert/strict';
+import { spawn } from 'node:child_process';
+import { existsSync } from 'node:fs';
+import { resolve } from 'node:path';
+import { chromium } from 'playwright-core';
+
+const root = resolve(import.meta.dirname, '../..');
+const browserPath = process.env.CHROMIUM ?? '/usr/bin/chromium';
+const iwer = resolve(root, 'tests/node_modules/iwer/build/iwer.js');
+const sem = resolve(root, 'tests/node_modules/@iwer/sem/build/iwer-sem.js');
+const ready = existsSync(browserPath) && existsSync(iwer) && existsSync(resolve(root, 'web/assets/sequences/index.json'));
+const flags = ['--headless', '--no-sandbox', '--disable-quic', '--no-first-run', '--disable-background-networking', '--disable-component-update', '--disable-sync', '--use-gl=angle', '--use-angle=swiftshader'];
+
+test('the demo page in WebXR mode under IWER', { skip: !ready && 'needs /usr/bin/chromium, tests/node_modules and scripts/demo.sh --build-only', timeout: 300_000 }, async () => {
+  const port = 9000 + Math.floor(Math.random() * 900);
+  const server = spawn('node', [resolve(root, 'scripts/serve.mjs'), '--port', String(port)], { stdio: 'pipe' });
+  await new Promise((ok) => server.stdout.once('data', ok));
+  const browser = await chromium.launch({ executablePath: browserPath, args: flags });
+  try {
+    const page = await browser.newPage({ viewport: { width: 1024, height: 640 } });
+    const problems = [];
+    page.on('pageerror', (e) => problems.push(String(e)));
+    page.on('console', (m) => { if (m.type() === 'error') problems.push(m.text()); });
+    // The emulated headset is installed before the page's own scripts run, as the browser's
+    // WebXR runtime would be.
+    await page.addInitScript({ path: iwer });
+    await page.addInitScript({ path: sem });
+    await page.addInitScript(() => {
+      const device = new IWER.XRDevice(IWER.metaQuest3);
+      device.installRuntime({ forceInstall: true });
+      device.installSEM(IWER_SEM.SyntheticEnvironmentModule);
+      device.position.set(0, 1.6, 0);
+      device.controllers.left.position.set(-0.25, 1.1, -0.3);
+      device.controllers.right.position.set(0.25, 1.1, -0.3);
+      window.__iwerDevice = device;
+      window.__iwerRoom = fetch('/tests/node_modules/@iwer/sem/captures/living_room.json')
+        .then((r) => r.json()).then((room) => device.sem.loadEnvironment(room));
+    });
+    await page.goto(`http://127.0.0.1:${port}/?clip=kick&backend=cpu&paused`);
+    await page.evaluate(() => window.__iwerRoom);
+    await page.waitForFunction(() => !document.getElementById('enter-ar').disabled, null, { timeout: 120_000 });
+    await page.click('#enter-ar');
+    await page.waitForFunction(() => (window.__xrmbtXR?.frames ?? 0) >= 60, null, { timeout: 180_000 })
+      .catch(async (e) => {
+        throw new Error(`${e.message}; status '${await page.textContent('#xr-status')}', ${JSON.stringify(await page.evaluate(() => window.__xrmbtXR ?? null))}, problems ${problems.join(' | ')}`);
+      });
+    // The page's own control (in AR the panel sits behind the session, so no pointer click).
+    await page.evaluate(() => document.getElementById('record').click());
+    const before = await page.evaluate(() => window.__xrmbtXR);
+    await page.evaluate(() => {
+      const d = window.__iwerDevice;
+      d.controllers.left.position.set(-0.25, 1.3, -0.3);
+      d.controllers.right.position.set(0.45, 1.1, -0.3);
+      window.__moveFrame = window.__xrmbtXR.frames;
+    });
+    await page.waitForFunction(() => window.__xrmbtXR.frames >= window.__moveFrame + 30, null, { timeout: 120_000 });
+    const after = await page.evaluate(() => window.__xrmbtXR);
+    const status = await page.textContent('#xr-status');
+    assert.deepEqual(problems, []);
+    const wrist = (s, j) => s.joints.slice(3 * j, 3 * j + 3);
+    const moved = (j) => wrist(after, j).map((v, k) => v - wrist(before, j)[k]);
+    const miss = (d, expected) => Math.hypot(...d.map((v, k) => v - expected[k]));
+    console.log(`demo under IWER: ${status}; ${after.depthFrames}/${after.frames} frames with depth; left wrist moved ${moved(20).map((v) => v.toFixed(3))}, right ${moved(21).map((v) => v.toFixed(3))}; ${after.recorded} frames recorded`);
+    assert.ok(after.depthFrames > 0, `no depth frame reached the tracker (usage ${after.depthUsage})`);
+    assert.ok(miss(moved(20), [0, 0.2, 0]) < 0.03, `left wrist moved ${moved(20)}`);
+    assert.ok(miss(moved(21), [0.2, 0, 0]) < 0.03, `right wrist moved ${moved(21)}`);
+    assert.ok(after.recorded >= 20, `the recorder kept ${after.recorded} frames`);
+  } finally {
+    await browser.close();
+    server.kill();
+  }
+});
