@@ -174,9 +174,9 @@ impl MlpBlock {
     ) {
         let (frames, dim) = (self.time.frames, self.norm0.dim);
         if let Some(e) = embedding {
-            for t in 0..frames {
-                cpu::add_inplace(&mut h[t * dim..(t + 1) * dim], e);
-            }
+            h[..frames * dim]
+                .chunks_exact_mut(dim)
+                .for_each(|row| cpu::add_inplace(row, e));
         }
         self.norm0.forward(h, frames, a);
         self.time.forward(a, dim, b);
@@ -200,9 +200,9 @@ impl MlpBlock {
     ) {
         let (frames, dim) = (self.time.frames, self.norm0.dim);
         if let Some(e) = embedding {
-            for t in 0..frames {
-                cpu::add_inplace(&mut h[t * dim..(t + 1) * dim], e);
-            }
+            h[..frames * dim]
+                .chunks_exact_mut(dim)
+                .for_each(|row| cpu::add_inplace(row, e));
         }
         let last = (frames - 1) * dim..frames * dim;
         self.norm0.forward(h, frames, a);

@@ -263,11 +263,11 @@ impl Tracker {
         &self.output
     }
 
-    /// Track one display frame. On error nothing changes: the tracker keeps its session.
-    /// Track one display frame on the CPU backend: the record `out` describes.
+    /// Track one display frame on the CPU backend: the record `out` describes. On error
+    /// nothing changes: the tracker keeps its session.
     pub fn track(&mut self, input: &TrackInput) -> Result<&[f32; out::LEN], TrackError> {
         let mut frame = self.begin(input)?;
-        while let Some(three_point) = self.next_model_frame(&mut frame) {
+        while let Some(three_point) = self.next_model_frame(&frame) {
             let depth = self
                 .pending_sensor
                 .take()
@@ -287,7 +287,7 @@ impl Tracker {
         gpu: &mut xrmbt_nn::gpu::GpuNetworks,
         mut frame: DisplayFrame,
     ) -> Result<&[f32; out::LEN], TrackError> {
-        while let Some(three_point) = self.next_model_frame(&mut frame) {
+        while let Some(three_point) = self.next_model_frame(&frame) {
             let depth = self
                 .pending_sensor
                 .take()
@@ -412,7 +412,7 @@ impl Tracker {
     }
 
     /// The next model frame's 3-point pose, interpolated between the display frames.
-    fn next_model_frame(&self, frame: &mut DisplayFrame) -> Option<ThreePoint> {
+    fn next_model_frame(&self, frame: &DisplayFrame) -> Option<ThreePoint> {
         if self.next_tick > frame.sample.time + 1e-9 {
             return None;
         }
