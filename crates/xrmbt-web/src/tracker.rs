@@ -122,18 +122,22 @@ fn fail<T>(message: String) -> Result<T, TrackError> {
     Err(TrackError(message))
 }
 
-fn check_numbers(field: &str, values: &[f32]) -> Result<(), TrackError> {
+/// `field` and `part` make the name in the message (`part` may be empty); they are kept apart
+/// so that valid input, the every-frame case, formats nothing.
+fn check_numbers(field: &str, part: &str, values: &[f32]) -> Result<(), TrackError> {
     for (i, v) in values.iter().enumerate() {
         if !v.is_finite() {
-            return fail(format!("{field}[{i}] is {v}, expected a finite number"));
+            return fail(format!(
+                "{field}{part}[{i}] is {v}, expected a finite number"
+            ));
         }
     }
     Ok(())
 }
 
 fn rigid_pose(field: &str, p: &PoseInput) -> Result<RigidPose, TrackError> {
-    check_numbers(&format!("{field}.position"), &p.position)?;
-    check_numbers(&format!("{field}.orientation"), &p.orientation)?;
+    check_numbers(field, ".position", &p.position)?;
+    check_numbers(field, ".orientation", &p.orientation)?;
     let position = Vec3::from_array(p.position);
     if position.abs().max_element() > MAX_COORDINATE {
         return fail(format!(
@@ -152,7 +156,7 @@ fn rigid_pose(field: &str, p: &PoseInput) -> Result<RigidPose, TrackError> {
 }
 
 fn matrix(field: &str, m: &[f32; 16]) -> Result<Mat4, TrackError> {
-    check_numbers(field, m)?;
+    check_numbers(field, "", m)?;
     let m = Mat4::from_cols_array(m);
     let det = m.determinant();
     if !det.is_finite() || det.abs() < 1e-12 {

@@ -30,12 +30,10 @@ unsafe impl GlobalAlloc for Counting {
 #[global_allocator]
 static GLOBAL: Counting = Counting;
 
-// Not yet true: 63 allocations per frame natively, most of them matrixmultiply's (native) and
-// gemm's (wasm) packing buffers per matrix product, about 12 elsewhere in the tracker; all are
-// freed again, so memory stays flat (docs/PERF.md). A hand-written allocation-free kernel
-// was 3× slower natively and 15 % slower in wasm.
+// Every buffer is sized at construction or by the first frames (depth scratch grows to the
+// largest image seen), and the matrix product is our own packing-free kernel, so a warm
+// tracker's frames touch the allocator not once — not even to format a field name.
 #[test]
-#[ignore = "the matrix-product crates allocate per call; run with --ignored to see the count"]
 fn a_warm_tracker_allocates_nothing_per_frame() {
     let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../pkg/models/default");
     let mut tracker = Tracker::new(load_networks_dir(&dir, true).unwrap(), 1, || 0.0);
