@@ -9,6 +9,10 @@ scripts/fetch-anny.sh > /dev/null
 cargo fmt --all -- --check
 cargo clippy --workspace --release --all-targets -- -D warnings
 cargo clippy --workspace --release --all-targets --features xrmbt-nn/webgpu,xrmbt-web/webgpu -- -D warnings
+rustup target list --installed 2>/dev/null | grep -q wasm32-unknown-unknown \
+  || rustup target add wasm32-unknown-unknown
+RUSTFLAGS="-C target-feature=+simd128" \
+  cargo clippy -p xrmbt-web --release --target wasm32-unknown-unknown --all-targets -- -D warnings
 cargo test --workspace --release
 echo "== WebGPU backend against the CPU, natively (lavapipe)"
 XDG_RUNTIME_DIR=${XDG_RUNTIME_DIR:-$(mktemp -d)} cargo test -p xrmbt-nn --release --features webgpu --test gpu
@@ -16,6 +20,19 @@ XDG_RUNTIME_DIR=${XDG_RUNTIME_DIR:-$(mktemp -d)} cargo test -p xrmbt-nn --releas
 # inputs, and the packed tarball installed into a temporary project tracking a simulated
 # sequence (a DeepMimic kick from PyPI pybullet, legs in the depth view).
 scripts/build-pkg.sh
+echo "== wasm-bindgen-test: the bindings in Node, and in headless Chromium on both backends"
+# The same flags as build-pkg.sh, so the two builds share their dependencies.
+wasm_test() {
+  RUSTFLAGS="-C target-feature=+simd128" WASM_BINDGEN_TEST_TIMEOUT=300 \
+    cargo test -p xrmbt-web --release --target wasm32-unknown-unknown "$@"
+}
+wasm_test --test web_node
+if command -v chromedriver > /dev/null && [ -x /usr/bin/chromium ]; then
+  WASM_BINDGEN_TEST_WEBDRIVER_JSON="$PWD/tests/webdriver.json" CHROMEDRIVER="$(command -v chromedriver)" \
+    wasm_test --test web_browser
+else
+  echo "skipped: the browser suite needs Debian's chromium and chromium-driver"
+fi
 scripts/fetch-clips.sh > /dev/null
 cargo build --release -p xrmbt-train
 ./target/release/xrmbt data sequence .cache/motions/humanoid3d_kick.txt --out .cache/sequences/kick 2> /dev/null

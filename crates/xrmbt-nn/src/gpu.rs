@@ -432,6 +432,14 @@ impl GpuNetworks {
         };
         #[cfg(not(target_arch = "wasm32"))]
         let descriptor = wgpu::InstanceDescriptor::new_without_display_handle_from_env();
+        // wgpu's browser instance panics where there is no `navigator.gpu` to reach (Node, a
+        // shared worker), and a panic kills the wasm module: ask first.
+        #[cfg(target_arch = "wasm32")]
+        if !wgpu::util::is_browser_webgpu_supported().await {
+            return Err(GpuError(
+                "no WebGPU here: navigator.gpu is missing or gives no adapter".into(),
+            ));
+        }
         let instance = wgpu::Instance::new(descriptor);
         let adapter = instance
             .request_adapter(&wgpu::RequestAdapterOptions {

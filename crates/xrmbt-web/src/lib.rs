@@ -286,6 +286,9 @@ impl WasmTracker {
     /// validated; resolves when the output record is written.
     #[cfg(target_arch = "wasm32")]
     #[wasm_bindgen(js_name = finishGpu)]
+    // Holding the state across the GPU wait is the point: every other call `try_borrow`s it
+    // and gets the "still running" error instead of racing this frame.
+    #[allow(clippy::await_holding_refcell_ref)]
     pub fn finish_gpu(&self) -> js_sys::Promise {
         let state = self.state.clone();
         wasm_bindgen_futures::future_to_promise(async move {
