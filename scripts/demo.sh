@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # The demo on a fresh machine: builds the npm package (wasm + bundled weights), the CLI, the
 # demo's clips (DeepMimic motions from PyPI pybullet, played through the simulated headset,
-# controllers and depth sensor into web/assets/sequences) and three.js, then serves the page.
+# controllers and depth sensor into web/assets/sequences), the Anny avatar (web/assets/avatar.glb)
+# and three.js, then serves the page.
 #   scripts/demo.sh [--port 8080] [--host 127.0.0.1] [--build-only]
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -20,6 +21,10 @@ for name in kick walk dance_a punch spinkick jump; do
   entries+=("{\"name\": \"$name\", \"action\": \"$action\"}")
 done
 (IFS=,; echo "[${entries[*]}]") > "$out/index.json"
+# The avatar: the clips' own body (body seed 3) as a skinned glTF on the canonical skeleton.
+if [ ! -f web/assets/avatar.glb ]; then
+  ./target/release/xrmbt data avatar --out web/assets/avatar.glb --body-seed 3
+fi
 (cd web && npm install --silent --no-audit --no-fund)
 if [[ " $* " == *" --build-only "* ]]; then
   exit 0

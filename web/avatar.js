@@ -1,7 +1,9 @@
 // A stick-and-capsule avatar on the canonical skeleton, built from its rest offsets: one bone
 // per joint (rest = identity frames, T-pose facing −Z), so body.rotations drive it directly.
 import * as THREE from 'three';
-import { JOINT_PARENTS } from 'xr-mbt';
+import { GLTFLoader } from 'three/addons/loaders/GLTFLoader.js';
+import * as SkeletonUtils from 'three/addons/utils/SkeletonUtils.js';
+import { JOINT_NAMES, JOINT_PARENTS } from 'xr-mbt';
 
 export class Avatar {
   /**
@@ -55,5 +57,74 @@ export class Avatar {
     for (let j = 0; j < 22; j++) {
       this.jointMaterials[j].color.copy(this.material.color).lerp(seen, Math.min(1, Math.max(0, evidence[j])));
     }
+  }
+}
+
+/**
+ * The Anny body (`assets/avatar.glb`, made by `xrmbt data avatar`): a skinned mesh whose 22
+ * bones are the canonical joints at rest in the T-pose, so it takes body.rotations as they
+ * are, like the capsule Avatar. Each instance has its own geometry copy for the evidence tint.
+ */
+export class MeshAvatar {
+  /**
+   * @param {THREE.Object3D} template the loaded glTF scene (see loadAvatarTemplate)
+   * @param {{ color: number, opacity?: number }} style
+   */
+  constructor(template, { color, opacity = 1 }) {
+    this.group = SkeletonUtils.clone(template);
+    this.bones = JOINT_NAMES.map((name) => this.group.getObjectByName(name));
+    if (this.bones.some((b) => !b?.isBone)) throw new Error('avatar.glb lacks a canonical joint bone');
+    let mesh = null;
+    this.group.traverse((o) => { if (o.isSkinnedMesh) mesh = o; });
+    if (!mesh) throw new Error('avatar.glb has no skinned mesh');
+    mesh.frustumCulled = false; // its bounds are the rest pose's; the body walks away from them
+    mesh.geometry = mesh.geometry.clone();
+    mesh.material = new THREE.MeshStandardMaterial({
+      color: 0xffffff, vertexColors: true, roughness: 0.7, metalness: 0,
+      transparent: opacity < 1, opacity, depthWrite: opacity >= 1,
+    });
+    this.base = new THREE.Color(color);
+    // Each vertex's strongest joint: the part whose evidence tints it.
+    const index = mesh.geometry.getAttribute('skinIndex');
+    const weight = mesh.geometry.getAttribute('skinWeight');
+    this.part = new Uint8Array(index.count);
+    for (let v = 0; v < index.count; v++) {
+      let best = 0;
+      for (let k = 1; k < 4; k++) if (weight.getComponent(v, k) > weight.getComponent(v, best)) best = k;
+      this.part[v] = index.getComponent(v, best);
+    }
+    this.colors = new THREE.BufferAttribute(new Float32Array(3 * index.count), 3);
+    mesh.geometry.setAttribute('color', this.colors);
+    this.setEvidence(new Float32Array(22));
+  }
+
+  setPose(rotations, root) {
+    for (let j = 0; j < 22; j++) {
+      this.bones[j].quaternion.set(rotations[4 * j], rotations[4 * j + 1], rotations[4 * j + 2], rotations[4 * j + 3]);
+    }
+    this.bones[0].position.set(root[0], root[1], root[2]);
+  }
+
+  /** Tint each body part by its joint's evidence: the avatar's colour … green (seen in depth). */
+  setEvidence(evidence) {
+    const seen = new THREE.Color(0x3ee37a);
+    const tints = [];
+    for (let j = 0; j < 22; j++) tints.push(this.base.clone().lerp(seen, Math.min(1, Math.max(0, evidence[j]))));
+    const c = this.colors.array;
+    for (let v = 0; v < this.part.length; v++) {
+      const t = tints[this.part[v]];
+      c[3 * v] = t.r; c[3 * v + 1] = t.g; c[3 * v + 2] = t.b;
+    }
+    this.colors.needsUpdate = true;
+  }
+}
+
+/** The avatar glTF's scene, or null (with the reason) where it cannot be loaded. */
+export async function loadAvatarTemplate(url) {
+  try {
+    const gltf = await new GLTFLoader().loadAsync(url);
+    return { template: gltf.scene, reason: null };
+  } catch (e) {
+    return { template: null, reason: `${url}: ${e?.message ?? e}` };
   }
 }

@@ -6,7 +6,7 @@
 import * as THREE from 'three';
 import { OrbitControls } from 'three/addons/controls/OrbitControls.js';
 import { createBodyTracker, JOINT_NAMES, BACKGROUND_LABEL } from 'xr-mbt';
-import { Avatar } from './avatar.js';
+import { Avatar, MeshAvatar, loadAvatarTemplate } from './avatar.js';
 import { Recorder } from './recorder.js';
 
 const $ = (id) => document.getElementById(id);
@@ -20,7 +20,8 @@ renderer.xr.enabled = true;
 const scene = new THREE.Scene();
 scene.background = new THREE.Color(0x15171c);
 const camera = new THREE.PerspectiveCamera(50, 1, 0.05, 50);
-camera.position.set(2.2, 1.6, 2.6);
+// In front of the avatars (they face −Z), a little to their left.
+camera.position.set(2.0, 1.7, -3.0);
 const controls = new OrbitControls(camera, renderer.domElement);
 controls.target.set(0, 1, 0);
 scene.add(new THREE.HemisphereLight(0xffffff, 0x334455, 2.2));
@@ -106,8 +107,24 @@ async function makeTrackers(backend) {
     full = await createBodyTracker({ backend: 'auto' });
     threePoint = await createBodyTracker({ backend: 'auto', depth: false });
   }
+  rebuildXrAvatar();
+}
+
+// The WebXR mode's avatar; back into the mirror when a session is running.
+function rebuildXrAvatar() {
   xrAvatar?.group.removeFromParent();
-  xrAvatar = new Avatar(full.restOffsets, { color: 0x4d8dff });
+  xrAvatar = makeAvatar(full.restOffsets, { color: 0x4d8dff });
+  if (mirror?.parent) mirror.add(xrAvatar.group);
+}
+
+// The Anny body mesh (assets/avatar.glb, built by scripts/demo.sh); the capsule rig where it
+// is missing or switched off.
+const { template: avatarTemplate, reason: noMeshReason } = await loadAvatarTemplate('./assets/avatar.glb');
+if (!avatarTemplate) console.warn(`xr-mbt demo: capsule avatars (${noMeshReason})`);
+$('show-mesh').disabled = !avatarTemplate;
+$('show-mesh').checked = !!avatarTemplate;
+function makeAvatar(offsets, style) {
+  return avatarTemplate && $('show-mesh').checked ? new MeshAvatar(avatarTemplate, style) : new Avatar(offsets, style);
 }
 
 // --- simulator mode --------------------------------------------------------------------------
@@ -119,6 +136,7 @@ let frame = 0;
 let playing = !params.has('paused');
 let sums = null;
 let xrAvatar = null;
+let mirror = null; // the WebXR mode's mirror group, while a session runs
 await makeTrackers(params.get('backend') ?? 'auto');
 
 async function loadClip(name) {
@@ -127,16 +145,36 @@ async function loadClip(name) {
   const raw = await (await fetch(`./assets/sequences/${entry.name}/depth.u16`)).arrayBuffer();
   seq.depth = new Uint16Array(raw);
   clip = seq;
-  avatars?.forEach((a) => a.group.removeFromParent());
-  avatars = {
-    gt: new Avatar(seq.offsets, { color: 0xffffff, opacity: 0.35 }),
-    threePoint: new Avatar(full.restOffsets, { color: 0xff9a3d }),
-    xrmbt: new Avatar(full.restOffsets, { color: 0x4d8dff }),
-  };
-  Object.values(avatars).forEach((a) => scene.add(a.group));
+  buildAvatars();
   $('scrub').max = String(seq.frames.length - 1);
   seek(0);
   resetErrors();
+}
+
+// Side by side: the 3-point avatar (with its own ground-truth ghost) this far to the side.
+const SIDE_OFFSET = 1.4;
+const AVATAR_TOGGLES = { gt: 'show-gt', gt3: 'show-gt', threePoint: 'show-3pt', xrmbt: 'show-xrmbt' };
+function buildAvatars() {
+  if (avatars) Object.values(avatars).forEach((a) => a.group.removeFromParent());
+  avatars = {
+    gt: makeAvatar(clip.offsets, { color: 0xffffff, opacity: 0.35 }),
+    gt3: makeAvatar(clip.offsets, { color: 0xffffff, opacity: 0.35 }),
+    threePoint: makeAvatar(full.restOffsets, { color: 0xff9a3d }),
+    xrmbt: makeAvatar(full.restOffsets, { color: 0x4d8dff }),
+  };
+  Object.values(avatars).forEach((a) => scene.add(a.group));
+  layoutAvatars();
+}
+
+// Visibility from the toggles, positions from the layout.
+function layoutAvatars() {
+  const side = $('side-by-side').checked;
+  for (const [key, a] of Object.entries(avatars)) {
+    a.group.visible = $(AVATAR_TOGGLES[key]).checked && (key !== 'gt3' || side);
+  }
+  // +X is the left of the picture from the default camera in front of the avatars.
+  for (const key of ['gt3', 'threePoint']) avatars[key].group.position.x = side ? SIDE_OFFSET : 0;
+  controls.target.x = side ? SIDE_OFFSET / 2 : 0;
 }
 
 // Restart both trackers at frame k (a new session: the clip loops, or the user scrubbed).
@@ -173,6 +211,7 @@ async function stepClip() {
   // Bodies on the CPU, promises of them on WebGPU.
   const [body, body3] = await Promise.all([full.track(input), threePoint.track({ ...input, depth: null })]);
   avatars.gt.setPose(f.rotations, f.joints.slice(0, 3));
+  avatars.gt3.setPose(f.rotations, f.joints.slice(0, 3));
   avatars.xrmbt.setPose(body.rotations, body.root);
   avatars.xrmbt.setEvidence(body.evidence);
   avatars.threePoint.setPose(body3.rotations, body3.root);
@@ -204,6 +243,7 @@ async function stepClip() {
     frame, frames: clip.frames.length, clip: clip.clip, backend: full.backend,
     mpjpe: { threePoint: sums.threePoint.map((v) => v / sums.n), xrmbt: sums.xrmbt.map((v) => v / sums.n) },
     bones: avatars.xrmbt.bones.map((b) => b.quaternion.toArray()),
+    avatar: avatars.xrmbt instanceof MeshAvatar ? 'mesh' : 'capsules',
     steps: (window.__xrmbtDemo?.steps ?? 0) + 1,
   };
   frame++;
@@ -230,9 +270,15 @@ $('backend').addEventListener('change', async (e) => {
   seek(frame);
   resetErrors();
 });
-for (const [id, key] of [['show-gt', 'gt'], ['show-3pt', 'threePoint'], ['show-xrmbt', 'xrmbt']]) {
-  $(id).addEventListener('change', (e) => { avatars[key].group.visible = e.target.checked; });
+for (const id of ['show-gt', 'show-3pt', 'show-xrmbt', 'side-by-side']) {
+  $(id).addEventListener('change', layoutAvatars);
 }
+$('show-mesh').addEventListener('change', async () => {
+  await idle();
+  buildAvatars();
+  rebuildXrAvatar();
+  if (!stepping) advance(1);
+});
 $('show-points').addEventListener('change', (e) => { points.visible = e.target.checked; });
 $('show-frustum').addEventListener('change', (e) => { frustum.visible = e.target.checked; });
 $('play').textContent = playing ? 'Pause' : 'Play';
@@ -241,7 +287,6 @@ await loadClip(params.get('clip') ?? clips[0].name);
 // --- WebXR mode ------------------------------------------------------------------------------
 const recorder = new Recorder();
 let xrSpace = null;
-let mirror = null;
 async function setUpXR() {
   const status = $('xr-status');
   if (!navigator.xr) {
@@ -285,7 +330,7 @@ async function setUpXR() {
       mirror.removeFromParent();
       scene.background = new THREE.Color(0x15171c);
       grid.visible = true;
-      avatars && Object.values(avatars).forEach((a) => { a.group.visible = true; });
+      if (avatars) layoutAvatars();
       $('record').disabled = true;
     });
   }

@@ -48,7 +48,21 @@ for (const [mode, extra] of [['cpu', []], ['webgpu', ['--enable-unsafe-webgpu']]
       assert.deepEqual(problems, []);
       const moved = state.bones.some((q, j) => q.some((v, k) => Math.abs(v - early[j][k]) > 1e-3));
       assert.ok(moved, 'the avatar bones move');
+      assert.equal(state.avatar, 'mesh', 'the avatars are the Anny mesh (web/assets/avatar.glb)');
       results[mode] = state.mpjpe;
+      if (mode === 'cpu') {
+        // The controls a visitor reaches for first: another clip, the skeleton view, the layout.
+        const at = state.steps;
+        await page.selectOption('#clip', 'walk');
+        await page.waitForFunction((n) => window.__xrmbtDemo.clip === 'humanoid3d_walk' && window.__xrmbtDemo.steps > n + 30, at, { timeout: 120_000 });
+        await page.uncheck('#show-mesh');
+        await page.uncheck('#side-by-side');
+        await page.waitForFunction(() => window.__xrmbtDemo.avatar === 'capsules', null, { timeout: 60_000 });
+        const walked = await page.evaluate(() => window.__xrmbtDemo.steps);
+        await page.waitForFunction((n) => window.__xrmbtDemo.steps > n + 30, walked, { timeout: 120_000 });
+        await page.screenshot({ path: resolve(artifacts, 'demo-cpu-walk-skeleton.png') });
+        assert.deepEqual(problems, [], 'no console error after switching clip, avatar and layout');
+      }
       console.log(`${mode}: backend ${state.backend}, lower-body MPJPE 3-point ${(100 * state.mpjpe.threePoint[1]).toFixed(1)} cm, XR-MBT ${(100 * state.mpjpe.xrmbt[1]).toFixed(1)} cm`);
     });
   });

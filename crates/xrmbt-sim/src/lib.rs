@@ -11,6 +11,7 @@ pub mod deepmimic;
 /// The headset/controller offsets live in core: the runtime applies their inverse.
 pub use xrmbt_core::devices;
 pub mod error;
+pub mod gltf;
 pub mod labels;
 pub mod motion;
 pub mod raster;

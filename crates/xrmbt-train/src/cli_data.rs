@@ -404,3 +404,40 @@ pub fn sequence(args: &[&str]) -> Result<(), String> {
     eprintln!("wrote {frames} frames of {file} to {}", out.display());
     Ok(())
 }
+
+/// `xrmbt data avatar --out FILE.glb [--body-seed S] [--decimate CELL_M]`: the Anny body (the
+/// average adult, or the random adult of `--body-seed` as `data sequence` draws it) as a
+/// skinned glTF on the canonical skeleton, for the demo page.
+pub fn avatar(args: &[&str]) -> Result<(), String> {
+    let out = flag(args, "--out").ok_or("data avatar needs --out FILE.glb")?;
+    let wheel =
+        find_wheel().ok_or("no Anny wheel: run scripts/fetch-anny.sh (or set XRMBT_ANNY_WHEEL)")?;
+    let mut model = BodyModel::load(&wheel).map_err(|e| e.to_string())?;
+    let shape = match flag(args, "--body-seed") {
+        Some(s) => {
+            let seed = s
+                .parse()
+                .map_err(|_| format!("--body-seed: `{s}` is not a number"))?;
+            BodyShape::random_adult(&mut Rng::new(seed))
+        }
+        None => BodyShape::AVERAGE,
+    };
+    let mut body = model.body(&shape).map_err(|e| e.to_string())?;
+    let cell: f32 = crate::train::number(args, "--decimate", 0.0)?;
+    if cell > 0.0 {
+        body = body.decimated(cell);
+    }
+    // A light, warm grey: the demo tints it per joint by evidence.
+    let glb = xrmbt_sim::gltf::body_glb(&body, [0.62, 0.58, 0.55]);
+    if let Some(dir) = Path::new(out).parent() {
+        std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+    }
+    std::fs::write(out, &glb).map_err(|e| format!("{out}: {e}"))?;
+    eprintln!(
+        "{out}: {} vertices, {} triangles, {} bytes",
+        body.vertices.len(),
+        body.triangles.len(),
+        glb.len()
+    );
+    Ok(())
+}

@@ -10,6 +10,8 @@ const USAGE: &str = "usage:
   xrmbt data table DIR [--out docs/DATA-table.md]  the checks of every clip under DIR
   xrmbt data build DIR --out OUT_DIR [--shapes K] [--seed S] [--val-subjects a,b]
   xrmbt data sequence CLIP --out DIR [--frames N] [--body-seed S] [--depth-u16]
+  xrmbt data avatar --out FILE.glb [--body-seed S] [--decimate CELL_M]
+                                               the Anny body as a skinned glTF (demo avatar)
   xrmbt train synthesis --data DATASET --out RUN [--preset realtime|paper|regression]
         [--latent D] [--blocks N] [--window W] [--sampling-steps K] [--batch B] [--iters N]
         [--minutes M] [--lr 3e-4] [--seed S]     pre-train AGRoL's DiffMLP (resumes RUN)
@@ -35,6 +37,7 @@ fn main() -> ExitCode {
         ["data", "table", rest @ ..] => cli_data::table(rest),
         ["data", "build", rest @ ..] => cli_data::build(rest),
         ["data", "sequence", rest @ ..] => cli_data::sequence(rest),
+        ["data", "avatar", rest @ ..] => cli_data::avatar(rest),
         ["train", "synthesis", rest @ ..] => train::synthesis(rest),
         ["train", "spc-mpe", rest @ ..] => spc_mpe::train(rest),
         ["eval", rest @ ..] => eval::eval(rest),
