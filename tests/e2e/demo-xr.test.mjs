@@ -4,8 +4,8 @@
 // within 3 cm, and the recorder records. Needs `scripts/demo.sh --build-only` first.
 import { test } from 'node:test';
 import assert from 'node:assert/strict';
-import { spawn } from 'node:child_process';
-import { existsSync } from 'node:fs';
+import { execFileSync, spawn } from 'node:child_process';
+import { existsSync, mkdirSync } from 'node:fs';
 import { resolve } from 'node:path';
 import { chromium } from 'playwright-core';
 
@@ -70,6 +70,29 @@ test('the demo page in WebXR mode under IWER', { skip: !ready && 'needs /usr/bin
     assert.ok(miss(moved(20), [0, 0.2, 0]) < 0.03, `left wrist moved ${moved(20)}`);
     assert.ok(miss(moved(21), [0.2, 0, 0]) < 0.03, `right wrist moved ${moved(21)}`);
     assert.ok(after.recorded >= 20, `the recorder kept ${after.recorded} frames`);
+
+    // The recording as the user downloads it, read back by the project's own reader (the
+    // format is web/recorder.js's; `xrmbt data recording` checks every byte of it).
+    const [download] = await Promise.all([
+      page.waitForEvent('download'),
+      page.evaluate(() => document.getElementById('record').click()),
+    ]);
+    mkdirSync(resolve(root, 'out/e2e'), { recursive: true });
+    const file = resolve(root, 'out/e2e/session.xrmbtrec');
+    await download.saveAs(file);
+    const xrmbt = resolve(root, 'target/release/xrmbt');
+    if (existsSync(xrmbt)) {
+      const summary = JSON.parse(execFileSync(xrmbt, ['data', 'recording', file], { encoding: 'utf8' }));
+      console.log(`recording: ${JSON.stringify(summary)}`);
+      assert.ok(summary.frames >= after.recorded, `${summary.frames} frames in the file, ${after.recorded} recorded before`);
+      assert.equal(summary.left_tracked, 1);
+      assert.equal(summary.right_tracked, 1);
+      // Emulated frames come slowly (a few per second here), so only that time advanced.
+      assert.ok(summary.duration_s > 0 && summary.rate_hz > 0, `duration ${summary.duration_s} s at ${summary.rate_hz} Hz`);
+      assert.ok(Math.abs(summary.first_head_position[1] - 1.6) < 0.05, `head at ${summary.first_head_position}`);
+    } else {
+      console.log('recording file not read back: target/release/xrmbt is not built');
+    }
   } finally {
     await browser.close();
     server.kill();

@@ -4,6 +4,7 @@
 pub mod cli_data;
 pub mod eval;
 pub mod model;
+pub mod recording;
 pub mod render;
 pub mod spc_mpe;
 pub mod track;

@@ -1,6 +1,6 @@
 //! `xrmbt`: the project's command line.
 
-use xrmbt_train::{cli_data, eval, spc_mpe, track, train};
+use xrmbt_train::{cli_data, eval, recording, spc_mpe, track, train};
 
 use std::process::ExitCode;
 
@@ -12,6 +12,7 @@ const USAGE: &str = "usage:
   xrmbt data sequence CLIP --out DIR [--frames N] [--body-seed S] [--depth-u16]
   xrmbt data avatar --out FILE.glb [--body-seed S] [--decimate CELL_M]
                                                the Anny body as a skinned glTF (demo avatar)
+  xrmbt data recording FILE.xrmbtrec            check a demo recording, print its summary
   xrmbt train synthesis --data DATASET --out RUN [--preset realtime|paper|regression]
         [--latent D] [--blocks N] [--window W] [--sampling-steps K] [--batch B] [--iters N]
         [--minutes M] [--lr 3e-4] [--seed S]     pre-train AGRoL's DiffMLP (resumes RUN)
@@ -38,6 +39,7 @@ fn main() -> ExitCode {
         ["data", "build", rest @ ..] => cli_data::build(rest),
         ["data", "sequence", rest @ ..] => cli_data::sequence(rest),
         ["data", "avatar", rest @ ..] => cli_data::avatar(rest),
+        ["data", "recording", rest @ ..] => recording::inspect(rest),
         ["train", "synthesis", rest @ ..] => train::synthesis(rest),
         ["train", "spc-mpe", rest @ ..] => spc_mpe::train(rest),
         ["eval", rest @ ..] => eval::eval(rest),
