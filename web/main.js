@@ -47,8 +47,10 @@ labelColors[BACKGROUND_LABEL] = new THREE.Color(0x555555);
 const pointGeometry = new THREE.BufferGeometry();
 pointGeometry.setAttribute('position', new THREE.BufferAttribute(new Float32Array(300), 3));
 pointGeometry.setAttribute('color', new THREE.BufferAttribute(new Float32Array(300), 3));
-const points = new THREE.Points(pointGeometry, new THREE.PointsMaterial({ size: 0.03, vertexColors: true }));
+// Drawn over everything: the points lie on the true body's surface, mostly inside the avatars.
+const points = new THREE.Points(pointGeometry, new THREE.PointsMaterial({ size: 0.025, vertexColors: true, depthTest: false, transparent: true }));
 points.frustumCulled = false;
+points.renderOrder = 10;
 scene.add(points);
 
 const frustum = new THREE.LineSegments(new THREE.BufferGeometry(), new THREE.LineBasicMaterial({ color: 0x8fd0ff, transparent: true, opacity: 0.6 }));
@@ -145,6 +147,8 @@ async function loadClip(name) {
   const raw = await (await fetch(`./assets/sequences/${entry.name}/depth.u16`)).arrayBuffer();
   seq.depth = new Uint16Array(raw);
   clip = seq;
+  $('clip').value = entry.name;
+  faceClip(seq.frames[0]);
   buildAvatars();
   $('scrub').max = String(seq.frames.length - 1);
   seek(0);
@@ -173,8 +177,33 @@ function layoutAvatars() {
     a.group.visible = $(AVATAR_TOGGLES[key]).checked && (key !== 'gt3' || side);
   }
   // +X is the left of the picture from the default camera in front of the avatars.
-  for (const key of ['gt3', 'threePoint']) avatars[key].group.position.x = side ? SIDE_OFFSET : 0;
-  controls.target.x = side ? SIDE_OFFSET / 2 : 0;
+  for (const key of ['gt3', 'threePoint']) avatars[key].group.position.copy(clipRight).multiplyScalar(side ? SIDE_OFFSET : 0);
+}
+
+// The clip's first heading: the 3-point avatar goes to the body's right (the picture's left
+// from the front), and each clip starts with the camera in front of the body.
+const clipRight = new THREE.Vector3(1, 0, 0);
+function faceClip(f) {
+  const q = new THREE.Quaternion(f.rotations[0], f.rotations[1], f.rotations[2], f.rotations[3]);
+  const forward = new THREE.Vector3(0, 0, -1).applyQuaternion(q).setY(0);
+  if (forward.lengthSq() < 1e-6) forward.set(0, 0, -1);
+  forward.normalize();
+  clipRight.set(-forward.z, 0, forward.x);
+  followed.set(f.joints[0], 1, f.joints[2]);
+  controls.target.copy(followed).addScaledVector(clipRight, $('side-by-side').checked ? SIDE_OFFSET / 2 : 0);
+  camera.position.copy(controls.target).addScaledVector(forward, 3.4).addScaledVector(clipRight, 1.2).setY(1.7);
+}
+
+// The camera follows the body over the floor (clips travel), keeping the user's orbit: it
+// eases its target towards the pelvis (between the two avatars when side by side).
+const followed = new THREE.Vector3(0, 1, 0);
+function follow() {
+  const want = followed.clone();
+  if ($('side-by-side').checked) want.addScaledVector(clipRight, SIDE_OFFSET / 2);
+  const delta = want.sub(controls.target).multiplyScalar(0.15);
+  delta.y = 0;
+  controls.target.add(delta);
+  camera.position.add(delta);
 }
 
 // Restart both trackers at frame k (a new session: the clip loops, or the user scrubbed).
@@ -212,6 +241,7 @@ async function stepClip() {
   const [body, body3] = await Promise.all([full.track(input), threePoint.track({ ...input, depth: null })]);
   avatars.gt.setPose(f.rotations, f.joints.slice(0, 3));
   avatars.gt3.setPose(f.rotations, f.joints.slice(0, 3));
+  followed.set(f.joints[0], 1, f.joints[2]);
   avatars.xrmbt.setPose(body.rotations, body.root);
   avatars.xrmbt.setEvidence(body.evidence);
   avatars.threePoint.setPose(body3.rotations, body3.root);
@@ -400,6 +430,7 @@ renderer.setAnimationLoop((now, frameXR) => {
     }
   }
   last = now;
+  if (!xrSpace) follow();
   controls.update();
   renderer.render(scene, camera);
 });
