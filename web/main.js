@@ -350,6 +350,7 @@ async function setUpXR() {
     scene.background = null;
     grid.visible = false;
     avatars && Object.values(avatars).forEach((a) => { a.group.visible = false; });
+    headset.visible = false; // the user wears it
     // The avatar mirrored 1.2 m in front of where the user starts (a mirror plane).
     mirror = new THREE.Group();
     mirror.add(xrAvatar.group);
@@ -361,6 +362,8 @@ async function setUpXR() {
       scene.background = new THREE.Color(0x15171c);
       grid.visible = true;
       if (avatars) layoutAvatars();
+      headset.visible = true;
+      grips.forEach((g) => { g.visible = true; });
       $('record').disabled = true;
     });
   }
@@ -376,9 +379,23 @@ async function setUpXR() {
 }
 setUpXR();
 
+// The user's controllers, drawn at their grip poses (Quest Browser draws none in AR).
+function showControllers(frameXR) {
+  grips.forEach((g) => { g.visible = false; });
+  for (const source of frameXR.session.inputSources) {
+    const k = { left: 0, right: 1 }[source.handedness];
+    const pose = k !== undefined && source.gripSpace ? frameXR.getPose(source.gripSpace, xrSpace) : null;
+    if (!pose) continue;
+    const { position: p, orientation: q } = pose.transform;
+    setDevice(grips[k], { position: [p.x, p.y, p.z], orientation: [q.x, q.y, q.z, q.w] });
+    grips[k].visible = true;
+  }
+}
+
 async function xrFrame(frameXR) {
   // The poses are read now, during the XR callback; the body may come later (WebGPU).
   const captured = recorder.capture(frameXR, xrSpace);
+  showControllers(frameXR);
   const body = await full.trackXRFrame(frameXR, xrSpace, { gl: renderer.getContext() });
   if (!body || !mirror) return;
   if (mirror && !mirror.userData.placed) {
@@ -399,6 +416,7 @@ async function xrFrame(frameXR) {
     depthUsage: frameXR.session.depthUsage ?? null,
     joints: Array.from(body.joints),
     recorded: recorder.frames,
+    grips: grips.map((g) => (g.visible ? g.position.toArray() : null)),
   };
 }
 
