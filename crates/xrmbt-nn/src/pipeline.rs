@@ -15,7 +15,6 @@ use xrmbt_core::points::NUM_POINTS;
 use xrmbt_core::rotation::quat_from_6d;
 use xrmbt_core::skeleton::{Skeleton, NUM_JOINTS};
 use xrmbt_core::Rng;
-use xrmbt_core::PARENTS;
 
 /// The networks of a model. Without SPC + MPE the pipeline is AGRoL (3-point only).
 pub struct Networks {
@@ -49,10 +48,6 @@ struct SpcFrame {
     feature: Vec<f32>,
     has_depth: bool,
 }
-
-/// How much of the residual gate survives a model frame without evidence (half-life ≈ 0.4 s
-/// at 60 Hz).
-pub const GATE_DECAY: f32 = 0.97;
 
 /// α of the residual's exponential smoothing at 60 Hz (time constant ≈ 1 / (60 α) s).
 pub const DEFAULT_RESIDUAL_SMOOTHING: f32 = 0.1;
@@ -99,11 +94,6 @@ pub struct Pipeline {
     pub residual_smoothing: f32,
     residual: Vec<f32>,
     residual_valid: bool,
-    /// Apply MPE's residual to a joint only as far as the depth has seen it or a joint below
-    /// it lately (`gate`, 1 when seen, fading by `GATE_DECAY` per model frame after): where
-    /// the sensor sees nothing of a limb, the 3-point synthesis stands.
-    pub residual_gate: bool,
-    gate: [f32; NUM_JOINTS],
     /// Exponential smoothing of the output pose (6D per joint) over frames (1 = none).
     pub output_smoothing: f32,
     smoothed: Vec<f32>,
@@ -172,8 +162,6 @@ impl Pipeline {
             residual_smoothing: DEFAULT_RESIDUAL_SMOOTHING,
             residual: vec![0.0; MOTION_DIM],
             residual_valid: false,
-            residual_gate: false,
-            gate: [0.0; NUM_JOINTS],
             output_smoothing: DEFAULT_OUTPUT_SMOOTHING,
             smoothed: vec![0.0; MOTION_DIM],
             smoothed_valid: false,
@@ -225,7 +213,6 @@ impl Pipeline {
     pub fn reset(&mut self) {
         self.history.clear();
         self.residual_valid = false;
-        self.gate = [0.0; NUM_JOINTS];
         self.smoothed_valid = false;
         self.labels_valid = false;
         self.noise = Self::draw_noise(self.window(), self.seed);
@@ -418,6 +405,20 @@ impl Pipeline {
     /// under the observed head, wrists pinned to the controllers.
     fn finish(&mut self, frame: &PreparedFrame) -> FrameOutput {
         let mut evidence = [0.0f32; NUM_JOINTS];
+        if self.has_depth_networks() {
+            let a = if self.residual_valid {
+                self.residual_smoothing.clamp(0.0, 1.0)
+            } else {
+                1.0 // a new session starts from this frame's residual
+            };
+            for ((r, z), y) in self.residual.iter_mut().zip(&self.z).zip(&self.last) {
+                *r += a * (z - y - *r);
+            }
+            self.residual_valid = true;
+            for (l, r) in self.last.iter_mut().zip(&self.residual) {
+                *l += r;
+            }
+        }
         if self.labels_valid {
             let p = self.nets.spc.as_ref().map_or(0, |s| s.config.points);
             softmax_rows(&mut self.logits[..p * NUM_CLASSES]);
@@ -430,41 +431,6 @@ impl Pipeline {
             evidence
                 .iter_mut()
                 .for_each(|e| *e = (*e / (0.1 * p as f32)).min(1.0));
-        }
-        if self.has_depth_networks() {
-            let a = if self.residual_valid {
-                self.residual_smoothing.clamp(0.0, 1.0)
-            } else {
-                1.0 // a new session starts from this frame's residual
-            };
-            for ((r, z), y) in self.residual.iter_mut().zip(&self.z).zip(&self.last) {
-                *r += a * (z - y - *r);
-            }
-            self.residual_valid = true;
-            if self.residual_gate {
-                // A joint's rotation moves everything below it: seen below counts as seen.
-                let mut seen = evidence;
-                for j in (1..NUM_JOINTS).rev() {
-                    if let Some(p) = PARENTS[j] {
-                        seen[p] = seen[p].max(seen[j]);
-                    }
-                }
-                for (g, s) in self.gate.iter_mut().zip(seen) {
-                    *g = s.max(*g * GATE_DECAY);
-                }
-            } else {
-                self.gate = [1.0; NUM_JOINTS];
-            }
-            for (j, (l, r)) in self
-                .last
-                .chunks_exact_mut(6)
-                .zip(self.residual.chunks_exact(6))
-                .enumerate()
-            {
-                l.iter_mut()
-                    .zip(r)
-                    .for_each(|(l, r)| *l += self.gate[j] * r);
-            }
         }
 
         let a = if self.smoothed_valid {

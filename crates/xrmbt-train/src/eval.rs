@@ -114,7 +114,6 @@ pub fn eval(args: &[&str]) -> Result<(), String> {
     if let Some(p) = &mut full {
         p.align_hands = false;
         p.residual_smoothing = smoothing;
-        p.residual_gate = args.contains(&"--residual-gate");
         p.output_smoothing = output_smoothing;
     }
     if full.as_ref().is_some_and(|p| !p.has_depth_networks()) {
