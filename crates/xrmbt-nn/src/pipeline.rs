@@ -52,6 +52,30 @@ struct SpcFrame {
 /// α of the residual's exponential smoothing at 60 Hz (time constant ≈ 1 / (60 α) s).
 pub const DEFAULT_RESIDUAL_SMOOTHING: f32 = 0.1;
 
+/// The One Euro filter's parameters (Casiez et al. 2012): cut-off at rest (Hz) and its growth
+/// with speed (Hz per m/s).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct OneEuro {
+    pub min_cutoff_hz: f32,
+    pub beta: f32,
+}
+
+/// The headset-position filter by default: on the held-out eval it cut jitter to about half
+/// and lowered MPJPE and lower-body error (docs/RESULTS.md).
+pub const DEFAULT_ONE_EURO: OneEuro = OneEuro {
+    min_cutoff_hz: 2.0,
+    beta: 2.0,
+};
+
+const MODEL_RATE_HZ: f32 = 60.0;
+const ONE_EURO_DERIVATIVE_CUTOFF_HZ: f32 = 1.0;
+
+/// The smoothing factor of a first-order low-pass at `cutoff_hz`, sampled at the model rate.
+fn one_euro_alpha(cutoff_hz: f32) -> f32 {
+    let tau = 1.0 / (2.0 * std::f32::consts::PI * cutoff_hz.max(1e-3));
+    1.0 / (1.0 + tau * MODEL_RATE_HZ)
+}
+
 /// α of the output pose's exponential smoothing at 60 Hz (1 = none).
 pub const DEFAULT_OUTPUT_SMOOTHING: f32 = 1.0;
 
@@ -96,6 +120,13 @@ pub struct Pipeline {
     residual_valid: bool,
     /// Exponential smoothing of the output pose (6D per joint) over frames (1 = none).
     pub output_smoothing: f32,
+    /// A One Euro filter on the headset position the body hangs from: a low-pass whose cut-off
+    /// rises with speed, so tracking noise goes and fast motion keeps up (the head joint then
+    /// trails the headset by a few cm at a walk). `None`: the head joint sits on the headset
+    /// exactly.
+    pub one_euro: Option<OneEuro>,
+    /// The filter's state: the filtered headset position and its filtered speed (m/s).
+    placed: Option<(Vec3, f32)>,
     smoothed: Vec<f32>,
     smoothed_valid: bool,
     history: VecDeque<ThreePoint>,
@@ -163,6 +194,8 @@ impl Pipeline {
             residual: vec![0.0; MOTION_DIM],
             residual_valid: false,
             output_smoothing: DEFAULT_OUTPUT_SMOOTHING,
+            one_euro: Some(DEFAULT_ONE_EURO),
+            placed: None,
             smoothed: vec![0.0; MOTION_DIM],
             smoothed_valid: false,
             spc_ring,
@@ -214,6 +247,7 @@ impl Pipeline {
         self.history.clear();
         self.residual_valid = false;
         self.smoothed_valid = false;
+        self.placed = None;
         self.labels_valid = false;
         self.noise = Self::draw_noise(self.window(), self.seed);
     }
@@ -449,7 +483,20 @@ impl Pipeline {
             std::array::from_fn(|j| quat_from_6d(&last[6 * j..6 * j + 6]));
         local[0] = heading.rotation_to_world(local[0]).normalize();
         let rel = self.skeleton.forward(Vec3::ZERO, &local);
-        let root = cur.head.position - rel.positions[15];
+        // The body hangs under the headset's position, filtered (the pose itself is not).
+        let mut head = cur.head.position;
+        if let Some(f) = self.one_euro {
+            if let Some((h, speed)) = self.placed {
+                let speed = speed
+                    + one_euro_alpha(ONE_EURO_DERIVATIVE_CUTOFF_HZ)
+                        * (MODEL_RATE_HZ * h.distance(head) - speed);
+                head = h.lerp(head, one_euro_alpha(f.min_cutoff_hz + f.beta * speed));
+                self.placed = Some((head, speed));
+            } else {
+                self.placed = Some((head, 0.0));
+            }
+        }
+        let root = head - rel.positions[15];
         if self.align_hands {
             xrmbt_core::ik::reach_arms(
                 &self.skeleton,
@@ -540,10 +587,50 @@ mod tests {
         }
     }
 
+    /// The headset filter: a still user's 2 mm headset noise mostly gone from the body, a
+    /// walking user's body a few cm behind the headset, never more.
+    #[test]
+    fn root_filter_removes_noise_and_keeps_up() {
+        let run = |filter: Option<OneEuro>, speed: f32| -> (f32, f32) {
+            let mut p = Pipeline::new(nets(false), Skeleton::default(), 7);
+            p.one_euro = filter;
+            let mut rng = Rng::new(3);
+            let (mut steps, mut previous, mut lag) = (0.0, None::<Vec3>, 0.0f32);
+            for t in 0..120 {
+                let mut f = frame(0);
+                let noise = Vec3::new(rng.normal(), rng.normal(), rng.normal()) * 0.002;
+                let offset = Vec3::X * speed * t as f32 / 60.0 + noise;
+                for pose in [&mut f.head, &mut f.left, &mut f.right] {
+                    pose.position += offset;
+                }
+                let out = p.step(&FrameInput {
+                    three_point: f,
+                    depth: None,
+                });
+                if t >= 60 {
+                    steps += previous.map_or(0.0, |r: Vec3| r.distance(out.root));
+                    lag = lag.max((out.joints[15] - f.head.position).length());
+                }
+                previous = Some(out.root);
+            }
+            (steps / 59.0, lag)
+        };
+        let (raw, _) = run(None, 0.0);
+        let (filtered, _) = run(Some(DEFAULT_ONE_EURO), 0.0);
+        assert!(
+            filtered < 0.5 * raw,
+            "still: {filtered} m per frame vs {raw} unfiltered"
+        );
+        let (_, lag) = run(Some(DEFAULT_ONE_EURO), 1.4);
+        assert!(lag < 0.06, "at 1.4 m/s the head joint trails by {lag} m");
+        assert!(one_euro_alpha(1.0) < one_euro_alpha(5.0) && one_euro_alpha(1e9) <= 1.0);
+    }
+
     #[test]
     fn streams_with_and_without_depth() {
         for with_depth in [false, true] {
             let mut p = Pipeline::new(nets(with_depth), Skeleton::default(), 7);
+            p.one_euro = None; // the head joint exactly on the headset
             let points: Vec<Vec3> = (0..NUM_POINTS)
                 .map(|i| Vec3::new(0.1, 0.01 * i as f32, -2.3))
                 .collect();

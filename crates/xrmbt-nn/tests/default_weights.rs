@@ -38,7 +38,12 @@ fn bundled_model_loads_and_tracks() {
         assert!(
             out.joints.iter().all(|j| j.is_finite()) && out.local.iter().all(|q| q.is_finite())
         );
-        assert!((out.joints[15] - tp.head.position).length() < 1e-3);
+        // On a still headset the filtered position is the headset's.
+        let head_miss = (out.joints[15] - tp.head.position).length();
+        assert!(
+            head_miss < 1e-3,
+            "head joint {head_miss} m from the headset"
+        );
         // Hands pinned to the controllers by default — or the arm is stretched straight at them.
         let sk = xrmbt_core::Skeleton::default();
         let reach = sk.offsets[18].length() + sk.offsets[20].length();

@@ -111,10 +111,27 @@ pub fn eval(args: &[&str]) -> Result<(), String> {
         xrmbt_nn::pipeline::DEFAULT_OUTPUT_SMOOTHING,
     )?;
     synth_only.output_smoothing = output_smoothing;
+    // `--one-euro MIN_CUTOFF_HZ,BETA | off`: the root filter on both pipelines.
+    let one_euro = match flag(args, "--one-euro") {
+        None => Some(xrmbt_nn::pipeline::DEFAULT_ONE_EURO),
+        Some("off") => None,
+        Some(v) => {
+            let parts: Vec<f32> = v.split(',').filter_map(|x| x.parse().ok()).collect();
+            let [min_cutoff_hz, beta] = parts[..] else {
+                return Err(format!("--one-euro: `{v}` is not MIN_CUTOFF_HZ,BETA"));
+            };
+            Some(xrmbt_nn::pipeline::OneEuro {
+                min_cutoff_hz,
+                beta,
+            })
+        }
+    };
+    synth_only.one_euro = one_euro;
     if let Some(p) = &mut full {
         p.align_hands = false;
         p.residual_smoothing = smoothing;
         p.output_smoothing = output_smoothing;
+        p.one_euro = one_euro;
     }
     if full.as_ref().is_some_and(|p| !p.has_depth_networks()) {
         return Err(format!(
