@@ -99,13 +99,13 @@ impl Mpe {
     }
 
     /// Multiply-adds of [`forward_last`].
-    pub fn macs_per_frame(&self) -> usize {
-        let (w, d) = (self.config.window, self.config.latent);
+    pub fn macs_per_frame(&self) -> u64 {
+        let (w, d) = (self.config.window as u64, self.config.latent as u64);
         let full_block = w * w * d + w * d * d;
-        w * self.config.input_dim() * d
-            + (self.config.blocks - 1) * full_block
+        w * self.config.input_dim() as u64 * d
+            + (self.config.blocks as u64 - 1) * full_block
             + (w * d + d * d)
-            + d * MOTION_DIM
+            + d * MOTION_DIM as u64
     }
 }
 

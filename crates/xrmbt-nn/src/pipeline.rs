@@ -224,7 +224,7 @@ impl Pipeline {
 
     /// Multiply-adds per model frame of each stage: synthesis (all its sampling steps), SPC,
     /// MPE. A FLOP is two of them.
-    pub fn macs_per_frame(&self) -> [usize; 3] {
+    pub fn macs_per_frame(&self) -> [u64; 3] {
         [
             self.nets.synthesis.macs_per_sample(),
             self.nets.spc.as_ref().map_or(0, |n| n.macs_per_frame()),

@@ -175,7 +175,7 @@ impl Spc {
         self.feature.forward(global, 1, out);
     }
 
-    pub fn macs_per_frame(&self) -> usize {
+    pub fn macs_per_frame(&self) -> u64 {
         let c = &self.config;
         let p = c.points;
         let mut macs = 0;
@@ -191,7 +191,7 @@ impl Spc {
             macs += p * inp * w;
             inp = w;
         }
-        macs + p * inp * NUM_CLASSES + c.global_dim() * c.feature
+        (macs + p * inp * NUM_CLASSES + c.global_dim() * c.feature) as u64
     }
 }
 

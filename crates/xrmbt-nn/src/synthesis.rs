@@ -250,11 +250,13 @@ impl Synthesis {
 
     /// Multiply-adds of one [`sample_from`] (for the FLOP tables): the sparse projection once,
     /// then per step the motion projection, the blocks and the output.
-    pub fn macs_per_sample(&self) -> usize {
-        let (w, d) = (self.config.window, self.config.latent);
+    /// In u64: the paper configuration's 4.4 G multiply-adds overflow a wasm32 `usize`.
+    pub fn macs_per_sample(&self) -> u64 {
+        let (w, d) = (self.config.window as u64, self.config.latent as u64);
+        let (motion, feature) = (MOTION_DIM as u64, FEATURE_DIM as u64);
         let per_step =
-            w * (MOTION_DIM * d + d * MOTION_DIM) + self.config.blocks * (w * w * d + w * d * d);
-        w * FEATURE_DIM * d + per_step * self.steps.len()
+            w * (motion * d + d * motion) + self.config.blocks as u64 * (w * w * d + w * d * d);
+        w * feature * d + per_step * self.steps.len() as u64
     }
 }
 

@@ -244,7 +244,7 @@ impl Tracker {
     }
 
     /// Multiply-adds per model frame: synthesis, SPC, MPE.
-    pub fn macs_per_frame(&self) -> [usize; 3] {
+    pub fn macs_per_frame(&self) -> [u64; 3] {
         self.pipeline.macs_per_frame()
     }
 
