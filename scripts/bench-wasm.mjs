@@ -56,10 +56,16 @@ const result = {
   mflop_per_frame: Object.fromEntries(Object.entries(tracker.macsPerFrame).map(([k, v]) => [k, +(2 * v / 1e6).toFixed(2)])),
 };
 if (long > 0) {
+  // The module's linear memory too (init returns the instance index.js already started).
+  const glue = await import(new URL('../pkg/wasm/xrmbt_web.js', import.meta.url));
+  const instance = await glue.default();
   const memory = () => {
     globalThis.gc?.();
     const m = process.memoryUsage();
-    return { rss_mb: +(m.rss / 2 ** 20).toFixed(1), heap_mb: +(m.heapUsed / 2 ** 20).toFixed(1), array_buffers_mb: +(m.arrayBuffers / 2 ** 20).toFixed(1) };
+    return {
+      rss_mb: +(m.rss / 2 ** 20).toFixed(1), heap_mb: +(m.heapUsed / 2 ** 20).toFixed(1),
+      array_buffers_mb: +(m.arrayBuffers / 2 ** 20).toFixed(1), wasm_mb: +(instance.memory.buffer.byteLength / 2 ** 20).toFixed(1),
+    };
   };
   const start = memory();
   const marks = [];
