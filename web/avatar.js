@@ -5,6 +5,14 @@ import { GLTFLoader } from 'three/addons/loaders/GLTFLoader.js';
 import * as SkeletonUtils from 'three/addons/utils/SkeletonUtils.js';
 import { JOINT_NAMES, JOINT_PARENTS } from 'xr-mbt';
 
+/** Canonical bones (rest = identity frames) from body.rotations (22 × xyzw) and the root. */
+function poseBones(bones, rotations, root) {
+  for (let j = 0; j < 22; j++) {
+    bones[j].quaternion.set(rotations[4 * j], rotations[4 * j + 1], rotations[4 * j + 2], rotations[4 * j + 3]);
+  }
+  bones[0].position.set(root[0], root[1], root[2]);
+}
+
 export class Avatar {
   /**
    * @param {ArrayLike<number>} offsets 22 × 3 joint offsets from the parent (metres)
@@ -45,10 +53,7 @@ export class Avatar {
 
   /** Local rotations (22 × xyzw, the pelvis's in world) and the pelvis world position. */
   setPose(rotations, root) {
-    for (let j = 0; j < 22; j++) {
-      this.bones[j].quaternion.set(rotations[4 * j], rotations[4 * j + 1], rotations[4 * j + 2], rotations[4 * j + 3]);
-    }
-    this.bones[0].position.set(root[0], root[1], root[2]);
+    poseBones(this.bones, rotations, root);
   }
 
   /** Colour each joint by its evidence: 0 = the avatar's colour … 1 = green (seen in depth). */
@@ -99,10 +104,7 @@ export class MeshAvatar {
   }
 
   setPose(rotations, root) {
-    for (let j = 0; j < 22; j++) {
-      this.bones[j].quaternion.set(rotations[4 * j], rotations[4 * j + 1], rotations[4 * j + 2], rotations[4 * j + 3]);
-    }
-    this.bones[0].position.set(root[0], root[1], root[2]);
+    poseBones(this.bones, rotations, root);
   }
 
   /** Tint each body part by its joint's evidence: the avatar's colour … green (seen in depth). */

@@ -26,18 +26,7 @@ async fn webgpu_tracker() -> WasmTracker {
 
 /// One display frame on a WebGPU tracker: validate, then await the GPU work.
 async fn gpu_frame(tracker: &mut WasmTracker, t: f64, d: &Depth) {
-    tracker
-        .track_depth_f32(
-            t,
-            &poses(t),
-            3,
-            &d.data,
-            d.width,
-            d.height,
-            1.0,
-            &d.matrices,
-        )
-        .unwrap();
+    d.track(tracker, t).unwrap();
     JsFuture::from(tracker.finish_gpu()).await.unwrap();
 }
 
@@ -62,17 +51,7 @@ async fn webgpu_matches_the_cpu() {
     for frame in 0..40 {
         let t = time(frame);
         gpu_frame(&mut gpu, t, &d).await;
-        cpu.track_depth_f32(
-            t,
-            &poses(t),
-            3,
-            &d.data,
-            d.width,
-            d.height,
-            1.0,
-            &d.matrices,
-        )
-        .unwrap();
+        d.track(&mut cpu, t).unwrap();
         let (g, c) = (output(&gpu), output(&cpu));
         assert_plausible(&g, t, true, &format!("WebGPU frame {frame}"));
         let ((gr, gj, ge), (cr, cj, ce)) = (body(&g), body(&c));

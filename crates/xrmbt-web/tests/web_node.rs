@@ -16,18 +16,7 @@ fn tracks_a_session_with_depth() {
     let d = depth(160, 160);
     for frame in 0..120 {
         let t = time(frame);
-        tracker
-            .track_depth_f32(
-                t,
-                &poses(t),
-                3,
-                &d.data,
-                d.width,
-                d.height,
-                1.0,
-                &d.matrices,
-            )
-            .unwrap();
+        d.track(&mut tracker, t).unwrap();
         assert_plausible(&output(&tracker), t, true, &format!("frame {frame}"));
     }
 }

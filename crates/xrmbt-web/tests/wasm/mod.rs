@@ -71,6 +71,22 @@ pub struct Depth {
     pub matrices: Vec<f32>,
 }
 
+impl Depth {
+    /// Track the frame of `poses(t)` with this depth image (both controllers tracked).
+    pub fn track(&self, tracker: &mut WasmTracker, t: f64) -> Result<(), JsError> {
+        tracker.track_depth_f32(
+            t,
+            &poses(t),
+            3,
+            &self.data,
+            self.width,
+            self.height,
+            1.0,
+            &self.matrices,
+        )
+    }
+}
+
 pub fn depth(width: u32, height: u32) -> Depth {
     let data = (0..width * height)
         .map(|i| 1.5 + 0.01 * (i % 7) as f32)
@@ -359,15 +375,11 @@ pub fn check_edge_inputs(tracker: &mut WasmTracker) {
     assert_plausible(&output(tracker), t, true, "no depth points");
     let t = next();
     let d = depth(0, 0);
-    tracker
-        .track_depth_f32(t, &poses(t), 3, &d.data, 0, 0, 1.0, &d.matrices)
-        .unwrap();
+    d.track(tracker, t).unwrap();
     assert_plausible(&output(tracker), t, true, "an empty depth frame");
     let t = next();
     let d = depth(1000, 1000);
-    tracker
-        .track_depth_f32(t, &poses(t), 3, &d.data, 1000, 1000, 1.0, &d.matrices)
-        .unwrap();
+    d.track(tracker, t).unwrap();
     assert_plausible(&output(tracker), t, true, "1 000 000 depth pixels");
     let t = next();
     let raw: Vec<u16> = d.data[..160 * 160]
