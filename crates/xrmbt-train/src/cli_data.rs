@@ -9,7 +9,7 @@ use xrmbt_sim::anny::find_wheel;
 use xrmbt_sim::body::{Body, BodyModel, BodyShape};
 use xrmbt_sim::devices::DeviceConfig;
 use xrmbt_sim::motion::{find_clips, load_clip};
-use xrmbt_sim::sensor::{DepthSensor, Room, SensorConfig, SensorFrame};
+use xrmbt_sim::sensor::{DepthMode, DepthSensor, Room, SensorConfig, SensorFrame};
 
 /// Value of `--name VALUE` in `args`.
 pub fn flag<'a>(args: &[&'a str], name: &str) -> Option<&'a str> {
@@ -222,6 +222,18 @@ pub fn build(args: &[&str]) -> Result<(), String> {
     let shapes = parse("--shapes", 1)? as usize;
     let seed = parse("--seed", 1)?;
     let threads = parse("--threads", 2)?.max(1) as usize;
+    // The depth-simulation ablation: the paper's plain surface sampling instead of the
+    // headset-rendered depth (same noise, body filter and P points after it).
+    let sensor = match flag(args, "--depth").unwrap_or("rendered") {
+        "rendered" => SensorConfig::default(),
+        "surface" => SensorConfig {
+            mode: DepthMode::Surface {
+                count: parse("--surface-points", 1000)? as usize,
+            },
+            ..SensorConfig::default()
+        },
+        other => return Err(format!("--depth: `{other}` is not rendered or surface")),
+    };
     let val: Vec<String> = flag(args, "--val-subjects")
         .unwrap_or("cmu_02,cmu_07")
         .split(',')
@@ -251,7 +263,7 @@ pub fn build(args: &[&str]) -> Result<(), String> {
             .map(|_| {
                 scope.spawn(|| -> Result<(), String> {
                     let mut model = BodyModel::load(&wheel).map_err(|e| e.to_string())?;
-                    let (sensor, devices) = (SensorConfig::default(), DeviceConfig::default());
+                    let devices = DeviceConfig::default();
                     loop {
                         let i = next.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
                         let Some(&(c, mirrored, k)) = jobs.get(i) else {
@@ -303,7 +315,7 @@ pub fn build(args: &[&str]) -> Result<(), String> {
         s.dedup();
         s
     };
-    let split = serde_json::json!({ "train": subjects(&train_seqs), "val": subjects(&val_seqs), "seed": seed, "shapes_per_clip": shapes, "mirrored": true });
+    let split = serde_json::json!({ "train": subjects(&train_seqs), "val": subjects(&val_seqs), "seed": seed, "shapes_per_clip": shapes, "mirrored": true, "depth": format!("{:?}", sensor.mode) });
     std::fs::write(
         out.join("split.json"),
         serde_json::to_string_pretty(&split).map_err(|e| e.to_string())?,

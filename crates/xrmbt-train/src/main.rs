@@ -8,7 +8,7 @@ const USAGE: &str = "usage:
   xrmbt data inspect FILE                       one clip's checks as JSON
   xrmbt data render FILE --frame N --out OUT.png [--body-seed S]
   xrmbt data table DIR [--out docs/DATA-table.md]  the checks of every clip under DIR
-  xrmbt data build DIR --out OUT_DIR [--shapes K] [--seed S] [--val-subjects a,b]
+  xrmbt data build DIR --out OUT_DIR [--shapes K] [--seed S] [--val-subjects a,b] [--depth rendered|surface] [--surface-points N]
   xrmbt data sequence CLIP --out DIR [--frames N] [--body-seed S] [--depth-u16]
   xrmbt data avatar --out FILE.glb [--body-seed S] [--decimate CELL_M]
                                                the Anny body as a skinned glTF (demo avatar)
