@@ -1,10 +1,13 @@
 //! `xrmbt train spc-mpe`: SPC and MPE trained jointly on top of the frozen synthesis network,
 //! with a fresh synthesis sample per batch (its diffusion noise makes MPE robust), Adam, and the
-//! paper's loss: L = L_rot + 0.01 L_pos + 0.1 L_ce + 0.01 L_spc.
+//! paper's loss: L = L_rot + 0.01 L_pos + 0.1 L_ce + 0.01 L_spc (or, for the ablation's
+//! PC-loss row, a PC-loss term in place of L_spc).
 
 use crate::cli_data::flag;
 use crate::model::layers::values;
-use crate::model::losses::{cross_entropy, forward_kinematics, mse, position_loss, spc_loss};
+use crate::model::losses::{
+    cross_entropy, forward_kinematics_frames, mse, pc_loss, position_loss, spc_loss, RigidSurface,
+};
 use crate::model::mpe::MpeNet;
 use crate::model::spc::SpcNet;
 use crate::train::{export_network, number, open_log, plot, print_progress, Checkpoint};
@@ -36,6 +39,9 @@ pub struct LossWeights {
     pub pos: f32,
     pub ce: f32,
     pub spc: f32,
+    /// The PC-loss baseline (0 in the recipe; runs from before it existed have none).
+    #[serde(default)]
+    pub pc: f32,
 }
 
 #[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
@@ -57,7 +63,16 @@ pub struct Terms {
     pub pos: Tensor<1>,
     pub ce: Tensor<1>,
     pub spc: Tensor<1>,
+    /// Zero unless a surface was given.
+    pub pc: Tensor<1>,
 }
+
+/// The PC-loss looks at the newest frames of each window only (the runtime uses the newest;
+/// all 31 would cost 8× the memory of the rest of the step).
+pub const PC_FRAMES: usize = 4;
+
+/// Cell of the vertex clustering that lightens the PC-loss's surface (about 600 vertices).
+pub const PC_SURFACE_CELL: f32 = 0.06;
 
 impl Terms {
     pub fn total(&self, w: &LossWeights) -> Tensor<1> {
@@ -65,6 +80,7 @@ impl Terms {
             + self.pos.clone() * w.pos
             + self.ce.clone() * w.ce
             + self.spc.clone() * w.spc
+            + self.pc.clone() * w.pc
     }
 }
 
@@ -89,12 +105,13 @@ pub fn synthesis_samples(net: &Synthesis, batch: &DepthBatch, rng: &mut Rng) -> 
     out
 }
 
-/// Forward pass and loss terms for one batch.
+/// Forward pass and loss terms for one batch; the PC-loss term needs the body `surface`.
 pub fn terms(
     model: &SpcMpe,
     spc: &SpcConfig,
     batch: &DepthBatch,
     y: Vec<f32>,
+    surface: Option<&RigidSurface>,
     device: &Device,
 ) -> Terms {
     let (b, w, p) = (batch.base.size, batch.base.window, NUM_POINTS);
@@ -115,7 +132,7 @@ pub fn terms(
     let offsets = tensor(batch.offsets.clone(), [b, 1, NUM_JOINTS, 3], device)
         .repeat_dim(1, w)
         .reshape([n, NUM_JOINTS, 3]);
-    let rel = forward_kinematics(z.reshape([n, MOTION_DIM]), offsets);
+    let (rel, rotations) = forward_kinematics_frames(z.reshape([n, MOTION_DIM]), offsets);
     let head = tensor(batch.head.clone(), [n, 3], device);
     let gt_pos = tensor(batch.base.positions.clone(), [n, NUM_JOINTS, 3], device);
     let pos = position_loss(rel.clone(), head.clone(), gt_pos);
@@ -125,18 +142,38 @@ pub fn terms(
         tensor(batch.one_hot.clone(), [n, p, NUM_CLASSES], device),
         mask.clone(),
     );
-    let placed = rel.clone() - rel.narrow(1, 15, 1) + head.reshape([n, 1, 3]);
-    let spc_term = spc_loss(
-        softmax(logits, 2),
-        tensor(batch.points.clone(), [n, p, 3], device),
-        placed,
-        mask,
-    );
+    let placed = rel.clone() - rel.clone().narrow(1, 15, 1) + head.clone().reshape([n, 1, 3]);
+    let points = tensor(batch.points.clone(), [n, p, 3], device);
+    let spc_term = spc_loss(softmax(logits, 2), points.clone(), placed, mask.clone());
+    let pc = match surface {
+        Some(surface) => {
+            // The newest PC_FRAMES of every window, the surface placed like the joints.
+            let k = PC_FRAMES.min(w);
+            let newest = |t: Tensor<4>| {
+                let [_, a, c] = [0, t.dims()[2], t.dims()[3]];
+                t.narrow(1, w - k, k).reshape([b * k, a, c])
+            };
+            let frames = |t: Tensor<3>| {
+                let [_, a, c] = t.dims();
+                newest(t.reshape([b, w, a, c]))
+            };
+            let r = rotations.reshape([b, w, NUM_JOINTS * 3, 3]);
+            let r = newest(r).reshape([b * k, NUM_JOINTS, 3, 3]);
+            let rel_k = frames(rel);
+            let vertices = surface.place(rel_k.clone(), r);
+            let head_k = frames(head.reshape([n, 1, 3]));
+            let placed = vertices - rel_k.narrow(1, 15, 1) + head_k;
+            let mask_k = frames(mask.reshape([n, 1, 1])).reshape([b * k]);
+            pc_loss(frames(points), placed, mask_k)
+        }
+        None => Tensor::zeros([1], device),
+    };
     Terms {
         rot,
         pos,
         ce,
         spc: spc_term,
+        pc,
     }
 }
 
@@ -204,6 +241,7 @@ pub fn train(args: &[&str]) -> Result<(), String> {
                 pos: number(args, "--pos-weight", 0.01)?,
                 ce: number(args, "--ce-weight", 0.1)?,
                 spc: number(args, "--spc-weight", 0.01)?,
+                pc: number(args, "--pc-weight", 0.0)?,
             },
         }
     };
@@ -244,6 +282,20 @@ pub fn train(args: &[&str]) -> Result<(), String> {
             run.data.display()
         ));
     }
+    // The PC-loss's body: MakeHuman's average shape (the paper: "a default shape").
+    let surface = if run.weights.pc > 0.0 {
+        let wheel = xrmbt_sim::anny::find_wheel()
+            .ok_or("--pc-weight needs the Anny wheel: run scripts/fetch-anny.sh")?;
+        let mut model = xrmbt_sim::body::BodyModel::load(&wheel).map_err(|e| e.to_string())?;
+        let body = model
+            .body(&xrmbt_sim::body::BodyShape::AVERAGE)
+            .map_err(|e| e.to_string())?
+            .decimated(PC_SURFACE_CELL);
+        eprintln!("PC-loss surface: {} vertices", body.vertices.len());
+        Some(RigidSurface::of(&body))
+    } else {
+        None
+    };
     let device = Device::flex().autodiff();
     let ckpt = Checkpoint::new(&out)?;
     let mut state = ckpt.state();
@@ -253,7 +305,7 @@ pub fn train(args: &[&str]) -> Result<(), String> {
     };
     let (mut model, mut optim) = ckpt.resume(&state, fresh, AdamConfig::new().init())?;
     let log_path = out.join("log.csv");
-    let header = "step,train_loss,val_loss,val_rot,val_pos_cm,val_ce,val_spc,elapsed_s";
+    let header = "step,train_loss,val_loss,val_rot,val_pos_cm,val_ce,val_spc,elapsed_s,val_pc_cm";
     let mut log = open_log(&log_path, header, state.step == 0)?;
     let (started, first, base) = (Instant::now(), state.step, state.elapsed_s);
     let mut running = (0.0f64, 0usize);
@@ -264,7 +316,8 @@ pub fn train(args: &[&str]) -> Result<(), String> {
             .collect();
         let batch = train.depth_batch(&picks, w);
         let y = synthesis_samples(&synthesis, &batch, &mut rng);
-        let loss = terms(&model, &run.spc, &batch, y, &device).total(&run.weights);
+        let loss =
+            terms(&model, &run.spc, &batch, y, surface.as_ref(), &device).total(&run.weights);
         running.0 += scalar(loss.clone()) as f64;
         running.1 += 1;
         let grads = GradientsParams::from_grads(loss.backward(), &model);
@@ -278,18 +331,19 @@ pub fn train(args: &[&str]) -> Result<(), String> {
         }
         if state.step.is_multiple_of(eval_every) || done {
             let mut vrng = Rng::new(777);
-            let mut sums = [0.0f64; 5];
+            let mut sums = [0.0f64; 6];
             let chunks: Vec<&[usize]> = val_starts.chunks(run.batch).collect();
             for chunk in &chunks {
                 let vb = val.depth_batch(chunk, w);
                 let y = synthesis_samples(&synthesis, &vb, &mut vrng);
-                let t = terms(&model, &run.spc, &vb, y, &device);
+                let t = terms(&model, &run.spc, &vb, y, surface.as_ref(), &device);
                 let parts = [
                     scalar(t.total(&run.weights)),
                     scalar(t.rot),
                     scalar(t.pos),
                     scalar(t.ce),
                     scalar(t.spc),
+                    scalar(t.pc),
                 ];
                 for (s, v) in sums.iter_mut().zip(parts) {
                     *s += v as f64 / chunks.len() as f64;
@@ -297,7 +351,7 @@ pub fn train(args: &[&str]) -> Result<(), String> {
             }
             writeln!(
                 log,
-                "{},{:.6},{:.6},{:.6},{:.3},{:.5},{:.5},{:.1}",
+                "{},{:.6},{:.6},{:.6},{:.3},{:.5},{:.5},{:.1},{:.3}",
                 state.step,
                 running.0 / running.1.max(1) as f64,
                 sums[0],
@@ -305,7 +359,8 @@ pub fn train(args: &[&str]) -> Result<(), String> {
                 100.0 * sums[2].sqrt(),
                 sums[3],
                 sums[4],
-                state.elapsed_s
+                state.elapsed_s,
+                100.0 * sums[5]
             )
             .map_err(|e| e.to_string())?;
             running = (0.0, 0);
@@ -382,7 +437,14 @@ mod tests {
                 .collect(),
             head: noise(b * w * 3),
         };
-        let t = terms(&model, &spc, &batch, noise(b * w * MOTION_DIM), &device);
+        let t = terms(
+            &model,
+            &spc,
+            &batch,
+            noise(b * w * MOTION_DIM),
+            None,
+            &device,
+        );
         assert_eq!(scalar(t.ce), 0.0);
         assert_eq!(scalar(t.spc), 0.0);
         let pos = scalar(t.pos);

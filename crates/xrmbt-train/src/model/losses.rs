@@ -54,6 +54,12 @@ pub fn rot6d_to_matrix(d: Tensor<2>) -> Tensor<3> {
 /// Joint positions `[N, 22, 3]` with the root at the origin, from local 6D rotations
 /// `[N, 132]` (the pelvis's global) and per-sample bone offsets `[N, 22, 3]`.
 pub fn forward_kinematics(local6d: Tensor<2>, offsets: Tensor<3>) -> Tensor<3> {
+    forward_kinematics_frames(local6d, offsets).0
+}
+
+/// [`forward_kinematics`] that also returns the global joint rotations `[N, 22, 3, 3]`
+/// (what a surface skinned to the prediction needs).
+pub fn forward_kinematics_frames(local6d: Tensor<2>, offsets: Tensor<3>) -> (Tensor<3>, Tensor<4>) {
     let n = local6d.dims()[0];
     let device = local6d.device();
     let local =
@@ -69,7 +75,52 @@ pub fn forward_kinematics(local6d: Tensor<2>, offsets: Tensor<3>) -> Tensor<3> {
         pos.push(pos[p].clone() + global[p].clone().matmul(offset));
         global.push(global[p].clone().matmul(joint(&local, j)));
     }
-    Tensor::cat(pos, 2).swap_dims(1, 2)
+    let rotations = Tensor::stack(global, 1);
+    (Tensor::cat(pos, 2).swap_dims(1, 2), rotations)
+}
+
+/// A body surface moved rigidly with its dominant joint: per vertex the joint index and the
+/// vertex in that joint's frame (a light stand-in for skinning, differentiable in the pose).
+#[derive(Clone, Debug)]
+pub struct RigidSurface {
+    pub joint: Vec<usize>,
+    pub local: Vec<[f32; 3]>,
+}
+
+impl RigidSurface {
+    /// The surface of `body` (its bind pose and dominant skin joints).
+    pub fn of(body: &xrmbt_sim::body::Body) -> Self {
+        let joint: Vec<usize> = body.vertex_joint().into_iter().map(usize::from).collect();
+        let local = body
+            .vertices
+            .iter()
+            .zip(&joint)
+            .map(|(v, &j)| {
+                (body.bind.rotations[j].inverse() * (*v - body.bind.positions[j])).to_array()
+            })
+            .collect();
+        Self { joint, local }
+    }
+
+    /// Vertices `[N, V, 3]` for joint positions `[N, 22, 3]` and global rotations
+    /// `[N, 22, 3, 3]`: v = pos_j + R_j · local.
+    pub fn place(&self, positions: Tensor<3>, rotations: Tensor<4>) -> Tensor<3> {
+        let n = positions.dims()[0];
+        let v = self.joint.len();
+        let device = positions.device();
+        let index: Tensor<1, Int> = Tensor::from_data(
+            TensorData::new(self.joint.iter().map(|&j| j as i64).collect(), [v]),
+            &device,
+        );
+        let local: Tensor<4> = Tensor::<3>::from_data(
+            TensorData::new(self.local.iter().flatten().copied().collect(), [1, v, 3]),
+            &device,
+        )
+        .repeat_dim(0, n)
+        .reshape([n, v, 3, 1]);
+        let r = rotations.select(1, index.clone()); // [N, V, 3, 3]
+        positions.select(1, index) + r.matmul(local).reshape([n, v, 3])
+    }
 }
 
 /// Mean squared error.
@@ -223,6 +274,69 @@ mod tests {
             mask,
         ));
         assert_eq!(loss[0], 0.0);
+    }
+
+    #[test]
+    fn rigid_surface_follows_its_joints_hand_computed() {
+        let surface = RigidSurface {
+            joint: vec![0, 1],
+            local: vec![[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]],
+        };
+        let mut positions = vec![0.0f32; NUM_JOINTS * 3];
+        positions[5] = 2.0; // joint 1 at (0, 0, 2)
+        let mut rotations: Vec<f32> = (0..NUM_JOINTS)
+            .flat_map(|_| [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0])
+            .collect();
+        // Joint 1 turned 90° about z: x → y, y → −x.
+        rotations[9..18].copy_from_slice(&[0.0, -1.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0]);
+        let r = Tensor::<4>::from_data(
+            TensorData::new(rotations, [1, NUM_JOINTS, 3, 3]),
+            &Device::flex(),
+        );
+        let v = values(surface.place(t3(positions, [1, NUM_JOINTS, 3]), r));
+        let want = [1.0, 0.0, 0.0, -1.0, 0.0, 2.0];
+        for (g, w) in v.iter().zip(want) {
+            assert!((g - w).abs() < 1e-6, "{v:?} vs {want:?}");
+        }
+    }
+
+    /// In the bind pose the rigid surface is the mesh itself (so its joint frames are right).
+    #[test]
+    fn rigid_surface_in_the_bind_pose_is_the_mesh() {
+        let Some(wheel) = xrmbt_sim::anny::find_wheel() else {
+            eprintln!("skipped: no Anny wheel (scripts/fetch-anny.sh)");
+            return;
+        };
+        let mut model = xrmbt_sim::body::BodyModel::load(&wheel).unwrap();
+        let body = model
+            .body(&xrmbt_sim::body::BodyShape::AVERAGE)
+            .unwrap()
+            .decimated(0.06);
+        let surface = RigidSurface::of(&body);
+        let positions: Vec<f32> = body
+            .bind
+            .positions
+            .iter()
+            .flat_map(|p| p.to_array())
+            .collect();
+        let rotations: Vec<f32> = body
+            .bind
+            .rotations
+            .iter()
+            .flat_map(|q| {
+                let m = xrmbt_core::glam::Mat3::from_quat(*q).transpose(); // rows
+                m.to_cols_array()
+            })
+            .collect();
+        let r = Tensor::<4>::from_data(
+            TensorData::new(rotations, [1, NUM_JOINTS, 3, 3]),
+            &Device::flex(),
+        );
+        let v = values(surface.place(t3(positions, [1, NUM_JOINTS, 3]), r));
+        for (i, want) in body.vertices.iter().enumerate() {
+            let got = Vec3::from_slice(&v[3 * i..]);
+            assert!((got - *want).length() < 1e-4, "vertex {i}: {got} vs {want}");
+        }
     }
 
     #[test]
