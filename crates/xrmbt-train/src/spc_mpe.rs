@@ -391,7 +391,8 @@ mod tests {
     use super::*;
     use crate::windows::Batch;
 
-    /// Frames without depth contribute nothing to L_ce and L_spc; the pose terms stay finite.
+    /// Frames without depth contribute nothing to L_ce, L_spc and the PC-loss; the pose terms
+    /// stay finite.
     #[test]
     fn frames_without_depth_only_train_the_pose() {
         let device = Device::flex();
@@ -437,17 +438,23 @@ mod tests {
                 .collect(),
             head: noise(b * w * 3),
         };
-        let t = terms(
-            &model,
-            &spc,
-            &batch,
-            noise(b * w * MOTION_DIM),
-            None,
-            &device,
-        );
+        let surface = RigidSurface {
+            joint: vec![0, 4, 15],
+            local: vec![[0.1, 0.0, 0.0], [0.0, -0.2, 0.0], [0.0, 0.1, 0.0]],
+        };
+        let y = noise(b * w * MOTION_DIM);
+        let t = terms(&model, &spc, &batch, y.clone(), Some(&surface), &device);
         assert_eq!(scalar(t.ce), 0.0);
         assert_eq!(scalar(t.spc), 0.0);
+        assert_eq!(scalar(t.pc), 0.0);
         let pos = scalar(t.pos);
         assert!(scalar(t.rot).is_finite() && pos.is_finite() && pos > 0.0);
+        // With depth in every frame the PC-loss is a positive distance.
+        let seen = DepthBatch {
+            mask: vec![1.0; b * w],
+            ..batch
+        };
+        let pc = scalar(terms(&model, &spc, &seen, y, Some(&surface), &device).pc);
+        assert!(pc.is_finite() && pc > 0.0, "{pc}");
     }
 }
