@@ -71,7 +71,8 @@ pub struct Terms {
 /// all 31 would cost 8× the memory of the rest of the step).
 pub const PC_FRAMES: usize = 4;
 
-/// Cell of the vertex clustering that lightens the PC-loss's surface (716 vertices for the average body).
+/// Cell of the vertex clustering that lightens the PC-loss's surface (716 vertices for the
+/// average body).
 pub const PC_SURFACE_CELL: f32 = 0.06;
 
 impl Terms {
