@@ -5,7 +5,7 @@
 use crate::anny::{AnnyAssets, RigBone, BODY_VERTICES};
 use crate::retarget::{map_by_name, retarget, Attach, SourceMotion};
 use crate::{Error, Result};
-use std::collections::HashMap;
+use std::collections::{BTreeMap, HashMap};
 use std::path::Path;
 use xrmbt_core::features::RigidPose;
 use xrmbt_core::glam::{Quat, Vec3};
@@ -182,8 +182,12 @@ impl BodyModel {
             None
         };
         let skin = assets.skin_weights()?;
-        let mut accum: Vec<HashMap<u8, f32>> = vec![HashMap::new(); BODY_VERTICES];
-        for (bone, pairs) in &skin {
+        // Ordered maps and bones: the same sums in the same order in every process (a HashMap's
+        // random order changed the weights in the last bits, and so every simulated frame).
+        let mut accum: Vec<BTreeMap<u8, f32>> = vec![BTreeMap::new(); BODY_VERTICES];
+        let mut bones: Vec<_> = skin.iter().collect();
+        bones.sort_by(|a, b| a.0.cmp(b.0));
+        for (bone, pairs) in bones {
             let Some(j) = fold(bone) else { continue };
             for &(v, w) in pairs {
                 if v < BODY_VERTICES && w > 0.0 {
@@ -316,13 +320,13 @@ impl Body {
     pub fn decimated(&self, cell: f32) -> Body {
         let mut cluster_of = Vec::with_capacity(self.vertices.len());
         let mut index: HashMap<(i32, i32, i32), u32> = HashMap::new();
-        let mut sums: Vec<(Vec3, HashMap<u8, f32>, f32)> = Vec::new();
+        let mut sums: Vec<(Vec3, BTreeMap<u8, f32>, f32)> = Vec::new();
         for (v, w) in self.vertices.iter().zip(&self.weights) {
             // Keep the dominant joint in the key so clusters never straddle two body parts.
             let c = (*v / cell).floor();
             let key = ((c.x as i32) * 64 + w[0].0 as i32, c.y as i32, c.z as i32);
             let id = *index.entry(key).or_insert_with(|| {
-                sums.push((Vec3::ZERO, HashMap::new(), 0.0));
+                sums.push((Vec3::ZERO, BTreeMap::new(), 0.0));
                 (sums.len() - 1) as u32
             });
             let s = &mut sums[id as usize];
