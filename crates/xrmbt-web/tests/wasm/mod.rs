@@ -47,12 +47,15 @@ pub fn error_of<T>(result: Result<T, JsError>, what: &str) -> String {
 pub const HEAD: [f32; 3] = [0.0, 1.65, 0.0];
 
 /// The head, left and right poses packed as `pkg/index.js` packs them: a user standing at the
-/// origin facing −Z, swinging the controllers (`t` in seconds).
+/// origin facing −Z, swinging the controllers (`t` in seconds) between 1.0 and 1.3 m, within
+/// the reach of the default skeleton's arms (its straight arm and grip end about 0.59 m
+/// from the shoulder; a controller at 0.9 m, 25 cm ahead, is 0.56 m away and out of reach as
+/// soon as the torso leans back a little).
 pub fn poses(t: f64) -> [f32; 21] {
-    let s = (t * 3.0).sin() as f32 * 0.2;
+    let s = (t * 3.0).sin() as f32 * 0.15;
     let identity = [0.0, 0.0, 0.0, 1.0];
     let mut p = [0.0; 21];
-    for (k, position) in [HEAD, [-0.25, 1.1 + s, -0.25], [0.25, 1.1 - s, -0.25]]
+    for (k, position) in [HEAD, [-0.25, 1.15 + s, -0.25], [0.25, 1.15 - s, -0.25]]
         .iter()
         .enumerate()
     {
