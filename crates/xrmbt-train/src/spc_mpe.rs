@@ -298,6 +298,8 @@ pub fn train(args: &[&str]) -> Result<(), String> {
         None
     };
     let device = Device::flex().autodiff();
+    // burn draws the initial weights from its own generator: seed it, or no two runs match.
+    device.seed(run.seed);
     let ckpt = Checkpoint::new(&out)?;
     let mut state = ckpt.state();
     let fresh = SpcMpe {

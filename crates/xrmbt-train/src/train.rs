@@ -234,6 +234,8 @@ pub fn synthesis(args: &[&str]) -> Result<(), String> {
     );
 
     let device = Device::flex().autodiff();
+    // burn draws the initial weights from its own generator: seed it, or no two runs match.
+    device.seed(config.seed);
     let ckpt = Checkpoint::new(&out)?;
     let mut state = ckpt.state();
     let (mut model, mut optim) = ckpt.resume(
