@@ -12,9 +12,10 @@ tag=${3:+-$3}
 shift $(($# < 3 ? $# : 3))
 x=./target/release/xrmbt
 name=pos$w-$steps$tag
-$x train spc-mpe --data "${DATA:-out/dataset}" --synthesis runs/synthesis-rt3 --out "runs/$name" \
-  --batch 16 --iters "$steps" --mpe-latent 96 --mpe-blocks 3 --spc-encoder 32,64,128 \
-  --spc-decoder 64,32 --spc-feature 64 --pos-weight "$w" "$@"
+# The variant's flags first: a flag's first occurrence wins, so they override the defaults.
+$x train spc-mpe "$@" --data "${DATA:-out/dataset}" --synthesis runs/synthesis-rt3 \
+  --out "runs/$name" --batch 16 --iters "$steps" --mpe-latent 96 --mpe-blocks 3 \
+  --spc-encoder 32,64,128 --spc-decoder 64,32 --spc-feature 64 --pos-weight "$w"
 scripts/ship-weights.sh runs/synthesis-rt3 "runs/$name" "out/models/$name"
 $x eval --weights "out/models/$name" --mocap ../shared/data/mocap --subjects cmu_02,cmu_07 \
   --out "out/$name.json" --action-table --max-frames 600
