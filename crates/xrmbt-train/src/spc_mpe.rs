@@ -6,7 +6,7 @@
 use crate::cli_data::flag;
 use crate::model::layers::values;
 use crate::model::losses::{
-    cross_entropy, forward_kinematics_frames, mse, pc_loss, position_loss, spc_loss, RigidSurface,
+    cross_entropy, forward_kinematics, mse, pc_loss, position_loss, spc_loss, RigidSurface,
 };
 use crate::model::mpe::MpeNet;
 use crate::model::spc::SpcNet;
@@ -133,7 +133,7 @@ pub fn terms(
     let offsets = tensor(batch.offsets.clone(), [b, 1, NUM_JOINTS, 3], device)
         .repeat_dim(1, w)
         .reshape([n, NUM_JOINTS, 3]);
-    let (rel, rotations) = forward_kinematics_frames(z.reshape([n, MOTION_DIM]), offsets);
+    let (rel, rotations) = forward_kinematics(z.reshape([n, MOTION_DIM]), offsets);
     let head = tensor(batch.head.clone(), [n, 3], device);
     let gt_pos = tensor(batch.base.positions.clone(), [n, NUM_JOINTS, 3], device);
     let pos = position_loss(rel.clone(), head.clone(), gt_pos);
@@ -143,29 +143,28 @@ pub fn terms(
         tensor(batch.one_hot.clone(), [n, p, NUM_CLASSES], device),
         mask.clone(),
     );
-    let placed = rel.clone() - rel.clone().narrow(1, 15, 1) + head.clone().reshape([n, 1, 3]);
+    let placed = rel.clone() - rel.narrow(1, 15, 1) + head.reshape([n, 1, 3]);
     let points = tensor(batch.points.clone(), [n, p, 3], device);
-    let spc_term = spc_loss(softmax(logits, 2), points.clone(), placed, mask.clone());
+    let spc_term = spc_loss(
+        softmax(logits, 2),
+        points.clone(),
+        placed.clone(),
+        mask.clone(),
+    );
     let pc = match surface {
         Some(surface) => {
-            // The newest PC_FRAMES of every window, the surface placed like the joints.
+            // The newest PC_FRAMES of every window; the surface hangs from the placed joints.
             let k = PC_FRAMES.min(w);
-            let newest = |t: Tensor<4>| {
-                let [_, a, c] = [0, t.dims()[2], t.dims()[3]];
-                t.narrow(1, w - k, k).reshape([b * k, a, c])
-            };
-            let frames = |t: Tensor<3>| {
+            let newest = |t: Tensor<3>| {
                 let [_, a, c] = t.dims();
-                newest(t.reshape([b, w, a, c]))
+                t.reshape([b, w, a, c])
+                    .narrow(1, w - k, k)
+                    .reshape([b * k, a, c])
             };
-            let r = rotations.reshape([b, w, NUM_JOINTS * 3, 3]);
-            let r = newest(r).reshape([b * k, NUM_JOINTS, 3, 3]);
-            let rel_k = frames(rel);
-            let vertices = surface.place(rel_k.clone(), r);
-            let head_k = frames(head.reshape([n, 1, 3]));
-            let placed = vertices - rel_k.narrow(1, 15, 1) + head_k;
-            let mask_k = frames(mask.reshape([n, 1, 1])).reshape([b * k]);
-            pc_loss(frames(points), placed, mask_k)
+            let r = newest(rotations.reshape([n, NUM_JOINTS * 3, 3]));
+            let vertices = surface.place(newest(placed), r.reshape([b * k, NUM_JOINTS, 3, 3]));
+            let mask_k = newest(mask.reshape([n, 1, 1])).reshape([b * k]);
+            pc_loss(newest(points), vertices, mask_k)
         }
         None => Tensor::zeros([1], device),
     };

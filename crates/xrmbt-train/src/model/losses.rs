@@ -51,15 +51,10 @@ pub fn rot6d_to_matrix(d: Tensor<2>) -> Tensor<3> {
     )
 }
 
-/// Joint positions `[N, 22, 3]` with the root at the origin, from local 6D rotations
-/// `[N, 132]` (the pelvis's global) and per-sample bone offsets `[N, 22, 3]`.
-pub fn forward_kinematics(local6d: Tensor<2>, offsets: Tensor<3>) -> Tensor<3> {
-    forward_kinematics_frames(local6d, offsets).0
-}
-
-/// [`forward_kinematics`] that also returns the global joint rotations `[N, 22, 3, 3]`
-/// (what a surface skinned to the prediction needs).
-pub fn forward_kinematics_frames(local6d: Tensor<2>, offsets: Tensor<3>) -> (Tensor<3>, Tensor<4>) {
+/// Joint positions `[N, 22, 3]` with the root at the origin and global joint rotations
+/// `[N, 22, 3, 3]`, from local 6D rotations `[N, 132]` (the pelvis's global) and per-sample
+/// bone offsets `[N, 22, 3]`.
+pub fn forward_kinematics(local6d: Tensor<2>, offsets: Tensor<3>) -> (Tensor<3>, Tensor<4>) {
     let n = local6d.dims()[0];
     let device = local6d.device();
     let local =
@@ -212,10 +207,13 @@ mod tests {
         local[4] = Quat::from_rotation_x(-0.7);
         let six: Vec<f32> = local.iter().flat_map(|q| quat_to_6d(*q)).collect();
         let offsets: Vec<f32> = s.offsets.iter().flat_map(|o| o.to_array()).collect();
-        let pos = values(forward_kinematics(
-            Tensor::from_data(TensorData::new(six, [1, 132]), &Device::flex()),
-            t3(offsets, [1, NUM_JOINTS, 3]),
-        ));
+        let pos = values(
+            forward_kinematics(
+                Tensor::from_data(TensorData::new(six, [1, 132]), &Device::flex()),
+                t3(offsets, [1, NUM_JOINTS, 3]),
+            )
+            .0,
+        );
         let want = s.forward(Vec3::ZERO, &local);
         for j in 0..NUM_JOINTS {
             let got = Vec3::from_slice(&pos[3 * j..]);
