@@ -2,6 +2,7 @@
 //! burn for training, losses, training windows and loops.
 
 pub mod cli_data;
+pub mod ema;
 pub mod eval;
 pub mod model;
 pub mod recording;

@@ -4,9 +4,11 @@
 //! PC-loss row, a PC-loss term in place of L_spc).
 
 use crate::cli_data::flag;
+use crate::ema::WeightAverage;
 use crate::model::layers::values;
 use crate::model::losses::{
-    cross_entropy, forward_kinematics, mse, pc_loss, position_loss, spc_loss, RigidSurface,
+    cross_entropy, forward_kinematics, lower_position_loss, mse, pc_loss, place_on_head,
+    position_loss, spc_loss, RigidSurface,
 };
 use crate::model::mpe::MpeNet;
 use crate::model::spc::SpcNet;
@@ -42,6 +44,9 @@ pub struct LossWeights {
     /// The PC-loss baseline (0 in the recipe; runs from before it existed have none).
     #[serde(default)]
     pub pc: f32,
+    /// L_pos again over the lower-body joints only (0 in the recipe).
+    #[serde(default)]
+    pub pos_lower: f32,
 }
 
 #[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
@@ -55,12 +60,16 @@ pub struct SpcMpeRun {
     pub learning_rate: f64,
     pub seed: u64,
     pub weights: LossWeights,
+    /// Decay of the exported weights' moving average (0: export the last step's weights).
+    #[serde(default)]
+    pub ema: f32,
 }
 
 /// The loss terms of one batch (tensors, so the total can be back-propagated).
 pub struct Terms {
     pub rot: Tensor<1>,
     pub pos: Tensor<1>,
+    pub pos_lower: Tensor<1>,
     pub ce: Tensor<1>,
     pub spc: Tensor<1>,
     /// Zero unless a surface was given.
@@ -79,6 +88,7 @@ impl Terms {
     pub fn total(&self, w: &LossWeights) -> Tensor<1> {
         self.rot.clone() * w.rot
             + self.pos.clone() * w.pos
+            + self.pos_lower.clone() * w.pos_lower
             + self.ce.clone() * w.ce
             + self.spc.clone() * w.spc
             + self.pc.clone() * w.pc
@@ -136,14 +146,15 @@ pub fn terms(
     let (rel, rotations) = forward_kinematics(z.reshape([n, MOTION_DIM]), offsets);
     let head = tensor(batch.head.clone(), [n, 3], device);
     let gt_pos = tensor(batch.base.positions.clone(), [n, NUM_JOINTS, 3], device);
-    let pos = position_loss(rel.clone(), head.clone(), gt_pos);
+    let pos = position_loss(rel.clone(), head.clone(), gt_pos.clone());
+    let pos_lower = lower_position_loss(rel.clone(), head.clone(), gt_pos);
     let logits = out.logits.reshape([n, p, NUM_CLASSES]);
     let ce = cross_entropy(
         logits.clone(),
         tensor(batch.one_hot.clone(), [n, p, NUM_CLASSES], device),
         mask.clone(),
     );
-    let placed = rel.clone() - rel.narrow(1, 15, 1) + head.reshape([n, 1, 3]);
+    let placed = place_on_head(rel, head);
     let points = tensor(batch.points.clone(), [n, p, 3], device);
     let spc_term = spc_loss(
         softmax(logits, 2),
@@ -171,6 +182,7 @@ pub fn terms(
     Terms {
         rot,
         pos,
+        pos_lower,
         ce,
         spc: spc_term,
         pc,
@@ -236,12 +248,14 @@ pub fn train(args: &[&str]) -> Result<(), String> {
             iterations: number(args, "--iters", 2000)?,
             learning_rate: number(args, "--lr", 3e-4)?,
             seed: number(args, "--seed", 1)?,
+            ema: number(args, "--ema", 0.0)?,
             weights: LossWeights {
                 rot: 1.0,
                 pos: number(args, "--pos-weight", 0.01)?,
                 ce: number(args, "--ce-weight", 0.1)?,
                 spc: number(args, "--spc-weight", 0.01)?,
                 pc: number(args, "--pc-weight", 0.0)?,
+                pos_lower: number(args, "--pos-lower-weight", 0.0)?,
             },
         }
     };
@@ -306,6 +320,23 @@ pub fn train(args: &[&str]) -> Result<(), String> {
         mpe: MpeNet::new(&run.mpe, &device),
     };
     let (mut model, mut optim) = ckpt.resume(&state, fresh, AdamConfig::new().init())?;
+    // The moving averages of SPC and MPE (checkpointed as their uncorrected sums).
+    let mut averages = if run.ema > 0.0 {
+        let sum = |name: &str| -> Result<Weights, String> {
+            if state.step == 0 {
+                return Ok(Weights::default());
+            }
+            let path = ckpt.path(&format!("ema-{name}.safetensors"));
+            let bytes = std::fs::read(&path).map_err(|e| format!("{}: {e}", path.display()))?;
+            Weights::from_safetensors(&bytes).map_err(|e| format!("{}: {e}", path.display()))
+        };
+        Some([
+            WeightAverage::new(run.ema, sum("spc")?, state.step)?,
+            WeightAverage::new(run.ema, sum("mpe")?, state.step)?,
+        ])
+    } else {
+        None
+    };
     let log_path = out.join("log.csv");
     let header = "step,train_loss,val_loss,val_rot,val_pos_cm,val_ce,val_spc,elapsed_s,val_pc_cm";
     let mut log = open_log(&log_path, header, state.step == 0)?;
@@ -324,6 +355,10 @@ pub fn train(args: &[&str]) -> Result<(), String> {
         running.1 += 1;
         let grads = GradientsParams::from_grads(loss.backward(), &model);
         model = optim.step(run.learning_rate, model, grads);
+        if let Some([spc, mpe]) = &mut averages {
+            spc.update(&model.spc.to_weights())?;
+            mpe.update(&model.mpe.to_weights())?;
+        }
         state.step += 1;
         state.elapsed_s = base + started.elapsed().as_secs_f64();
         let done = state.step >= run.iterations || started.elapsed().as_secs_f64() > minutes * 60.0;
@@ -369,8 +404,24 @@ pub fn train(args: &[&str]) -> Result<(), String> {
         }
         if state.step.is_multiple_of(checkpoint_every) || done {
             ckpt.save(&model, &optim, &state)?;
-            export_network(&out, "spc", &model.spc.to_weights(), &run.spc)?;
-            export_network(&out, "mpe", &model.mpe.to_weights(), &run.mpe)?;
+            let (spc, mpe) = match &averages {
+                Some([spc, mpe]) => {
+                    for (name, avg) in [("spc", spc), ("mpe", mpe)] {
+                        let bytes = avg.sum().to_safetensors().map_err(|e| e.to_string())?;
+                        std::fs::write(ckpt.path(&format!("ema-{name}.safetensors")), bytes)
+                            .map_err(|e| e.to_string())?;
+                    }
+                    // The last step's weights beside them, to compare against.
+                    let last = out.join("last");
+                    std::fs::create_dir_all(&last).map_err(|e| e.to_string())?;
+                    export_network(&last, "spc", &model.spc.to_weights(), &run.spc)?;
+                    export_network(&last, "mpe", &model.mpe.to_weights(), &run.mpe)?;
+                    (spc.average(), mpe.average())
+                }
+                None => (model.spc.to_weights(), model.mpe.to_weights()),
+            };
+            export_network(&out, "spc", &spc, &run.spc)?;
+            export_network(&out, "mpe", &mpe, &run.mpe)?;
             plot(&log_path, &out.join("curves.png"))?;
         }
         if done {

@@ -48,6 +48,11 @@ impl Checkpoint {
         Ok(Self { dir })
     }
 
+    /// A file beside the checkpoint's own.
+    pub fn path(&self, file: &str) -> PathBuf {
+        self.dir.join(file)
+    }
+
     /// Where the run stopped (step 0 for a new run).
     pub fn state(&self) -> RunState {
         std::fs::read_to_string(self.dir.join("state.json"))

@@ -4,7 +4,7 @@
 
 use burn::prelude::*;
 use burn::tensor::activation::log_softmax;
-use xrmbt_core::skeleton::{NUM_JOINTS, PARENTS};
+use xrmbt_core::skeleton::{LOWER_BODY, NUM_JOINTS, PARENTS};
 
 /// SPC-loss margin θ (10 cm).
 pub const SPC_THETA: f32 = 0.10;
@@ -126,10 +126,24 @@ pub fn mse<const D: usize>(pred: Tensor<D>, target: Tensor<D>) -> Tensor<1> {
 /// L_pos: squared error of global joint positions `[N, 22, 3]`, the prediction placed (as the
 /// runtime places it) so that its head joint sits on the observed head `[N, 3]`.
 pub fn position_loss(pred_rel: Tensor<3>, head: Tensor<2>, target: Tensor<3>) -> Tensor<1> {
+    mse(place_on_head(pred_rel, head), target)
+}
+
+/// L_pos over the lower-body joints only (the ones 3-point input does not pin down).
+pub fn lower_position_loss(pred_rel: Tensor<3>, head: Tensor<2>, target: Tensor<3>) -> Tensor<1> {
+    let device = head.device();
+    let mut mask = [0.0f32; NUM_JOINTS];
+    LOWER_BODY.iter().for_each(|&j| mask[j] = 1.0);
+    let mask = Tensor::<3>::from_data(TensorData::new(mask.to_vec(), [1, NUM_JOINTS, 1]), &device);
+    let squared = (place_on_head(pred_rel, head) - target).powi_scalar(2) * mask;
+    squared.mean() * (NUM_JOINTS as f32 / LOWER_BODY.len() as f32)
+}
+
+/// Joints `[N, 22, 3]` relative to the root, moved so the head joint sits on `head` `[N, 3]`.
+pub fn place_on_head(pred_rel: Tensor<3>, head: Tensor<2>) -> Tensor<3> {
     let n = head.dims()[0];
     let pred_head = pred_rel.clone().narrow(1, 15, 1);
-    let placed = pred_rel - pred_head + head.reshape([n, 1, 3]);
-    mse(placed, target)
+    pred_rel - pred_head + head.reshape([n, 1, 3])
 }
 
 /// L_ce over points `[N, P, 23]` with one-hot labels `[N, P, 23]`, frames weighted by
@@ -223,6 +237,33 @@ mod tests {
                 want.positions[j]
             );
         }
+    }
+
+    /// Hand-computed: the head sits on the observation; a 0.3 m error on the left knee (4)
+    /// and 0.6 m on the left shoulder (16, upper body) give L_pos = (0.09 + 0.36) / 66 and a
+    /// lower-body L_pos of 0.09 / 27.
+    #[test]
+    fn position_losses_hand_computed() {
+        let rel: Vec<f32> = (0..NUM_JOINTS * 3).map(|i| i as f32 * 0.01).collect();
+        let head = [1.0f32, 2.0, 3.0];
+        let mut target: Vec<f32> = (0..NUM_JOINTS * 3)
+            .map(|i| rel[i] - rel[15 * 3 + i % 3] + head[i % 3])
+            .collect();
+        target[4 * 3] += 0.3;
+        target[16 * 3 + 1] -= 0.6;
+        let args = || {
+            (
+                t3(rel.clone(), [1, NUM_JOINTS, 3]),
+                Tensor::from_data(TensorData::new(head.to_vec(), [1, 3]), &Device::flex()),
+                t3(target.clone(), [1, NUM_JOINTS, 3]),
+            )
+        };
+        let (r, h, t) = args();
+        let all = values(position_loss(r, h, t))[0];
+        assert!((all - 0.45 / 66.0).abs() < 1e-6, "{all}");
+        let (r, h, t) = args();
+        let lower = values(lower_position_loss(r, h, t))[0];
+        assert!((lower - 0.09 / 27.0).abs() < 1e-6, "{lower}");
     }
 
     #[test]
