@@ -7,7 +7,10 @@ synth=${1:?synthesis run dir}
 spcmpe=${2:?spc-mpe run dir}
 out=${3:-pkg/models/default}
 mkdir -p "$out"
-cp "$synth"/synthesis.json "$synth"/synthesis.safetensors "$out"/
+# The synthesis may already be the shipped one (`--synthesis pkg/models/default`).
+if [ "$(realpath "$synth")" != "$(realpath "$out")" ]; then
+  cp "$synth"/synthesis.json "$synth"/synthesis.safetensors "$out"/
+fi
 cp "$spcmpe"/spc.json "$spcmpe"/spc.safetensors "$spcmpe"/mpe.json "$spcmpe"/mpe.safetensors "$out"/
 python3 - "$out" "$synth" "$spcmpe" <<'PY'
 import json, os, sys
@@ -15,13 +18,16 @@ out, synth, spcmpe = sys.argv[1:4]
 def state(run):
     p = os.path.join(run, "checkpoint", "state.json")
     return json.load(open(p)) if os.path.exists(p) else {}
+# A shipped directory has no checkpoint: its step counts are in its own manifest.
+old = os.path.join(out, "model.json")
+old = json.load(open(old)).get("trained", {}) if os.path.exists(old) else {}
 manifest = {
     "format": "xr-mbt model",
     "version": 1,
     "networks": {n: {"config": f"{n}.json", "weights": f"{n}.safetensors"} for n in ("synthesis", "spc", "mpe")},
     "skeleton": "canonical 22-joint SMPL order (xrmbt-core JOINT_NAMES), T-pose rest, Y up, facing -Z",
     "rotations": "6D (first two matrix columns) per joint; pelvis in the heading frame of the window's last frame",
-    "trained": {"synthesis_steps": state(synth).get("step"), "spc_mpe_steps": state(spcmpe).get("step")},
+    "trained": {"synthesis_steps": state(synth).get("step", old.get("synthesis_steps")), "spc_mpe_steps": state(spcmpe).get("step")},
 }
 json.dump(manifest, open(os.path.join(out, "model.json"), "w"), indent=2)
 PY

@@ -63,6 +63,9 @@ pub struct SpcMpeRun {
     /// Decay of the exported weights' moving average (0: export the last step's weights).
     #[serde(default)]
     pub ema: f32,
+    /// Anneal the learning rate to zero along half a cosine over the run (false: constant).
+    #[serde(default)]
+    pub cosine: bool,
 }
 
 /// The loss terms of one batch (tensors, so the total can be back-propagated).
@@ -249,6 +252,15 @@ pub fn train(args: &[&str]) -> Result<(), String> {
             learning_rate: number(args, "--lr", 3e-4)?,
             seed: number(args, "--seed", 1)?,
             ema: number(args, "--ema", 0.0)?,
+            cosine: match flag(args, "--lr-schedule").unwrap_or("constant") {
+                "constant" => false,
+                "cosine" => true,
+                other => {
+                    return Err(format!(
+                        "--lr-schedule: `{other}` is not constant or cosine"
+                    ))
+                }
+            },
             weights: LossWeights {
                 rot: 1.0,
                 pos: number(args, "--pos-weight", 0.01)?,
@@ -354,7 +366,13 @@ pub fn train(args: &[&str]) -> Result<(), String> {
         running.0 += scalar(loss.clone()) as f64;
         running.1 += 1;
         let grads = GradientsParams::from_grads(loss.backward(), &model);
-        model = optim.step(run.learning_rate, model, grads);
+        let lr = if run.cosine {
+            let progress = state.step as f64 / run.iterations as f64;
+            0.5 * run.learning_rate * (1.0 + (std::f64::consts::PI * progress).cos())
+        } else {
+            run.learning_rate
+        };
+        model = optim.step(lr, model, grads);
         if let Some([spc, mpe]) = &mut averages {
             spc.update(&model.spc.to_weights())?;
             mpe.update(&model.mpe.to_weights())?;
