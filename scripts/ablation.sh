@@ -8,7 +8,8 @@
 #   spc-loss       + the SPC-loss (the shipped recipe)
 #   surface-depth  the recipe trained on surface-sampled depth (the paper's simulation) instead
 #                  of headset-rendered depth; builds out/dataset-surface first
-# then each evaluated on the held-out subjects with headset-rendered depth.
+# then each evaluated on the held-out subjects with headset-rendered depth. SYNTH picks the
+# synthesis (default pkg/models/default, the shipped one).
 # usage: scripts/ablation.sh [STEPS=1500] [ROW …]   (rows default to all five)
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -17,6 +18,7 @@ shift || true
 rows=("$@")
 [ ${#rows[@]} -gt 0 ] || rows=(encoder decoder pc-loss spc-loss surface-depth)
 x=./target/release/xrmbt
+synth=${SYNTH:-pkg/models/default}
 sizes=(--mpe-latent 96 --mpe-blocks 3 --spc-encoder 32,64,128 --spc-decoder 64,32 --spc-feature 64)
 declare -A weights=(
   [encoder]="--ce-weight 0 --spc-weight 0"
@@ -34,9 +36,9 @@ for row in "${rows[@]}"; do
   fi
   run=runs/ablation$steps-$row
   # shellcheck disable=SC2086
-  $x train spc-mpe --data $data --synthesis runs/synthesis-rt3 --out "$run" --batch 16 \
+  $x train spc-mpe --data $data --synthesis "$synth" --out "$run" --batch 16 \
     --iters "$steps" "${sizes[@]}" ${weights[$row]}
-  scripts/ship-weights.sh runs/synthesis-rt3 "$run" "out/models/ablation$steps-$row"
+  scripts/ship-weights.sh "$synth" "$run" "out/models/ablation$steps-$row"
 done
 for row in "${rows[@]}"; do
   $x eval --weights "out/models/ablation$steps-$row" --mocap ../shared/data/mocap --subjects cmu_02,cmu_07 \
