@@ -133,6 +133,29 @@ pub fn eval(args: &[&str]) -> Result<(), String> {
         p.output_smoothing = output_smoothing;
         p.one_euro = one_euro;
     }
+    // `--ensemble DIR,…`: more SPC + MPE draws run beside `--weights` on the same input, their
+    // poses averaged (the `xrmbt_ensemble` row), to measure what an ensemble would buy.
+    let mut extras: Vec<Pipeline> = Vec::new();
+    for dir in flag(args, "--ensemble")
+        .into_iter()
+        .flat_map(|v| v.split(','))
+    {
+        let mut p = Pipeline::new(
+            load_networks_dir(Path::new(dir), true)?,
+            Default::default(),
+            seed,
+        );
+        if full.is_none() || !p.has_depth_networks() {
+            return Err(format!(
+                "--ensemble {dir}: needs SPC + MPE here and in --weights"
+            ));
+        }
+        p.align_hands = false;
+        p.residual_smoothing = smoothing;
+        p.output_smoothing = output_smoothing;
+        p.one_euro = one_euro;
+        extras.push(p);
+    }
     if full.as_ref().is_some_and(|p| !p.has_depth_networks()) {
         return Err(format!(
             "{}: spc found without mpe (or the reverse)",
@@ -171,15 +194,18 @@ pub fn eval(args: &[&str]) -> Result<(), String> {
         let mut ik = IkBaseline::new(body.skeleton.clone());
         synth_only.skeleton = body.skeleton.clone();
         synth_only.reset();
-        if let Some(p) = &mut full {
+        for p in full.iter_mut().chain(extras.iter_mut()) {
             p.skeleton = body.skeleton.clone();
             p.reset();
         }
-        let methods: Vec<&str> = if full.is_some() {
+        let mut methods: Vec<&str> = if full.is_some() {
             vec!["ik", "synthesis", "xrmbt_raw", "xrmbt"]
         } else {
             vec!["ik", "synthesis"]
         };
+        if !extras.is_empty() {
+            methods.push("xrmbt_ensemble");
+        }
         let mut pred_pos = vec![Vec::with_capacity(n); methods.len()];
         let mut pred_rot = vec![Vec::with_capacity(n); methods.len()];
         let mut pcs = vec![Vec::new(); methods.len()];
@@ -221,6 +247,32 @@ pub fn eval(args: &[&str]) -> Result<(), String> {
                     None,
                 );
                 outs.push((aligned, x.root));
+                if !extras.is_empty() {
+                    // Sum the members' joint rotations (signs aligned), normalise, and hang the
+                    // average under the first member's head.
+                    let mut sum = x.local;
+                    for e in &mut extras {
+                        let y = e.step(&FrameInput {
+                            three_point: tp,
+                            depth,
+                        });
+                        for (s, q) in sum.iter_mut().zip(y.local) {
+                            *s = *s + if s.dot(q) < 0.0 { -q } else { q };
+                        }
+                    }
+                    let mut local = sum.map(|q| q.normalize());
+                    let head = body.skeleton.forward(x.root, &x.local).positions[15];
+                    let root = head - body.skeleton.forward(Vec3::ZERO, &local).positions[15];
+                    xrmbt_core::ik::reach_arms(
+                        &body.skeleton,
+                        &mut local,
+                        root,
+                        &tp.left,
+                        &tp.right,
+                        None,
+                    );
+                    outs.push((local, root));
+                }
             }
             for (m, (local, root)) in outs.into_iter().enumerate() {
                 let predicted = body.skeleton.forward(root, &local);
