@@ -140,6 +140,28 @@ impl MotionClip {
         m
     }
 
+    /// The same motion played `speed` times as fast (an augmentation: a slower or brisker walk
+    /// by the same person), at the same frame rate. `speed` must be positive and finite.
+    pub fn played_at(&self, speed: f32) -> Result<MotionClip> {
+        if !(speed.is_finite() && speed > 0.0) {
+            return Err(crate::Error::Invalid(format!(
+                "playback speed must be positive, got {speed}"
+            )));
+        }
+        let mut m = self.clone();
+        (m.root, m.local) = resample(&self.root, &self.local, self.fps * speed, self.fps);
+        if m.root.is_empty() {
+            return Err(crate::Error::Invalid(format!(
+                "{}: no frames left at {speed}× speed",
+                self.name
+            )));
+        }
+        if speed != 1.0 {
+            m.name = format!("{}_x{speed}", self.name);
+        }
+        Ok(m)
+    }
+
     /// The same motion played on another skeleton (a body shape): rotations unchanged, root
     /// translation scaled by the leg-length ratio so the feet stay on the floor.
     pub fn on_skeleton(&self, skeleton: &Skeleton) -> MotionClip {
@@ -317,6 +339,38 @@ mod tests {
         assert!((r[1].x - 0.5).abs() < 1e-6);
         assert!(l2[1][3].abs_diff_eq(Quat::from_rotation_y(0.05), 1e-5));
         assert!(l[2][0].abs_diff_eq(Quat::from_rotation_y(0.4), 1e-5));
+    }
+
+    /// Twice as fast: every other frame, the same path; half as fast: twice the frames.
+    #[test]
+    fn playback_speed_resamples_in_time() {
+        let clip = MotionClip {
+            name: "line".into(),
+            subject: "test".into(),
+            description: String::new(),
+            action: "walking".into(),
+            format: SourceFormat::Bvh,
+            fps: MODEL_FPS,
+            skeleton: Skeleton::default(),
+            head_top: Vec3::Y,
+            root: (0..9).map(|i| Vec3::new(i as f32, 0.0, 0.0)).collect(),
+            local: (0..9)
+                .map(|i| [Quat::from_rotation_y(0.1 * i as f32); NUM_JOINTS])
+                .collect(),
+            mirrored: false,
+            repaired_frames: 0,
+        };
+        let fast = clip.played_at(2.0).unwrap();
+        assert_eq!(fast.frames(), 5);
+        assert_eq!(fast.root[2].x, 4.0);
+        assert!(fast.local[2][5].abs_diff_eq(Quat::from_rotation_y(0.4), 1e-5));
+        assert_eq!(fast.fps, clip.fps);
+        assert!(fast.name.ends_with("_x2"));
+        let slow = clip.played_at(0.5).unwrap();
+        assert_eq!(slow.frames(), 17);
+        assert!((slow.root[1].x - 0.5).abs() < 1e-6);
+        assert_eq!(clip.played_at(1.0).unwrap().name, clip.name);
+        assert!(clip.played_at(0.0).is_err() && clip.played_at(f32::NAN).is_err());
     }
 }
 

@@ -220,6 +220,15 @@ pub fn build(args: &[&str]) -> Result<(), String> {
         })
     };
     let shapes = parse("--shapes", 1)? as usize;
+    // `--speeds 0.8,1,1.25`: every clip also played slower and faster (default: as captured).
+    let speeds: Vec<f32> = flag(args, "--speeds")
+        .unwrap_or("1")
+        .split(',')
+        .map(|v| match v.trim().parse::<f32>() {
+            Ok(s) if s.is_finite() && s > 0.0 => Ok(s),
+            _ => Err(format!("--speeds: `{v}` is not a positive playback speed")),
+        })
+        .collect::<Result<_, _>>()?;
     let seed = parse("--seed", 1)?;
     let threads = parse("--threads", 2)?.max(1) as usize;
     // The depth-simulation ablation: the paper's plain surface sampling instead of the
@@ -247,12 +256,14 @@ pub fn build(args: &[&str]) -> Result<(), String> {
         return Err(format!("no clips under {dir}"));
     }
     let started = std::time::Instant::now();
-    // Jobs: every clip, as captured and mirrored, on `shapes` random bodies each.
+    // Jobs: every clip, as captured and mirrored, at every speed, on `shapes` random bodies
+    // each. With the default single speed the jobs (and their seeds) are those of before.
+    let per_clip = shapes * speeds.len();
     let jobs: Vec<(usize, bool, usize)> = (0..paths.len())
         .flat_map(|c| {
             [false, true]
                 .into_iter()
-                .flat_map(move |m| (0..shapes).map(move |k| (c, m, k)))
+                .flat_map(move |m| (0..per_clip).map(move |k| (c, m, k)))
         })
         .collect();
     let next = std::sync::atomic::AtomicUsize::new(0);
@@ -271,6 +282,9 @@ pub fn build(args: &[&str]) -> Result<(), String> {
                         };
                         let clip = load_clip(&paths[c]).map_err(|e| e.to_string())?;
                         let clip = if mirrored { clip.mirrored() } else { clip };
+                        let clip = clip
+                            .played_at(speeds[k / shapes])
+                            .map_err(|e| e.to_string())?;
                         let mut rng = Rng::new(
                             seed.wrapping_mul(1_000_003) ^ (i as u64).wrapping_mul(0x9E37_79B9),
                         );
@@ -315,7 +329,7 @@ pub fn build(args: &[&str]) -> Result<(), String> {
         s.dedup();
         s
     };
-    let split = serde_json::json!({ "train": subjects(&train_seqs), "val": subjects(&val_seqs), "seed": seed, "shapes_per_clip": shapes, "mirrored": true, "depth": format!("{:?}", sensor.mode) });
+    let split = serde_json::json!({ "train": subjects(&train_seqs), "val": subjects(&val_seqs), "seed": seed, "shapes_per_clip": shapes, "speeds": speeds, "mirrored": true, "depth": format!("{:?}", sensor.mode) });
     std::fs::write(
         out.join("split.json"),
         serde_json::to_string_pretty(&split).map_err(|e| e.to_string())?,

@@ -51,6 +51,17 @@ fn malformed_input_is_a_clear_error_not_a_panic() {
     }
     let (ok, _, err) = xrmbt(&["data", "inspect", "/no/such/file.bvh"]);
     assert!(!ok && err.contains("No such file"), "{err}");
+    let out = dir.join("built");
+    let (ok, _, err) = xrmbt(&[
+        "data",
+        "build",
+        dir.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--speeds",
+        "1,-0.5",
+    ]);
+    assert!(!ok && err.contains("--speeds: `-0.5`"), "{err}");
     let (ok, _, err) = xrmbt(&["data", "frobnicate"]);
     assert!(!ok && err.contains("usage"), "{err}");
     std::fs::remove_dir_all(&dir).ok();
