@@ -257,7 +257,7 @@ pub fn eval(args: &[&str]) -> Result<(), String> {
                             depth,
                         });
                         for (s, q) in sum.iter_mut().zip(y.local) {
-                            *s = *s + if s.dot(q) < 0.0 { -q } else { q };
+                            *s += if s.dot(q) < 0.0 { -q } else { q };
                         }
                     }
                     let mut local = sum.map(|q| q.normalize());
