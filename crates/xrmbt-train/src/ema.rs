@@ -1,6 +1,6 @@
-//! An exponential moving average of a network's weights (Polyak averaging). Past about 1,000
-//! steps the MPE starts to fit the training subjects' motion; the average of the last
-//! ~1/(1 − decay) steps sits in the middle of where the last steps wandered.
+//! An exponential moving average of a network's weights (Polyak averaging): the average of
+//! the last ~1/(1 − decay) steps sits in the middle of where SGD's last steps wandered. (At
+//! 1,000 steps it did not beat the last step's weights: `docs/RESULTS.md`.)
 
 use xrmbt_nn::Weights;
 

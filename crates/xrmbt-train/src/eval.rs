@@ -127,11 +127,16 @@ pub fn eval(args: &[&str]) -> Result<(), String> {
         }
     };
     synth_only.one_euro = one_euro;
-    if let Some(p) = &mut full {
+    // Every XR-MBT pipeline runs the networks alone (hands are aligned below) with the
+    // evaluation's filters.
+    let configure = |p: &mut Pipeline| {
         p.align_hands = false;
         p.residual_smoothing = smoothing;
         p.output_smoothing = output_smoothing;
         p.one_euro = one_euro;
+    };
+    if let Some(p) = &mut full {
+        configure(p);
     }
     // `--ensemble DIR,…`: more SPC + MPE draws run beside `--weights` on the same input, their
     // poses averaged (the `xrmbt_ensemble` row), to measure what an ensemble would buy.
@@ -150,10 +155,7 @@ pub fn eval(args: &[&str]) -> Result<(), String> {
                 "--ensemble {dir}: needs SPC + MPE here and in --weights"
             ));
         }
-        p.align_hands = false;
-        p.residual_smoothing = smoothing;
-        p.output_smoothing = output_smoothing;
-        p.one_euro = one_euro;
+        configure(&mut p);
         extras.push(p);
     }
     if full.as_ref().is_some_and(|p| !p.has_depth_networks()) {
