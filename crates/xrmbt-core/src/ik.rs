@@ -3,12 +3,36 @@
 //! on planted feet that step when the pelvis walks away from them.
 
 use crate::features::{RigidPose, ThreePoint};
-use crate::rotation::{rotation_between, yaw_of};
+use crate::rotation::{quat_to_6d, rotation_between, yaw_of};
 use crate::skeleton::{Joint, Skeleton, NUM_JOINTS, PARENTS};
 use glam::{Quat, Vec3};
 
 /// A foot re-plants once it is this far (horizontally) from where it would stand.
 pub const STEP_DISTANCE: f32 = 0.25;
+
+/// The IK legs as an input to MPE: the local rotations of these joints, 6D each.
+pub const LEG_JOINTS: [Joint; 6] = [
+    Joint::LHip,
+    Joint::RHip,
+    Joint::LKnee,
+    Joint::RKnee,
+    Joint::LAnkle,
+    Joint::RAnkle,
+];
+
+/// Width of [`leg_features`].
+pub const LEG_FEATURE_DIM: usize = 6 * LEG_JOINTS.len();
+
+/// The legs of an IK pose (`local` from [`IkBaseline::solve`]) as MPE reads them: the planted,
+/// stepping feet carry the head's history since the session began, which a window does not.
+/// Local rotations do not depend on the heading, so they need no heading frame.
+pub fn leg_features(local: &[Quat; NUM_JOINTS]) -> [f32; LEG_FEATURE_DIM] {
+    let mut out = [0.0; LEG_FEATURE_DIM];
+    for (k, j) in LEG_JOINTS.iter().enumerate() {
+        out[6 * k..6 * k + 6].copy_from_slice(&quat_to_6d(local[j.index()]));
+    }
+    out
+}
 
 pub struct IkBaseline {
     pub skeleton: Skeleton,
@@ -180,5 +204,19 @@ mod tests {
         let pose = s.forward(root, &local);
         assert!((pose.positions[Joint::LAnkle.index()].z - root.z).abs() < 0.3);
         assert!(local.iter().all(|q| q.is_finite()));
+    }
+
+    #[test]
+    fn leg_features_are_the_leg_rotations_in_6d() {
+        let mut local = [Quat::IDENTITY; NUM_JOINTS];
+        local[Joint::RKnee.index()] = Quat::from_rotation_x(0.7);
+        let f = leg_features(&local);
+        assert_eq!(f.len(), 36);
+        let identity = quat_to_6d(Quat::IDENTITY);
+        assert_eq!(&f[..6], &identity, "left hip");
+        // RKnee is the fourth joint of LEG_JOINTS.
+        let knee = crate::rotation::quat_from_6d(&f[18..24]);
+        assert!(knee.angle_between(local[Joint::RKnee.index()]) < 1e-5);
+        assert_ne!(&f[18..24], &identity);
     }
 }

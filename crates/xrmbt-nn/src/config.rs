@@ -2,6 +2,7 @@
 
 use serde::{Deserialize, Serialize};
 use xrmbt_core::features::FEATURE_DIM;
+use xrmbt_core::ik::LEG_FEATURE_DIM;
 use xrmbt_core::points::NUM_POINTS;
 use xrmbt_core::skeleton::NUM_JOINTS;
 
@@ -138,6 +139,10 @@ pub struct MpeConfig {
     pub window: usize,
     /// Width of the SPC feature it consumes.
     pub feature: usize,
+    /// Also read the 3-point IK baseline's legs (`xrmbt_core::ik::leg_features`) after the
+    /// 3-point features. Absent from models made before it (false).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub ik_legs: bool,
 }
 
 impl Default for MpeConfig {
@@ -147,14 +152,21 @@ impl Default for MpeConfig {
             blocks: 6,
             window: 41,
             feature: 128,
+            ik_legs: false,
         }
     }
 }
 
 impl MpeConfig {
-    /// Per-frame input: 3-point features, synthesis pose, SPC feature, depth-present flag.
+    /// Width of the per-frame measured part of the input: the 3-point features, then the IK
+    /// legs when `ik_legs`.
+    pub fn measured_dim(&self) -> usize {
+        FEATURE_DIM + if self.ik_legs { LEG_FEATURE_DIM } else { 0 }
+    }
+
+    /// Per-frame input: the measured part, synthesis pose, SPC feature, depth-present flag.
     pub fn input_dim(&self) -> usize {
-        FEATURE_DIM + MOTION_DIM + self.feature + 1
+        self.measured_dim() + MOTION_DIM + self.feature + 1
     }
 
     pub fn validate(&self) -> Result<(), String> {

@@ -376,6 +376,9 @@ pub struct GpuNetworks {
     /// Ring row: SPC feature ‖ depth flag.
     ring_row: usize,
     sparse: wgpu::Buffer,
+    /// MPE's measured input `[W × (54 + 36)]` (3-point features ‖ IK legs) when its model
+    /// reads the IK legs; MPE reads `sparse` otherwise.
+    measured: Option<(wgpu::Buffer, usize)>,
     noise: wgpu::Buffer,
     points_buffer: wgpu::Buffer,
     ring_global: wgpu::Buffer,
@@ -401,6 +404,9 @@ pub struct GpuNetworks {
 pub struct GpuFrame<'a> {
     /// `[W × 54]` 3-point features, oldest first.
     pub sparse: &'a [f32],
+    /// `[W × measured_dim]` MPE's measured input (3-point features ‖ IK legs), required when
+    /// the MPE reads the IK legs (`MpeConfig::ik_legs`), ignored otherwise.
+    pub measured: Option<&'a [f32]>,
     /// `[P × 3]` body points in the heading frame, or `None` without depth.
     pub points: Option<&'a [f32]>,
     /// The ring slot this frame writes (the window's oldest).
@@ -637,6 +643,7 @@ impl GpuNetworks {
         let mut spc_decode = Vec::new();
         let mut mpe = Vec::new();
         let (mut ring_mean_uniform, mut mpe_input_uniform) = (None, None);
+        let mut measured = None;
         let points = nets.spc.as_ref().map_or(0, |c| c.config.points);
         let global_dim = nets.spc.as_ref().map_or(0, |c| c.config.global_dim());
         let feature = nets.spc.as_ref().map_or(0, |c| c.config.feature);
@@ -803,10 +810,14 @@ impl GpuNetworks {
             let mc = &m.config;
             let in_dim = mc.input_dim();
             let input = g.storage(w * in_dim);
+            let xd = mc.measured_dim();
+            if mc.ik_legs {
+                measured = Some((g.storage(w * xd), xd));
+            }
             let p = Params {
                 rows: w as u32,
                 inp: ring_row as u32,
-                x_off: FEATURE_DIM as u32,
+                x_off: xd as u32,
                 w_off: MOTION_DIM as u32,
                 ..Default::default()
             };
@@ -814,7 +825,7 @@ impl GpuNetworks {
                 &mut mpe,
                 Kernel::MpeInput,
                 p,
-                &sparse,
+                measured.as_ref().map_or(&sparse, |(b, _)| b),
                 &y,
                 &ring_feature,
                 &input,
@@ -876,6 +887,7 @@ impl GpuNetworks {
             global_dim,
             ring_row,
             sparse,
+            measured,
             noise,
             points_buffer,
             ring_global,
@@ -908,6 +920,19 @@ impl GpuNetworks {
         }
         self.queue
             .write_buffer(&self.sparse, 0, &f32_bytes(frame.sparse));
+        if let Some((buffer, xd)) = &self.measured {
+            match frame.measured {
+                Some(m) if m.len() == w * xd => {
+                    self.queue.write_buffer(buffer, 0, &f32_bytes(m));
+                }
+                _ => {
+                    return Err(GpuError(format!(
+                        "this MPE reads the IK legs: a frame needs {} measured values",
+                        w * xd
+                    )))
+                }
+            }
+        }
         if let Some(noise) = frame.noise {
             self.queue.write_buffer(&self.noise, 0, &f32_bytes(noise));
         }

@@ -65,7 +65,7 @@ impl Mpe {
         }
     }
 
-    /// `input` `[W × input_dim]` (x ‖ y ‖ f ‖ depth flag per frame), `y` `[W × 132]`;
+    /// `input` `[W × input_dim]` (x [‖ IK legs] ‖ y ‖ f ‖ depth flag per frame), `y` `[W × 132]`;
     /// writes z `[W × 132]`.
     pub fn forward(&self, input: &[f32], y: &[f32], s: &mut MpeScratch, z: &mut [f32]) {
         let w = self.config.window;
@@ -121,6 +121,7 @@ mod tests {
             blocks: 2,
             window: 5,
             feature: 8,
+            ik_legs: false,
         };
         let mut w = Weights::random(&Mpe::parameter_shapes(&c), &mut Rng::new(1));
         // With a zero output layer, z = y exactly: the network is a residual on the synthesis.
@@ -155,6 +156,7 @@ mod tests {
             blocks: 3,
             window: 7,
             feature: 8,
+            ik_legs: false,
         };
         let net = Mpe::load(
             &c,

@@ -11,6 +11,7 @@ use std::collections::VecDeque;
 use xrmbt_core::features::{three_point_features, ThreePoint, FEATURE_DIM};
 use xrmbt_core::glam::{Quat, Vec3};
 use xrmbt_core::heading::HeadingFrame;
+use xrmbt_core::ik::{leg_features, IkBaseline, LEG_FEATURE_DIM};
 use xrmbt_core::points::NUM_POINTS;
 use xrmbt_core::rotation::quat_from_6d;
 use xrmbt_core::skeleton::{Skeleton, NUM_JOINTS};
@@ -130,6 +131,12 @@ pub struct Pipeline {
     smoothed: Vec<f32>,
     smoothed_valid: bool,
     history: VecDeque<ThreePoint>,
+    /// The IK baseline run beside the networks when MPE reads its legs, and its legs over the
+    /// window (oldest first).
+    ik: IkBaseline,
+    ik_legs: VecDeque<[f32; LEG_FEATURE_DIM]>,
+    /// MPE's measured input over the window when it reads the IK legs: 3-point features ‖ legs.
+    measured: Vec<f32>,
     /// SPC outputs of the window's frames: a ring, `spc_oldest` its oldest slot; filled at the
     /// first frame of a session. Slots are overwritten in place.
     spc_ring: Vec<SpcFrame>,
@@ -158,6 +165,11 @@ impl Pipeline {
     pub fn new(nets: Networks, skeleton: Skeleton, seed: u64) -> Self {
         let w = nets.synthesis.config.window;
         let in_dim = nets.mpe.as_ref().map_or(0, |m| m.config.input_dim());
+        let measured_dim = nets
+            .mpe
+            .as_ref()
+            .filter(|m| m.config.ik_legs)
+            .map_or(0, |m| m.config.measured_dim());
         let spc_scratch = nets.spc.as_ref().map(|s| s.scratch());
         let mpe_scratch = nets.mpe.as_ref().map(|m| m.scratch());
         let global_dim = nets.spc.as_ref().map_or(0, |s| s.config.global_dim());
@@ -185,6 +197,9 @@ impl Pipeline {
             logits: vec![0.0; NUM_POINTS * NUM_CLASSES],
             zero_global: Vec::new(),
             history: VecDeque::with_capacity(w + 1),
+            ik: IkBaseline::new(skeleton.clone()),
+            ik_legs: VecDeque::with_capacity(w + 1),
+            measured: vec![0.0; w * measured_dim],
             noise: Self::draw_noise(w, seed),
             seed,
             nets,
@@ -284,6 +299,12 @@ impl Pipeline {
         let result = gpu
             .run(&crate::gpu::GpuFrame {
                 sparse: &self.sparse,
+                measured: self
+                    .nets
+                    .mpe
+                    .as_ref()
+                    .is_some_and(|m| m.config.ik_legs)
+                    .then_some(&self.measured[..]),
                 points: frame.has_points.then_some(&self.points_rel[..]),
                 slot: frame.slot,
                 session_start: frame.session_start,
@@ -330,6 +351,9 @@ impl Pipeline {
             let f = three_point_features(&self.history[k], &self.history[k + 1], &heading);
             self.sparse[k * FEATURE_DIM..(k + 1) * FEATURE_DIM].copy_from_slice(&f);
         }
+        if self.nets.mpe.as_ref().is_some_and(|m| m.config.ik_legs) {
+            self.step_ik(&cur, session_start);
+        }
         let p = self.nets.spc.as_ref().map_or(0, |s| s.config.points);
         let depth = input.depth.filter(|(pts, _)| p > 0 && pts.len() == p);
         if let Some((pts, sensor)) = depth {
@@ -348,6 +372,31 @@ impl Pipeline {
             has_points: depth.is_some(),
             slot,
             session_start,
+        }
+    }
+
+    /// One frame of the IK baseline, its legs appended to the window, and MPE's measured input
+    /// (3-point features ‖ IK legs per frame) rebuilt.
+    fn step_ik(&mut self, cur: &ThreePoint, session_start: bool) {
+        let w = self.window();
+        if session_start {
+            self.ik.reset();
+            self.ik_legs.clear();
+        }
+        self.ik.skeleton.clone_from(&self.skeleton);
+        let legs = leg_features(&self.ik.solve(cur).0);
+        while self.ik_legs.len() < w {
+            // A new session: the window starts filled with the first frame, as `history`.
+            self.ik_legs.push_back(legs);
+        }
+        self.ik_legs.push_back(legs);
+        self.ik_legs.pop_front();
+        let d = FEATURE_DIM + LEG_FEATURE_DIM;
+        for (k, legs) in self.ik_legs.iter().enumerate() {
+            let row = &mut self.measured[k * d..(k + 1) * d];
+            row[..FEATURE_DIM]
+                .copy_from_slice(&self.sparse[k * FEATURE_DIM..(k + 1) * FEATURE_DIM]);
+            row[FEATURE_DIM..].copy_from_slice(legs);
         }
     }
 
@@ -418,16 +467,20 @@ impl Pipeline {
         }
         let t3 = clock();
         let in_dim = mpe.config.input_dim();
+        let xd = mpe.config.measured_dim();
+        let measured = if mpe.config.ik_legs {
+            &self.measured
+        } else {
+            &self.sparse
+        };
         // Window frame k (oldest first) is ring slot oldest + k; the oldest is after the newest.
         let oldest = (newest + 1) % w;
         for k in 0..w {
             let row = &mut self.mpe_input[k * in_dim..(k + 1) * in_dim];
-            row[..FEATURE_DIM]
-                .copy_from_slice(&self.sparse[k * FEATURE_DIM..(k + 1) * FEATURE_DIM]);
-            row[FEATURE_DIM..FEATURE_DIM + MOTION_DIM]
-                .copy_from_slice(&self.y[k * MOTION_DIM..(k + 1) * MOTION_DIM]);
+            row[..xd].copy_from_slice(&measured[k * xd..(k + 1) * xd]);
+            row[xd..xd + MOTION_DIM].copy_from_slice(&self.y[k * MOTION_DIM..(k + 1) * MOTION_DIM]);
             let f = &self.spc_ring[(oldest + k) % w];
-            row[FEATURE_DIM + MOTION_DIM..in_dim - 1].copy_from_slice(&f.feature);
+            row[xd + MOTION_DIM..in_dim - 1].copy_from_slice(&f.feature);
             row[in_dim - 1] = if f.has_depth { 1.0 } else { 0.0 };
         }
         mpe.forward_last(&self.mpe_input, &self.y, ms, &mut self.z);
@@ -525,6 +578,10 @@ mod tests {
     use xrmbt_core::features::RigidPose;
 
     fn nets(depth: bool) -> Networks {
+        nets_with(depth, false)
+    }
+
+    fn nets_with(depth: bool, ik_legs: bool) -> Networks {
         let mut rng = Rng::new(1);
         let sc = SynthesisConfig {
             latent: 32,
@@ -558,6 +615,7 @@ mod tests {
             blocks: 1,
             window: 10,
             feature: 8,
+            ik_legs,
         };
         Networks {
             synthesis,
@@ -624,6 +682,45 @@ mod tests {
         let (_, lag) = run(Some(DEFAULT_ONE_EURO), 1.4);
         assert!(lag < 0.06, "at 1.4 m/s the head joint trails by {lag} m");
         assert!(one_euro_alpha(1.0) < one_euro_alpha(5.0) && one_euro_alpha(1e9) <= 1.0);
+    }
+
+    /// An MPE that reads the IK legs gets, for every frame of its window, the legs of the IK
+    /// baseline run over the session from its first frame (as training runs it over each
+    /// sequence), after that frame's 3-point features.
+    #[test]
+    fn mpe_reads_the_ik_legs_of_the_session() {
+        let mut p = Pipeline::new(nets_with(true, true), Skeleton::default(), 7);
+        let mut ik = IkBaseline::new(Skeleton::default());
+        let (w, d) = (10, FEATURE_DIM + LEG_FEATURE_DIM);
+        for session in 0..2 {
+            let mut legs = Vec::new();
+            // 3 cm per frame: the IK feet step several times.
+            for t in 0..25 {
+                let f = frame(3 * t + session);
+                let out = p.step(&FrameInput {
+                    three_point: f,
+                    depth: None,
+                });
+                assert!(out.joints.iter().all(|j| j.is_finite()));
+                legs.push(leg_features(&ik.solve(&f).0));
+            }
+            let in_dim = p.nets.mpe.as_ref().unwrap().config.input_dim();
+            for k in 0..w {
+                let want = &legs[legs.len() - w + k];
+                assert_eq!(&p.measured[k * d + FEATURE_DIM..(k + 1) * d], want);
+                assert_eq!(
+                    &p.measured[k * d..k * d + FEATURE_DIM],
+                    &p.sparse[k * FEATURE_DIM..(k + 1) * FEATURE_DIM]
+                );
+                assert_eq!(
+                    &p.mpe_input[k * in_dim..k * in_dim + d],
+                    &p.measured[k * d..(k + 1) * d]
+                );
+            }
+            assert_ne!(legs[0], legs[24], "the legs moved");
+            p.reset();
+            ik.reset();
+        }
     }
 
     #[test]

@@ -50,6 +50,7 @@ fn random_networks(seed: u64, depth: bool, diffusion: bool) -> Networks {
         blocks: 2,
         window: 12,
         feature: 8,
+        ik_legs: true,
     };
     Networks {
         synthesis,

@@ -22,6 +22,7 @@ use std::io::Write;
 use std::path::PathBuf;
 use std::time::Instant;
 use xrmbt_core::features::FEATURE_DIM;
+use xrmbt_core::ik::LEG_FEATURE_DIM;
 use xrmbt_core::points::NUM_POINTS;
 use xrmbt_core::skeleton::NUM_JOINTS;
 use xrmbt_core::Rng;
@@ -123,6 +124,7 @@ pub fn synthesis_samples(net: &Synthesis, batch: &DepthBatch, rng: &mut Rng) -> 
 pub fn terms(
     model: &SpcMpe,
     spc: &SpcConfig,
+    mpe: &MpeConfig,
     batch: &DepthBatch,
     y: Vec<f32>,
     surface: Option<&RigidSurface>,
@@ -132,6 +134,13 @@ pub fn terms(
     let n = b * w;
     let points_rel = tensor(batch.points_rel.clone(), [b, w, p, 3], device);
     let sparse = tensor(batch.base.sparse.clone(), [b, w, FEATURE_DIM], device);
+    // MPE's measured input: the 3-point features, then the IK legs if it reads them.
+    let measured = if mpe.ik_legs {
+        let legs = tensor(batch.ik_legs.clone(), [b, w, LEG_FEATURE_DIM], device);
+        Tensor::cat(vec![sparse, legs], 2)
+    } else {
+        sparse
+    };
     let y = tensor(y, [b, w, MOTION_DIM], device);
     let mask3 = tensor(batch.mask.clone(), [b, w, 1], device);
     let mask = tensor(batch.mask.clone(), [n], device);
@@ -140,7 +149,7 @@ pub fn terms(
     let f = out.feature * mask3.clone();
     let z = model
         .mpe
-        .forward(Tensor::cat(vec![sparse, y.clone(), f, mask3], 2), y);
+        .forward(Tensor::cat(vec![measured, y.clone(), f, mask3], 2), y);
     let target = tensor(batch.base.motion.clone(), [b, w, MOTION_DIM], device);
     let rot = mse(z.clone(), target);
     let offsets = tensor(batch.offsets.clone(), [b, 1, NUM_JOINTS, 3], device)
@@ -239,6 +248,7 @@ pub fn train(args: &[&str]) -> Result<(), String> {
             blocks: number(args, "--mpe-blocks", MpeConfig::default().blocks)?,
             window: sc.window,
             feature: spc.feature,
+            ik_legs: args.contains(&"--ik-legs"),
         };
         SpcMpeRun {
             spc,
@@ -361,8 +371,16 @@ pub fn train(args: &[&str]) -> Result<(), String> {
             .collect();
         let batch = train.depth_batch(&picks, w);
         let y = synthesis_samples(&synthesis, &batch, &mut rng);
-        let loss =
-            terms(&model, &run.spc, &batch, y, surface.as_ref(), &device).total(&run.weights);
+        let loss = terms(
+            &model,
+            &run.spc,
+            &run.mpe,
+            &batch,
+            y,
+            surface.as_ref(),
+            &device,
+        )
+        .total(&run.weights);
         running.0 += scalar(loss.clone()) as f64;
         running.1 += 1;
         let grads = GradientsParams::from_grads(loss.backward(), &model);
@@ -391,7 +409,15 @@ pub fn train(args: &[&str]) -> Result<(), String> {
             for chunk in &chunks {
                 let vb = val.depth_batch(chunk, w);
                 let y = synthesis_samples(&synthesis, &vb, &mut vrng);
-                let t = terms(&model, &run.spc, &vb, y, surface.as_ref(), &device);
+                let t = terms(
+                    &model,
+                    &run.spc,
+                    &run.mpe,
+                    &vb,
+                    y,
+                    surface.as_ref(),
+                    &device,
+                );
                 let parts = [
                     scalar(t.total(&run.weights)),
                     scalar(t.rot),
@@ -479,6 +505,7 @@ mod tests {
             blocks: 1,
             window: 4,
             feature: 8,
+            ik_legs: true, // so the batch's IK legs reach the MPE here too
         };
         let model = SpcMpe {
             spc: SpcNet::new(&spc, &device),
@@ -500,6 +527,7 @@ mod tests {
             points: noise(b * w * NUM_POINTS * 3),
             one_hot: vec![0.0; b * w * NUM_POINTS * NUM_CLASSES],
             mask: vec![0.0; b * w],
+            ik_legs: noise(b * w * LEG_FEATURE_DIM),
             offsets: xrmbt_core::Skeleton::default()
                 .offsets
                 .iter()
@@ -514,7 +542,15 @@ mod tests {
             local: vec![[0.1, 0.0, 0.0], [0.0, -0.2, 0.0], [0.0, 0.1, 0.0]],
         };
         let y = noise(b * w * MOTION_DIM);
-        let t = terms(&model, &spc, &batch, y.clone(), Some(&surface), &device);
+        let t = terms(
+            &model,
+            &spc,
+            &mpe,
+            &batch,
+            y.clone(),
+            Some(&surface),
+            &device,
+        );
         assert_eq!(scalar(t.ce), 0.0);
         assert_eq!(scalar(t.spc), 0.0);
         assert_eq!(scalar(t.pc), 0.0);
@@ -525,7 +561,7 @@ mod tests {
             mask: vec![1.0; b * w],
             ..batch
         };
-        let pc = scalar(terms(&model, &spc, &seen, y, Some(&surface), &device).pc);
+        let pc = scalar(terms(&model, &spc, &mpe, &seen, y, Some(&surface), &device).pc);
         assert!(pc.is_finite() && pc > 0.0, "{pc}");
     }
 }

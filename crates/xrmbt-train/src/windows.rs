@@ -4,9 +4,10 @@
 use xrmbt_core::features::{three_point_features, RigidPose, ThreePoint, FEATURE_DIM};
 use xrmbt_core::glam::{Quat, Vec3};
 use xrmbt_core::heading::HeadingFrame;
+use xrmbt_core::ik::{leg_features, IkBaseline, LEG_FEATURE_DIM};
 use xrmbt_core::points::NUM_POINTS;
 use xrmbt_core::rotation::{quat_from_6d, quat_to_6d};
-use xrmbt_core::skeleton::NUM_JOINTS;
+use xrmbt_core::skeleton::{Skeleton, NUM_JOINTS};
 use xrmbt_core::Rng;
 use xrmbt_nn::config::{MOTION_DIM, NUM_CLASSES};
 use xrmbt_sim::dataset::{field_offset, read_split, FRAME_FLOATS};
@@ -17,6 +18,9 @@ pub struct Split {
     ranges: Vec<(usize, usize)>,
     /// Bone offsets (22 × 3) of every sequence's body.
     skeletons: Vec<Vec<f32>>,
+    /// The 3-point IK baseline's legs per frame (`LEG_FEATURE_DIM` each), run over each
+    /// sequence from its first frame as the runtime runs it over a session.
+    ik_legs: Vec<f32>,
 }
 
 fn offset_of(name: &str) -> usize {
@@ -40,6 +44,8 @@ pub struct DepthBatch {
     pub offsets: Vec<f32>,
     /// Observed head joint per frame, heading frame.
     pub head: Vec<f32>,
+    /// `[B × W × LEG_FEATURE_DIM]` the IK baseline's legs per frame.
+    pub ik_legs: Vec<f32>,
 }
 
 pub struct Batch {
@@ -63,11 +69,32 @@ impl Split {
             .iter()
             .map(|s| s.skeleton.iter().flatten().copied().collect())
             .collect();
-        Ok(Self {
+        let mut split = Self {
             values,
             ranges,
             skeletons,
-        })
+            ik_legs: Vec::new(),
+        };
+        split.ik_legs = split.run_ik();
+        Ok(split)
+    }
+
+    /// The IK baseline over every sequence on its own body, from a fresh start each.
+    fn run_ik(&self) -> Vec<f32> {
+        let frames = self.values.len() / FRAME_FLOATS;
+        let mut out = vec![0.0; frames * LEG_FEATURE_DIM];
+        for (&(start, n), bones) in self.ranges.iter().zip(&self.skeletons) {
+            let mut skeleton = Skeleton::default();
+            for (o, b) in skeleton.offsets.iter_mut().zip(bones.chunks_exact(3)) {
+                *o = Vec3::from_slice(b);
+            }
+            let mut ik = IkBaseline::new(skeleton);
+            for i in start..start + n {
+                let legs = leg_features(&ik.solve(&self.three_point(i)).0);
+                out[i * LEG_FEATURE_DIM..(i + 1) * LEG_FEATURE_DIM].copy_from_slice(&legs);
+            }
+        }
+        out
     }
 
     fn frame(&self, i: usize) -> &[f32] {
@@ -167,6 +194,7 @@ impl Split {
             mask: vec![0.0; n * w],
             offsets: Vec::with_capacity(n * NUM_JOINTS * 3),
             head: vec![0.0; n * w * 3],
+            ik_legs: Vec::with_capacity(n * w * LEG_FEATURE_DIM),
             base,
         };
         let feat = offset_of("features");
@@ -179,6 +207,9 @@ impl Split {
         for (b, &start) in starts.iter().enumerate() {
             d.offsets
                 .extend_from_slice(&self.skeletons[self.sequence_of(start)]);
+            d.ik_legs.extend_from_slice(
+                &self.ik_legs[start * LEG_FEATURE_DIM..(start + w) * LEG_FEATURE_DIM],
+            );
             let last = self.three_point(start + w - 1);
             let heading = HeadingFrame::from_head(last.head.position, last.head.rotation);
             for k in 0..w {
@@ -218,7 +249,6 @@ impl Split {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use xrmbt_core::skeleton::Skeleton;
     use xrmbt_sim::body::{BodyModel, BodyShape};
     use xrmbt_sim::dataset::{simulate_sequence, write_split};
 
@@ -280,5 +310,20 @@ mod tests {
                 }
             }
         }
+        // The IK legs of a window are those of the IK baseline run from the sequence's first
+        // frame on the sequence's body, as the runtime runs it over a session.
+        let mid = starts[starts.len() / 2];
+        let d = split.depth_batch(&[mid], w);
+        let mut ik = IkBaseline::new(skeleton);
+        let legs: Vec<_> = (0..mid + w)
+            .map(|i| leg_features(&ik.solve(&split.three_point(i)).0))
+            .collect();
+        for k in 0..w {
+            assert_eq!(
+                &d.ik_legs[k * LEG_FEATURE_DIM..(k + 1) * LEG_FEATURE_DIM],
+                &legs[mid + k]
+            );
+        }
+        assert_ne!(legs[mid], legs[mid + w / 2], "the walk moves the IK legs");
     }
 }

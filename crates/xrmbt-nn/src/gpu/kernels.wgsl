@@ -153,7 +153,7 @@ fn ring_mean(@builtin(global_invocation_id) id: vec3<u32>) {
     y[j] = acc / f32(p.inp);
 }
 
-// MPE's input rows: [sparse (x_off wide) ‖ synthesis pose (w_off wide) ‖ ring slot (feature ‖
+// MPE's input rows: [measured: 3-point features [‖ IK legs] (x_off wide) ‖ synthesis pose (w_off wide) ‖ ring slot (feature ‖
 // depth flag, inp wide)] for `rows` frames; frame k reads ring slot (extra + k) % rows.
 @compute @workgroup_size(64)
 fn mpe_input(@builtin(global_invocation_id) id: vec3<u32>) {

@@ -64,6 +64,7 @@ mod tests {
             blocks: 2,
             window: 6,
             feature: 8,
+            ik_legs: true,
         };
         let mut net = MpeNet::new(&c, &device);
         // The output starts at zero; give it random weights so the parity covers it.
