@@ -128,9 +128,6 @@ impl Joint {
 pub const FOOT_CLEARANCE: f32 = 0.02;
 
 /// Rest offsets of every joint from its parent, in the world-aligned T-pose (metres).
-/// Width of [`Skeleton::joints_from_head`].
-pub const JOINT_POSITION_DIM: usize = NUM_JOINTS * 3;
-
 #[derive(Clone, Debug, PartialEq)]
 pub struct Skeleton {
     pub offsets: [Vec3; NUM_JOINTS],
@@ -196,20 +193,6 @@ impl Skeleton {
 
     /// Forward kinematics: local rotations (relative to the parent, rest = identity) and the
     /// pelvis position to global rotations and joint positions.
-    /// Where a 6D pose (`NUM_JOINTS × 6`) puts every joint relative to its head joint, in
-    /// the frame its pelvis rotation is given in: the pose as seen from the headset.
-    pub fn joints_from_head(&self, pose_6d: &[f32]) -> [f32; JOINT_POSITION_DIM] {
-        let local: [Quat; NUM_JOINTS] =
-            std::array::from_fn(|j| crate::rotation::quat_from_6d(&pose_6d[6 * j..6 * j + 6]));
-        let p = self.forward(Vec3::ZERO, &local).positions;
-        let head = p[Joint::Head.index()];
-        let mut out = [0.0; JOINT_POSITION_DIM];
-        for (o, q) in out.chunks_exact_mut(3).zip(p) {
-            o.copy_from_slice(&(q - head).to_array());
-        }
-        out
-    }
-
     pub fn forward(&self, root: Vec3, local: &[Quat; NUM_JOINTS]) -> Pose {
         let mut rotations = [Quat::IDENTITY; NUM_JOINTS];
         let mut positions = [root; NUM_JOINTS];
@@ -288,29 +271,6 @@ mod tests {
         assert!(p[Joint::LFoot.index()].z < p[Joint::LAnkle.index()].z);
         assert!(p[Joint::LFoot.index()].y > 0.0 && p[Joint::LFoot.index()].y < 0.05);
         assert!((p[Joint::Head.index()].y - 1.57).abs() < 0.01);
-    }
-
-    #[test]
-    fn joints_from_head_of_the_rest_pose_and_a_turned_one() {
-        let s = Skeleton::default();
-        let rest = s.rest_positions(Vec3::ZERO);
-        let head = rest[Joint::Head.index()];
-        let identity = crate::rotation::quat_to_6d(Quat::IDENTITY);
-        let pose: Vec<f32> = (0..NUM_JOINTS).flat_map(|_| identity).collect();
-        let j = s.joints_from_head(&pose);
-        for (k, p) in rest.iter().enumerate() {
-            assert!((Vec3::from_slice(&j[3 * k..]) - (*p - head)).length() < 1e-5);
-        }
-        // The pelvis turned by 90° about y turns the whole body about the head's vertical.
-        let mut turned = pose.clone();
-        turned[..6].copy_from_slice(&crate::rotation::quat_to_6d(Quat::from_rotation_y(
-            FRAC_PI_2,
-        )));
-        let t = s.joints_from_head(&turned);
-        let foot = Joint::LFoot.index();
-        let want = Quat::from_rotation_y(FRAC_PI_2) * (rest[foot] - head);
-        assert!((Vec3::from_slice(&t[3 * foot..]) - want).length() < 1e-5);
-        assert_eq!(&t[3 * 15..3 * 16], &[0.0; 3], "the head is the origin");
     }
 
     #[test]

@@ -4,7 +4,7 @@ use serde::{Deserialize, Serialize};
 use xrmbt_core::features::FEATURE_DIM;
 use xrmbt_core::ik::LEG_FEATURE_DIM;
 use xrmbt_core::points::NUM_POINTS;
-use xrmbt_core::skeleton::{JOINT_POSITION_DIM, NUM_JOINTS};
+use xrmbt_core::skeleton::NUM_JOINTS;
 
 /// 22 joints × 6D.
 pub const MOTION_DIM: usize = NUM_JOINTS * 6;
@@ -143,10 +143,6 @@ pub struct MpeConfig {
     /// 3-point features. Absent from models made before it (false).
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub ik_legs: bool,
-    /// Also read where the synthesis pose puts each joint relative to its head
-    /// (`Skeleton::joints_from_head`, on the user's skeleton), after the depth flag. CPU only.
-    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
-    pub synthesis_joints: bool,
 }
 
 impl Default for MpeConfig {
@@ -157,7 +153,6 @@ impl Default for MpeConfig {
             window: 41,
             feature: 128,
             ik_legs: false,
-            synthesis_joints: false,
         }
     }
 }
@@ -169,18 +164,9 @@ impl MpeConfig {
         FEATURE_DIM + if self.ik_legs { LEG_FEATURE_DIM } else { 0 }
     }
 
-    /// Per-frame input: the measured part, synthesis pose, SPC feature, depth-present flag,
-    /// then the synthesis pose's joints when `synthesis_joints`.
+    /// Per-frame input: the measured part, synthesis pose, SPC feature, depth-present flag.
     pub fn input_dim(&self) -> usize {
-        self.measured_dim()
-            + MOTION_DIM
-            + self.feature
-            + 1
-            + if self.synthesis_joints {
-                JOINT_POSITION_DIM
-            } else {
-                0
-            }
+        self.measured_dim() + MOTION_DIM + self.feature + 1
     }
 
     pub fn validate(&self) -> Result<(), String> {

@@ -431,13 +431,6 @@ impl GpuNetworks {
     /// Start the backend on the default adapter (natively: `WGPU_BACKEND` picks Vulkan / GL;
     /// in the browser: WebGPU) and upload the networks.
     pub async fn new(nets: &Networks) -> Result<Self, GpuError> {
-        if nets.mpe.as_ref().is_some_and(|m| m.config.synthesis_joints) {
-            return Err(GpuError(
-                "this model's MPE reads the synthesis pose's joints, which only the CPU backend \
-                 computes"
-                    .into(),
-            ));
-        }
         #[cfg(target_arch = "wasm32")]
         let descriptor = wgpu::InstanceDescriptor {
             backends: wgpu::Backends::BROWSER_WEBGPU,

@@ -122,7 +122,6 @@ mod tests {
             window: 5,
             feature: 8,
             ik_legs: false,
-            synthesis_joints: false,
         };
         let mut w = Weights::random(&Mpe::parameter_shapes(&c), &mut Rng::new(1));
         // With a zero output layer, z = y exactly: the network is a residual on the synthesis.
@@ -158,7 +157,6 @@ mod tests {
             window: 7,
             feature: 8,
             ik_legs: false,
-            synthesis_joints: false,
         };
         let net = Mpe::load(
             &c,

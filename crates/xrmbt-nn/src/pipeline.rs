@@ -480,13 +480,8 @@ impl Pipeline {
             row[..xd].copy_from_slice(&measured[k * xd..(k + 1) * xd]);
             row[xd..xd + MOTION_DIM].copy_from_slice(&self.y[k * MOTION_DIM..(k + 1) * MOTION_DIM]);
             let f = &self.spc_ring[(oldest + k) % w];
-            let flag = xd + MOTION_DIM + f.feature.len();
-            row[xd + MOTION_DIM..flag].copy_from_slice(&f.feature);
-            row[flag] = if f.has_depth { 1.0 } else { 0.0 };
-            if mpe.config.synthesis_joints {
-                let pose = &self.y[k * MOTION_DIM..(k + 1) * MOTION_DIM];
-                row[flag + 1..].copy_from_slice(&self.skeleton.joints_from_head(pose));
-            }
+            row[xd + MOTION_DIM..in_dim - 1].copy_from_slice(&f.feature);
+            row[in_dim - 1] = if f.has_depth { 1.0 } else { 0.0 };
         }
         mpe.forward_last(&self.mpe_input, &self.y, ms, &mut self.z);
         [t2 - t1, t3 - t2, clock() - t3]
@@ -621,7 +616,6 @@ mod tests {
             window: 10,
             feature: 8,
             ik_legs,
-            synthesis_joints: ik_legs,
         };
         Networks {
             synthesis,
@@ -692,10 +686,9 @@ mod tests {
 
     /// An MPE that reads the IK legs gets, for every frame of its window, the legs of the IK
     /// baseline run over the session from its first frame (as training runs it over each
-    /// sequence), after that frame's 3-point features; one that reads the synthesis joints
-    /// gets those of each frame's synthesis pose at the end of its row.
+    /// sequence), after that frame's 3-point features.
     #[test]
-    fn mpe_reads_the_ik_legs_and_the_synthesis_joints() {
+    fn mpe_reads_the_ik_legs_of_the_session() {
         let mut p = Pipeline::new(nets_with(true, true), Skeleton::default(), 7);
         let mut ik = IkBaseline::new(Skeleton::default());
         let (w, d) = (10, FEATURE_DIM + LEG_FEATURE_DIM);
@@ -723,10 +716,6 @@ mod tests {
                     &p.mpe_input[k * in_dim..k * in_dim + d],
                     &p.measured[k * d..(k + 1) * d]
                 );
-                let joints = Skeleton::default()
-                    .joints_from_head(&p.y[k * MOTION_DIM..(k + 1) * MOTION_DIM]);
-                let row_end = (k + 1) * in_dim;
-                assert_eq!(&p.mpe_input[row_end - joints.len()..row_end], &joints);
             }
             assert_ne!(legs[0], legs[24], "the legs moved");
             p.reset();

@@ -51,7 +51,6 @@ fn random_networks(seed: u64, depth: bool, diffusion: bool) -> Networks {
         window: 12,
         feature: 8,
         ik_legs: true,
-        synthesis_joints: false,
     };
     Networks {
         synthesis,

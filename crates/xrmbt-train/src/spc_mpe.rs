@@ -22,10 +22,9 @@ use std::io::Write;
 use std::path::PathBuf;
 use std::time::Instant;
 use xrmbt_core::features::FEATURE_DIM;
-use xrmbt_core::glam::Vec3;
 use xrmbt_core::ik::LEG_FEATURE_DIM;
 use xrmbt_core::points::NUM_POINTS;
-use xrmbt_core::skeleton::{Skeleton, JOINT_POSITION_DIM, NUM_JOINTS};
+use xrmbt_core::skeleton::NUM_JOINTS;
 use xrmbt_core::Rng;
 use xrmbt_nn::config::{MOTION_DIM, NUM_CLASSES};
 use xrmbt_nn::synthesis::Synthesis;
@@ -142,35 +141,15 @@ pub fn terms(
     } else {
         sparse
     };
-    // Where the synthesis pose puts the joints, seen from its head, on each window's body.
-    let joints = mpe.synthesis_joints.then(|| {
-        let mut out = Vec::with_capacity(b * w * JOINT_POSITION_DIM);
-        for (i, pose) in y.chunks_exact(MOTION_DIM).enumerate() {
-            let bones = &batch.offsets[(i / w) * NUM_JOINTS * 3..][..NUM_JOINTS * 3];
-            let skeleton = Skeleton {
-                offsets: std::array::from_fn(|j| Vec3::from_slice(&bones[3 * j..])),
-            };
-            out.extend_from_slice(&skeleton.joints_from_head(pose));
-        }
-        tensor(out, [b, w, JOINT_POSITION_DIM], device)
-    });
     let y = tensor(y, [b, w, MOTION_DIM], device);
     let mask3 = tensor(batch.mask.clone(), [b, w, 1], device);
     let mask = tensor(batch.mask.clone(), [n], device);
     let frame_features = tensor(batch.frame_features.clone(), [b, w, FEATURE_DIM], device);
     let out = model.spc.forward(spc, points_rel, frame_features);
     let f = out.feature * mask3.clone();
-    let z = model.mpe.forward(
-        Tensor::cat(
-            [
-                vec![measured, y.clone(), f, mask3],
-                joints.into_iter().collect(),
-            ]
-            .concat(),
-            2,
-        ),
-        y,
-    );
+    let z = model
+        .mpe
+        .forward(Tensor::cat(vec![measured, y.clone(), f, mask3], 2), y);
     let target = tensor(batch.base.motion.clone(), [b, w, MOTION_DIM], device);
     let rot = mse(z.clone(), target);
     let offsets = tensor(batch.offsets.clone(), [b, 1, NUM_JOINTS, 3], device)
@@ -270,7 +249,6 @@ pub fn train(args: &[&str]) -> Result<(), String> {
             window: sc.window,
             feature: spc.feature,
             ik_legs: args.contains(&"--ik-legs"),
-            synthesis_joints: args.contains(&"--synthesis-joints"),
         };
         SpcMpeRun {
             spc,
@@ -528,7 +506,6 @@ mod tests {
             window: 4,
             feature: 8,
             ik_legs: true, // so the batch's IK legs reach the MPE here too
-            synthesis_joints: true,
         };
         let model = SpcMpe {
             spc: SpcNet::new(&spc, &device),

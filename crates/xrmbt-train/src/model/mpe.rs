@@ -65,7 +65,6 @@ mod tests {
             window: 6,
             feature: 8,
             ik_legs: true,
-            synthesis_joints: true,
         };
         let mut net = MpeNet::new(&c, &device);
         // The output starts at zero; give it random weights so the parity covers it.
