@@ -299,12 +299,7 @@ impl Pipeline {
         let result = gpu
             .run(&crate::gpu::GpuFrame {
                 sparse: &self.sparse,
-                measured: self
-                    .nets
-                    .mpe
-                    .as_ref()
-                    .is_some_and(|m| m.config.ik_legs)
-                    .then_some(&self.measured[..]),
+                measured: self.mpe_reads_ik_legs().then_some(&self.measured[..]),
                 points: frame.has_points.then_some(&self.points_rel[..]),
                 slot: frame.slot,
                 session_start: frame.session_start,
@@ -351,7 +346,7 @@ impl Pipeline {
             let f = three_point_features(&self.history[k], &self.history[k + 1], &heading);
             self.sparse[k * FEATURE_DIM..(k + 1) * FEATURE_DIM].copy_from_slice(&f);
         }
-        if self.nets.mpe.as_ref().is_some_and(|m| m.config.ik_legs) {
+        if self.mpe_reads_ik_legs() {
             self.step_ik(&cur, session_start);
         }
         let p = self.nets.spc.as_ref().map_or(0, |s| s.config.points);
@@ -373,6 +368,10 @@ impl Pipeline {
             slot,
             session_start,
         }
+    }
+
+    fn mpe_reads_ik_legs(&self) -> bool {
+        self.nets.mpe.as_ref().is_some_and(|m| m.config.ik_legs)
     }
 
     /// One frame of the IK baseline, its legs appended to the window, and MPE's measured input
