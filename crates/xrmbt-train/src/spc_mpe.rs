@@ -67,6 +67,10 @@ pub struct SpcMpeRun {
     /// Anneal the learning rate to zero along half a cosine over the run (false: constant).
     #[serde(default)]
     pub cosine: bool,
+    /// How training windows weight the sequences: 0 every window alike, 1 every sequence
+    /// alike ([`crate::windows::WindowSampler`]).
+    #[serde(default)]
+    pub balance: f32,
 }
 
 /// The loss terms of one batch (tensors, so the total can be back-propagated).
@@ -262,6 +266,7 @@ pub fn train(args: &[&str]) -> Result<(), String> {
             learning_rate: number(args, "--lr", 3e-4)?,
             seed: number(args, "--seed", 1)?,
             ema: number(args, "--ema", 0.0)?,
+            balance: number(args, "--balance", 0.0)?,
             cosine: match flag(args, "--lr-schedule").unwrap_or("constant") {
                 "constant" => false,
                 "cosine" => true,
@@ -286,6 +291,9 @@ pub fn train(args: &[&str]) -> Result<(), String> {
     if run.batch == 0 || run.learning_rate.is_nan() || run.learning_rate <= 0.0 {
         return Err("--batch must be ≥ 1 and --lr positive".into());
     }
+    if !(0.0..=1.0).contains(&run.balance) {
+        return Err(format!("--balance {} is not in [0, 1]", run.balance));
+    }
     std::fs::write(
         &config_path,
         serde_json::to_string_pretty(&run).map_err(|e| e.to_string())?,
@@ -306,13 +314,15 @@ pub fn train(args: &[&str]) -> Result<(), String> {
     let w = sc.window;
     let train = Split::open(&run.data.join("train.bin"))?;
     let val = Split::open(&run.data.join("val.bin"))?;
-    let starts = train.window_starts(w);
+    let sampler = train
+        .sampler(w, run.balance)
+        .map_err(|e| format!("{}: {e}", run.data.display()))?;
     let val_starts: Vec<usize> = {
         let all = val.window_starts(w);
         let n = all.len().min(64);
         (0..n).map(|i| all[i * all.len() / n.max(1)]).collect()
     };
-    if starts.is_empty() || val_starts.is_empty() {
+    if val_starts.is_empty() {
         return Err(format!(
             "no windows of {w} frames in {}",
             run.data.display()
@@ -366,9 +376,7 @@ pub fn train(args: &[&str]) -> Result<(), String> {
     let mut running = (0.0f64, 0usize);
     while state.step < run.iterations {
         let mut rng = Rng::new(run.seed ^ (state.step as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15));
-        let picks: Vec<usize> = (0..run.batch)
-            .map(|_| starts[rng.below(starts.len())])
-            .collect();
+        let picks: Vec<usize> = (0..run.batch).map(|_| sampler.draw(&mut rng)).collect();
         let batch = train.depth_batch(&picks, w);
         let y = synthesis_samples(&synthesis, &batch, &mut rng);
         let loss = terms(

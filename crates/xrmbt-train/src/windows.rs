@@ -27,6 +27,65 @@ fn offset_of(name: &str) -> usize {
     field_offset(name).expect("a dataset field")
 }
 
+/// Draws window starts from a split's sequences. With `balance` 0 every window is equally
+/// likely, so the long captures (cmu_01's climbing is over half the training frames) take most
+/// of the steps; with 1 every sequence is, as the eval weights its clips; in between, a
+/// sequence is drawn with probability ∝ (its window count)^(1 − balance).
+pub struct WindowSampler {
+    starts: Vec<usize>,
+    /// Where each sequence's windows begin in `starts` (one more entry at the end).
+    bounds: Vec<usize>,
+    /// Running sum of the sequences' weights.
+    cumulative: Vec<f64>,
+    balance: f32,
+}
+
+impl WindowSampler {
+    /// `ranges` are (first frame, frame count) per sequence; shorter ones than `w` are skipped.
+    pub fn new(ranges: &[(usize, usize)], w: usize, balance: f32) -> Result<Self, String> {
+        if !(0.0..=1.0).contains(&balance) {
+            return Err(format!("--balance {balance} is not in [0, 1]"));
+        }
+        let (mut starts, mut bounds, mut cumulative) = (Vec::new(), vec![0], Vec::new());
+        let mut total = 0.0f64;
+        for &(s, n) in ranges.iter().filter(|&&(_, n)| n >= w && w > 0) {
+            starts.extend(s..s + n + 1 - w);
+            bounds.push(starts.len());
+            total += ((n + 1 - w) as f64).powf(1.0 - balance as f64);
+            cumulative.push(total);
+        }
+        if starts.is_empty() {
+            return Err(format!("no sequence has a window of {w} frames"));
+        }
+        Ok(Self {
+            starts,
+            bounds,
+            cumulative,
+            balance,
+        })
+    }
+
+    /// Every window start, in order.
+    pub fn starts(&self) -> &[usize] {
+        &self.starts
+    }
+
+    pub fn draw(&self, rng: &mut Rng) -> usize {
+        if self.balance == 0.0 {
+            // One draw over all windows: the runs from before `balance` existed draw the same.
+            return self.starts[rng.below(self.starts.len())];
+        }
+        let total = self.cumulative[self.cumulative.len() - 1];
+        let u = rng.below(1 << 30) as f64 / (1u64 << 30) as f64 * total;
+        let seq = self
+            .cumulative
+            .partition_point(|&c| c <= u)
+            .min(self.cumulative.len() - 1);
+        let (lo, hi) = (self.bounds[seq], self.bounds[seq + 1]);
+        self.starts[lo + rng.below(hi - lo)]
+    }
+}
+
 /// A batch of windows, row-major: `[B × W × …]`.
 /// A batch of windows with depth, row-major. `points` are in the window's heading frame (for
 /// the losses). SPC is a per-frame network, so its inputs are in each frame's own heading
@@ -123,6 +182,12 @@ impl Split {
             .iter()
             .flat_map(|&(s, n)| (s..(s + n + 1).saturating_sub(w)).filter(move |_| n >= w))
             .collect()
+    }
+
+    /// Draws training windows of `w` frames, weighting sequences by `balance` (see
+    /// [`WindowSampler`]).
+    pub fn sampler(&self, w: usize, balance: f32) -> Result<WindowSampler, String> {
+        WindowSampler::new(&self.ranges, w, balance)
     }
 
     /// Write the window starting at `start` into `out` at row `b`.
@@ -249,6 +314,49 @@ impl Split {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Balance 0 draws the windows uniformly (so sequences in proportion to their length), 1 the
+    /// sequences uniformly, 0.5 in proportion to the square root of their window count.
+    #[test]
+    fn sampler_weights_sequences_by_balance() {
+        // Window counts 991, 11 and 91 for w = 10; the 5-frame sequence has none.
+        let ranges = [(0, 1000), (1000, 20), (1020, 5), (1025, 100)];
+        let share = |balance: f32| {
+            let sampler = WindowSampler::new(&ranges, 10, balance).unwrap();
+            assert_eq!(sampler.starts().len(), 991 + 11 + 91);
+            let mut rng = Rng::new(3);
+            let mut counts = [0usize; 3];
+            for _ in 0..60_000 {
+                let s = sampler.draw(&mut rng);
+                assert!(s + 10 <= 1020 || (1025..=1115).contains(&s), "{s}");
+                counts[match s {
+                    0..1000 => 0,
+                    1000..1020 => 1,
+                    _ => 2,
+                }] += 1;
+            }
+            counts.map(|c| c as f64 / 60_000.0)
+        };
+        let close = |got: [f64; 3], want: [f64; 3]| {
+            for (g, w) in got.iter().zip(want) {
+                assert!((g - w).abs() < 0.01, "{got:?} vs {want:?}");
+            }
+        };
+        close(share(0.0), [991.0 / 1093.0, 11.0 / 1093.0, 91.0 / 1093.0]);
+        close(share(1.0), [1.0 / 3.0; 3]);
+        let r = [991f64.sqrt(), 11f64.sqrt(), 91f64.sqrt()];
+        let t: f64 = r.iter().sum();
+        close(share(0.5), r.map(|x| x / t));
+        // Balance 0 is the frame-uniform draw the trainer made before the option existed.
+        let sampler = WindowSampler::new(&ranges, 10, 0.0).unwrap();
+        let (mut a, mut b) = (Rng::new(9), Rng::new(9));
+        for _ in 0..100 {
+            assert_eq!(sampler.draw(&mut a), sampler.starts()[b.below(1093)]);
+        }
+        assert!(WindowSampler::new(&ranges, 10, 1.5).is_err());
+        assert!(WindowSampler::new(&ranges, 10, f32::NAN).is_err());
+        assert!(WindowSampler::new(&ranges, 2000, 0.5).is_err());
+    }
     use xrmbt_sim::body::{BodyModel, BodyShape};
     use xrmbt_sim::dataset::{simulate_sequence, write_split};
 
