@@ -74,7 +74,7 @@ for (const [mode, extra] of [['cpu', []], ['webgpu', ['--enable-unsafe-webgpu']]
 // The method's point on a clip with leg motion (the page averages every frame played, ≥ 300
 // model frames of the walk here). The kick's figures are logged above: with the shipped
 // weights XR-MBT is ahead there too, but only by about a centimetre.
-test('XR-MBT lower-body error is below 3-point only on the walk', () => {
+test('XR-MBT lower-body error is below 3-point only on the walk', { skip: !ready && 'needs /usr/bin/chromium and scripts/demo.sh --build-only' }, () => {
   assert.ok(walk, 'the CPU run played the walk');
   const [, lower3] = walk.threePoint;
   const [, lowerX] = walk.xrmbt;
