@@ -13,7 +13,7 @@ use crate::model::losses::{
 use crate::model::mpe::MpeNet;
 use crate::model::spc::SpcNet;
 use crate::train::{export_network, number, open_log, plot, print_progress, Checkpoint};
-use crate::windows::{DepthBatch, Split};
+use crate::windows::{DepthBatch, Split, WindowSampler};
 use burn::module::Module;
 use burn::optim::{AdamConfig, GradientsParams};
 use burn::prelude::*;
@@ -291,9 +291,7 @@ pub fn train(args: &[&str]) -> Result<(), String> {
     if run.batch == 0 || run.learning_rate.is_nan() || run.learning_rate <= 0.0 {
         return Err("--batch must be ≥ 1 and --lr positive".into());
     }
-    if !(0.0..=1.0).contains(&run.balance) {
-        return Err(format!("--balance {} is not in [0, 1]", run.balance));
-    }
+    WindowSampler::check_balance(run.balance)?;
     std::fs::write(
         &config_path,
         serde_json::to_string_pretty(&run).map_err(|e| e.to_string())?,

@@ -27,6 +27,15 @@ fn offset_of(name: &str) -> usize {
     field_offset(name).expect("a dataset field")
 }
 
+/// The start frames of a sequence's windows of `w` frames (none if it is shorter).
+fn sequence_starts(first: usize, frames: usize, w: usize) -> std::ops::Range<usize> {
+    if w == 0 || frames < w {
+        first..first
+    } else {
+        first..first + frames + 1 - w
+    }
+}
+
 /// Draws window starts from a split's sequences. With `balance` 0 every window is equally
 /// likely, so the long captures (cmu_01's climbing is over half the training frames) take most
 /// of the steps; with 1 every sequence is, as the eval weights its clips; in between, a
@@ -41,17 +50,28 @@ pub struct WindowSampler {
 }
 
 impl WindowSampler {
+    /// The trainer checks `--balance` with this before it writes the run's config.
+    pub fn check_balance(balance: f32) -> Result<(), String> {
+        if (0.0..=1.0).contains(&balance) {
+            Ok(())
+        } else {
+            Err(format!("--balance {balance} is not in [0, 1]"))
+        }
+    }
+
     /// `ranges` are (first frame, frame count) per sequence; shorter ones than `w` are skipped.
     pub fn new(ranges: &[(usize, usize)], w: usize, balance: f32) -> Result<Self, String> {
-        if !(0.0..=1.0).contains(&balance) {
-            return Err(format!("--balance {balance} is not in [0, 1]"));
-        }
+        Self::check_balance(balance)?;
         let (mut starts, mut bounds, mut cumulative) = (Vec::new(), vec![0], Vec::new());
         let mut total = 0.0f64;
-        for &(s, n) in ranges.iter().filter(|&&(_, n)| n >= w && w > 0) {
-            starts.extend(s..s + n + 1 - w);
+        for &(s, n) in ranges {
+            let windows = sequence_starts(s, n, w);
+            if windows.is_empty() {
+                continue;
+            }
+            total += (windows.len() as f64).powf(1.0 - balance as f64);
+            starts.extend(windows);
             bounds.push(starts.len());
-            total += ((n + 1 - w) as f64).powf(1.0 - balance as f64);
             cumulative.push(total);
         }
         if starts.is_empty() {
@@ -180,7 +200,7 @@ impl Split {
     pub fn window_starts(&self, w: usize) -> Vec<usize> {
         self.ranges
             .iter()
-            .flat_map(|&(s, n)| (s..(s + n + 1).saturating_sub(w)).filter(move |_| n >= w))
+            .flat_map(|&(s, n)| sequence_starts(s, n, w))
             .collect()
     }
 
@@ -314,6 +334,8 @@ impl Split {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use xrmbt_sim::body::{BodyModel, BodyShape};
+    use xrmbt_sim::dataset::{simulate_sequence, write_split};
 
     /// Balance 0 draws the windows uniformly (so sequences in proportion to their length), 1 the
     /// sequences uniformly, 0.5 in proportion to the square root of their window count.
@@ -357,8 +379,6 @@ mod tests {
         assert!(WindowSampler::new(&ranges, 10, f32::NAN).is_err());
         assert!(WindowSampler::new(&ranges, 2000, 0.5).is_err());
     }
-    use xrmbt_sim::body::{BodyModel, BodyShape};
-    use xrmbt_sim::dataset::{simulate_sequence, write_split};
 
     /// Windows are expressed under the last frame's head and FK of their rotations reproduces
     /// their joint positions (so the pelvis rotation was turned with everything else).
