@@ -161,9 +161,7 @@ impl BodyModel {
         let canonical_of: HashMap<&str, usize> = attach
             .iter()
             .enumerate()
-            .map(|(j, a)| match a {
-                Attach::Joint(i) | Attach::Offset { joint: i, .. } => (names[*i].as_str(), j),
-            })
+            .map(|(j, a)| (names[a.joint()].as_str(), j))
             .collect();
         // A rig bone folds onto the nearest mapped bone at or above it (LHipJoint → pelvis,
         // Neck1 → neck, fingers → wrist).
@@ -250,9 +248,8 @@ impl BodyModel {
             .iter()
             .map(|v| v.y)
             .fold(f32::MIN, f32::max);
-        let head_joint = match self.attach[xrmbt_core::skeleton::Joint::Head.index()] {
-            Attach::Joint(i) | Attach::Offset { joint: i, .. } => joints[i].position,
-        };
+        let head_joint =
+            joints[self.attach[xrmbt_core::skeleton::Joint::Head.index()].joint()].position;
         let source = SourceMotion {
             names: self.rig.iter().map(|b| b.name.clone()).collect(),
             fps: 60.0,

@@ -1,9 +1,13 @@
-//! BVH import: any rig whose joints map by name (CMU's MotionBuilder- and 3dsMax-friendly
-//! conversions, Mixamo, the iClone CC3 rig, …). Units and up axis are detected from the rest
-//! pose; for iClone CC3 files the prepended first frame is the T-pose rest and is dropped.
+//! BVH import: any humanoid rig whose limbs and head map by name (CMU's MotionBuilder-,
+//! 3dsMax- and Daz-friendly conversions, Mixamo, the iClone CC3 rig, …), with any number of
+//! spine and neck joints and with or without toe joints ([`map_humanoid`]). Units and up axis
+//! are detected from the rest pose; for iClone CC3 files the prepended first frame is the
+//! T-pose rest and is dropped, and so are the Daz conversion's prepended T-pose frames.
 
 use crate::motion::{MotionClip, SourceFormat};
-use crate::retarget::{map_by_name, retarget, Attach, SourceMotion};
+use crate::retarget::{
+    map_by_name, map_humanoid, match_names, retarget, Attach, Rig, SourceMotion,
+};
 use crate::{Error, Result};
 use std::path::Path;
 use xrmbt_core::features::RigidPose;
@@ -281,7 +285,58 @@ pub fn parse(path: &Path, text: &str) -> Result<Bvh> {
     })
 }
 
+impl BvhJoint {
+    /// The joint's rotation from its channels in one frame (identity: its rest).
+    fn channel_rotation(&self, row: &[f32]) -> Quat {
+        let mut rot = Quat::IDENTITY;
+        for (k, c) in self.channels.iter().enumerate() {
+            if let Channel::Rot(axis) = *c {
+                let a = row[self.column + k].to_radians();
+                rot *= match axis {
+                    0 => Quat::from_rotation_x(a),
+                    1 => Quat::from_rotation_y(a),
+                    _ => Quat::from_rotation_z(a),
+                };
+            }
+        }
+        rot
+    }
+}
+
 impl Bvh {
+    /// How many leading frames were added to the capture, not captured: a first frame at the
+    /// rest pose (every joint below the root within [`PREPENDED_REST_DEGREES`] of it) from
+    /// which the motion jumps (some joint turns more than [`PREPENDED_JUMP_DEGREES`] to the
+    /// next frame), and a frame after it blended from it that jumps again — the Daz-friendly
+    /// conversion prepends both (its wrists then move 30 cm in a frame). A capture that merely
+    /// starts in a T-pose keeps its frames.
+    fn prepended_frames(&self) -> usize {
+        let below_root = || self.joints.iter().filter(|j| j.parent.is_some());
+        let jumps = |a: &[f32], b: &[f32]| {
+            below_root().any(|j| {
+                let turn = j.channel_rotation(a).angle_between(j.channel_rotation(b));
+                turn.to_degrees() > PREPENDED_JUMP_DEGREES
+            })
+        };
+        let v = &self.values;
+        if v.len() < 3 {
+            return 0;
+        }
+        let at_rest = below_root().all(|j| {
+            j.channel_rotation(&v[0])
+                .angle_between(Quat::IDENTITY)
+                .to_degrees()
+                < PREPENDED_REST_DEGREES
+        });
+        if !at_rest || !jumps(&v[0], &v[1]) {
+            0
+        } else if jumps(&v[1], &v[2]) {
+            2
+        } else {
+            1
+        }
+    }
+
     /// Global poses of all joints for one frame of channel values, in file units and axes.
     fn pose(&self, row: Option<&[f32]>) -> Vec<RigidPose> {
         let mut out: Vec<RigidPose> = Vec::with_capacity(self.joints.len());
@@ -290,19 +345,11 @@ impl Bvh {
             let mut rot = Quat::IDENTITY;
             if let Some(row) = row {
                 for (k, c) in j.channels.iter().enumerate() {
-                    let v = row[j.column + k];
-                    match *c {
-                        Channel::Pos(axis) => pos[axis] = v,
-                        Channel::Rot(axis) => {
-                            let a = v.to_radians();
-                            rot *= match axis {
-                                0 => Quat::from_rotation_x(a),
-                                1 => Quat::from_rotation_y(a),
-                                _ => Quat::from_rotation_z(a),
-                            };
-                        }
+                    if let Channel::Pos(axis) = *c {
+                        pos[axis] = row[j.column + k];
                     }
                 }
+                rot = j.channel_rotation(row);
             }
             out.push(match j.parent {
                 Some(p) => {
@@ -357,10 +404,17 @@ fn detect_up(up: Vec3) -> Quat {
     }
 }
 
+/// A first frame within this of the hierarchy's rest pose at every joint may be a prepended
+/// T-pose (the Daz-friendly conversion adds one; its joints sit within 11° of rest, where a
+/// captured frame has its arms down, 70–90° from it).
+const PREPENDED_REST_DEGREES: f32 = 20.0;
+/// A joint turning more than this in one frame is not captured motion (from the Daz T-pose
+/// frame the shoulders turn 45° and more to the next frame).
+const PREPENDED_JUMP_DEGREES: f32 = 20.0;
+
 /// Convert to a [`SourceMotion`] in Y-up metres with the canonical joint attachment.
 pub fn to_source(path: &Path, bvh: &Bvh) -> Result<(SourceMotion, [Attach; NUM_JOINTS])> {
     let names: Vec<String> = bvh.joints.iter().map(|j| j.name.clone()).collect();
-    let attach = map_by_name(&names).map_err(|e| Error::parse(path, 0, e))?;
     let iclone = names.iter().any(|n| n.starts_with("CC_Base_"));
     if iclone && bvh.values.len() < 2 {
         return Err(Error::parse(
@@ -374,12 +428,15 @@ pub fn to_source(path: &Path, bvh: &Bvh) -> Result<(SourceMotion, [Attach; NUM_J
     } else {
         bvh.pose(None)
     };
-    let idx = |j: Joint| match attach[j.index()] {
-        Attach::Joint(i) | Attach::Offset { joint: i, .. } => i,
+    // Units and up axis from the head and ankles, found by name before the whole mapping.
+    let named = match_names(&names);
+    let [Some(head), Some(l_ankle), Some(r_ankle)] =
+        [Joint::Head, Joint::LAnkle, Joint::RAnkle].map(|j| named[j.index()])
+    else {
+        return Err(Error::parse(path, 0, map_by_name(&names).unwrap_err()));
     };
-    let ankles =
-        (rest_raw[idx(Joint::LAnkle)].position + rest_raw[idx(Joint::RAnkle)].position) / 2.0;
-    let up_vec = rest_raw[idx(Joint::Head)].position - ankles;
+    let ankles = (rest_raw[l_ankle].position + rest_raw[r_ankle].position) / 2.0;
+    let up_vec = rest_raw[head].position - ankles;
     let scale = detect_scale(up_vec.length());
     let to_y_up = detect_up(up_vec);
     let convert = |pose: Vec<RigidPose>| -> Vec<RigidPose> {
@@ -392,15 +449,27 @@ pub fn to_source(path: &Path, bvh: &Bvh) -> Result<(SourceMotion, [Attach; NUM_J
             })
             .collect()
     };
-    let head = idx(Joint::Head);
-    let head_top = bvh.joints[head]
-        .end_site
-        .filter(|e| e.length() > 1e-6)
-        .map(|e| {
-            let r = rest_raw[head];
-            to_y_up * ((r.position + r.rotation * e) * scale)
-        });
-    let skip = usize::from(iclone);
+    let end_site = |j: usize| {
+        bvh.joints[j]
+            .end_site
+            .filter(|e| e.length() > 1e-6)
+            .map(|e| {
+                let r = rest_raw[j];
+                to_y_up * ((r.position + r.rotation * e) * scale)
+            })
+    };
+    let rest = convert(rest_raw.clone());
+    let rest_positions: Vec<Vec3> = rest.iter().map(|p| p.position).collect();
+    let parents: Vec<Option<usize>> = bvh.joints.iter().map(|j| j.parent).collect();
+    let end_sites: Vec<Option<Vec3>> = (0..names.len()).map(end_site).collect();
+    let attach = map_humanoid(&Rig {
+        names: &names,
+        parents: &parents,
+        rest: &rest_positions,
+        end_sites: &end_sites,
+    })
+    .map_err(|e| Error::parse(path, 0, e))?;
+    let skip = if iclone { 1 } else { bvh.prepended_frames() };
     let frames = bvh.values[skip..]
         .iter()
         .map(|row| convert(bvh.pose(Some(row))))
@@ -409,9 +478,9 @@ pub fn to_source(path: &Path, bvh: &Bvh) -> Result<(SourceMotion, [Attach; NUM_J
         SourceMotion {
             names,
             fps: 1.0 / bvh.frame_time,
-            rest: convert(rest_raw),
+            rest,
             frames,
-            head_top,
+            head_top: end_site(head),
         },
         attach,
     ))

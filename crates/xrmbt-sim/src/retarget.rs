@@ -2,7 +2,9 @@
 //!
 //! Each importer produces a [`SourceMotion`]: global joint rotations and positions per frame
 //! in Y-up metres plus a rest pose. Each canonical joint is attached to one source joint
-//! (optionally at a fixed offset in that joint's frame, for joints the source lacks). With
+//! (optionally at a fixed offset in that joint's frame, for joints the source lacks, or
+//! sharing a source joint's rotation with the canonical joint below it, where the source's
+//! spine has fewer joints: [`Attach::Blend`]). With
 //! G(t) the source joint's global rotation and S the swing that takes the canonical T-pose
 //! bone direction onto the source's rest bone direction, the canonical global rotation is
 //!
@@ -35,26 +37,43 @@ pub struct SourceMotion {
 }
 
 /// Where a canonical joint sits on the source: on a joint, or at an offset expressed in
-/// that joint's rest-world axes (for joints the source does not have).
+/// that joint's rest-world axes (for joints the source does not have). `Blend` is a joint
+/// inserted into a chain the source has fewer joints in (a two-joint spine): it sits at
+/// `rest_offset` from `joint` and takes the fraction `weight` of `joint`'s rotation relative
+/// to `below` (the source joint of the canonical joint under it); the canonical joint above
+/// takes the rest, so the chain's bend is distributed instead of put on one joint.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Attach {
     Joint(usize),
-    Offset { joint: usize, rest_offset: Vec3 },
+    Offset {
+        joint: usize,
+        rest_offset: Vec3,
+    },
+    Blend {
+        joint: usize,
+        rest_offset: Vec3,
+        below: usize,
+        weight: f32,
+    },
 }
 
 impl Attach {
-    fn joint(&self) -> usize {
+    /// The source joint whose frame carries this canonical joint.
+    pub fn joint(&self) -> usize {
         match *self {
-            Attach::Joint(j) | Attach::Offset { joint: j, .. } => j,
+            Attach::Joint(j) | Attach::Offset { joint: j, .. } | Attach::Blend { joint: j, .. } => {
+                j
+            }
         }
     }
 
     fn local_offset(&self, motion: &SourceMotion) -> Vec3 {
         match *self {
             Attach::Joint(_) => Vec3::ZERO,
-            Attach::Offset { joint, rest_offset } => {
-                motion.rest[joint].rotation.inverse() * rest_offset
-            }
+            Attach::Offset { joint, rest_offset }
+            | Attach::Blend {
+                joint, rest_offset, ..
+            } => motion.rest[joint].rotation.inverse() * rest_offset,
         }
     }
 }
@@ -118,8 +137,8 @@ pub fn normalise_name(name: &str) -> String {
     s.chars().filter(|c| c.is_ascii_alphanumeric()).collect()
 }
 
-/// Attach every canonical joint to a source joint by name; the error lists what is missing.
-pub fn map_by_name(names: &[String]) -> std::result::Result<[Attach; NUM_JOINTS], String> {
+/// The source joint each canonical joint's name candidates find, where one does.
+pub fn match_names(names: &[String]) -> [Option<usize>; NUM_JOINTS] {
     let normalised: Vec<String> = names.iter().map(|n| normalise_name(n)).collect();
     let mut used = vec![false; names.len()];
     let mut out = [None; NUM_JOINTS];
@@ -128,25 +147,188 @@ pub fn map_by_name(names: &[String]) -> std::result::Result<[Attach; NUM_JOINTS]
             for (i, n) in normalised.iter().enumerate() {
                 if !used[i] && n == cand {
                     used[i] = true;
-                    out[j] = Some(Attach::Joint(i));
+                    out[j] = Some(i);
                     break 'search;
                 }
             }
         }
     }
-    let missing: Vec<&str> = (0..NUM_JOINTS)
-        .filter(|&j| out[j].is_none())
-        .map(|j| xrmbt_core::JOINT_NAMES[j])
+    out
+}
+
+/// The error for canonical joints no source joint was found for.
+fn missing_joints(missing: &[usize], names: &[String]) -> String {
+    let missing: Vec<&str> = missing
+        .iter()
+        .map(|&j| xrmbt_core::JOINT_NAMES[j])
         .collect();
-    if missing.is_empty() {
-        Ok(out.map(|a| a.expect("checked above")))
+    format!(
+        "cannot map canonical joints [{}] to any of the source joints [{}]",
+        missing.join(", "),
+        names.join(", ")
+    )
+}
+
+/// Attach every canonical joint to a source joint by name; the error lists what is missing.
+/// For rigs whose hierarchy is known, [`map_humanoid`] also takes other spine lengths and
+/// feet without toe joints.
+pub fn map_by_name(names: &[String]) -> std::result::Result<[Attach; NUM_JOINTS], String> {
+    let found = match_names(names);
+    if found.iter().all(Option::is_some) {
+        Ok(found.map(|i| Attach::Joint(i.expect("checked above"))))
     } else {
-        Err(format!(
-            "cannot map canonical joints [{}] to any of the source joints [{}]",
-            missing.join(", "),
-            names.join(", ")
-        ))
+        let missing: Vec<usize> = (0..NUM_JOINTS).filter(|&j| found[j].is_none()).collect();
+        Err(missing_joints(&missing, names))
     }
+}
+
+/// The canonical chain from the pelvis to the head, which [`map_humanoid`] maps by structure.
+const SPINE_AND_NECK: [Joint; 4] = [Joint::Spine1, Joint::Spine2, Joint::Spine3, Joint::Neck];
+
+/// A source rig's hierarchy in its rest pose, what [`map_humanoid`] reads.
+pub struct Rig<'a> {
+    pub names: &'a [String],
+    pub parents: &'a [Option<usize>],
+    /// Rest-pose joint positions.
+    pub rest: &'a [Vec3],
+    /// Rest-pose position of the end site directly below each joint, where it has one.
+    pub end_sites: &'a [Option<Vec3>],
+}
+
+/// Attach the canonical joints to any humanoid rig: limbs, pelvis and head by name
+/// ([`match_names`]), the spine and neck by the hierarchy. The source's chain from the pelvis
+/// to the head is split where the collars branch off: the joints up to the branch are the
+/// spine, the rest the neck. Three or more spine joints give spine1, spine2 and spine3 (the
+/// first, middle and branch joint; the rotations of the others collapse into the next
+/// canonical joint), two or one are shared out over several canonical joints
+/// ([`Attach::Blend`]); the neck is the lowest neck joint (or inserted on the way to the head
+/// where there is none). A foot without a toe joint ends at its end site.
+pub fn map_humanoid(rig: &Rig) -> std::result::Result<[Attach; NUM_JOINTS], String> {
+    let n = rig.names.len();
+    if rig.parents.len() != n || rig.rest.len() != n || rig.end_sites.len() != n {
+        return Err("rig names, parents, rest positions and end sites disagree in length".into());
+    }
+    let found = match_names(rig.names);
+    let toes = [(Joint::LFoot, Joint::LAnkle), (Joint::RFoot, Joint::RAnkle)];
+    // The spine and neck are found by structure, a foot without toes by its end site.
+    let by_structure = SPINE_AND_NECK.map(Joint::index);
+    let by_end_site = |j: usize| {
+        toes.iter().any(|(foot, ankle)| {
+            foot.index() == j && found[ankle.index()].is_some_and(|a| rig.end_sites[a].is_some())
+        })
+    };
+    let missing: Vec<usize> = (0..NUM_JOINTS)
+        .filter(|&j| found[j].is_none() && !by_structure.contains(&j) && !by_end_site(j))
+        .collect();
+    if !missing.is_empty() {
+        return Err(missing_joints(&missing, rig.names));
+    }
+    // The joints not found by name are all set below.
+    let mut attach = found.map(|i| Attach::Joint(i.unwrap_or(0)));
+    for (foot, ankle) in toes {
+        let a = found[ankle.index()].expect("checked above");
+        if found[foot.index()].is_none() {
+            let end = rig.end_sites[a].expect("checked above");
+            attach[foot.index()] = Attach::Offset {
+                joint: a,
+                rest_offset: end - rig.rest[a],
+            };
+        }
+    }
+    let at = |j: Joint| found[j.index()].expect("checked above");
+    let spine = attach_spine(
+        rig,
+        at(Joint::Pelvis),
+        at(Joint::Head),
+        [at(Joint::LCollar), at(Joint::RCollar)],
+    )?;
+    for (j, a) in SPINE_AND_NECK.into_iter().zip(spine) {
+        attach[j.index()] = a;
+    }
+    Ok(attach)
+}
+
+/// Spine1, spine2, spine3 and neck on the source's pelvis → head chain (see [`map_humanoid`]).
+fn attach_spine(
+    rig: &Rig,
+    pelvis: usize,
+    head: usize,
+    collars: [usize; 2],
+) -> std::result::Result<[Attach; 4], String> {
+    let name = |i: usize| rig.names[i].as_str();
+    let ancestors = |mut i: usize| {
+        let mut out = Vec::new();
+        while let Some(p) = rig.parents[i] {
+            out.push(p);
+            i = p;
+        }
+        out
+    };
+    let above_head = ancestors(head);
+    let Some(depth) = above_head.iter().position(|&a| a == pelvis) else {
+        return Err(format!(
+            "the head {} is not below the pelvis {}",
+            name(head),
+            name(pelvis)
+        ));
+    };
+    // Bottom-up: the joints strictly between the pelvis and the head.
+    let chain: Vec<usize> = above_head[..depth].iter().rev().copied().collect();
+    let left = ancestors(collars[0]);
+    let branch = ancestors(collars[1]).into_iter().find(|a| left.contains(a));
+    let Some(branch) = branch.and_then(|b| chain.iter().position(|&c| c == b)) else {
+        return Err(format!(
+            "the collars do not branch from the spine between {} and {}",
+            name(pelvis),
+            name(head)
+        ));
+    };
+    let (spine, neck) = chain.split_at(branch + 1);
+    let next = |i: usize| {
+        chain
+            .iter()
+            .position(|&c| c == i)
+            .and_then(|k| chain.get(k + 1))
+            .copied()
+            .unwrap_or(head)
+    };
+    let bone = |i: usize| rig.rest[next(i)] - rig.rest[i];
+    // How many canonical joints each source joint carries, bottom-up, four in all.
+    let mut covers: Vec<(usize, usize)> = match *spine {
+        [a] => vec![(a, 3)],
+        [a, b] if bone(a).length() > bone(b).length() => vec![(a, 2), (b, 1)],
+        [a, b] => vec![(a, 1), (b, 2)],
+        _ => vec![
+            (spine[0], 1),
+            (spine[spine.len() / 2], 1),
+            (spine[spine.len() - 1], 1),
+        ],
+    };
+    match neck.first() {
+        Some(&n) => covers.push((n, 1)),
+        None => covers.last_mut().expect("non-empty").1 += 1,
+    }
+    let mut out = Vec::with_capacity(4);
+    let mut below = pelvis;
+    for (joint, count) in covers {
+        for k in 0..count {
+            let rest_offset = bone(joint) * (k as f32 / count as f32);
+            out.push(if k + 1 < count {
+                Attach::Blend {
+                    joint,
+                    rest_offset,
+                    below,
+                    weight: (k + 1) as f32 / count as f32,
+                }
+            } else if k == 0 {
+                Attach::Joint(joint)
+            } else {
+                Attach::Offset { joint, rest_offset }
+            });
+        }
+        below = joint;
+    }
+    Ok(out.try_into().expect("four spine joints"))
 }
 
 /// Rotation about +Y that turns the rest pose to face −Z (left side towards −X).
@@ -168,7 +350,15 @@ pub fn retarget(motion: &SourceMotion, attach: &[Attach; NUM_JOINTS]) -> Result<
         return Err(Error::Invalid(format!("invalid frame rate {}", motion.fps)));
     }
     let n_src = motion.rest.len();
-    if attach.iter().any(|a| a.joint() >= n_src) || motion.frames.iter().any(|f| f.len() != n_src) {
+    let below = |a: &Attach| match *a {
+        Attach::Blend { below, .. } => below,
+        _ => a.joint(),
+    };
+    if attach
+        .iter()
+        .any(|a| a.joint() >= n_src || below(a) >= n_src)
+        || motion.frames.iter().any(|f| f.len() != n_src)
+    {
         return Err(Error::Invalid(
             "source frames and joint mapping disagree".into(),
         ));
@@ -214,8 +404,25 @@ pub fn retarget(motion: &SourceMotion, attach: &[Attach; NUM_JOINTS]) -> Result<
     for frame in &motion.frames {
         let mut global = [Quat::IDENTITY; NUM_JOINTS];
         for j in 0..NUM_JOINTS {
-            let g = align * place(frame, j).rotation;
-            global[j] = (g * to_canonical[j]).normalize();
+            global[j] = match attach[j] {
+                Attach::Blend {
+                    joint,
+                    below,
+                    weight,
+                    ..
+                } => {
+                    // Rotations from rest, in world axes: the part of the chain's bend this
+                    // inserted joint takes.
+                    let from_rest = |s: usize| {
+                        (align * frame[s].rotation) * (align * motion.rest[s].rotation).inverse()
+                    };
+                    (from_rest(below).slerp(from_rest(joint), weight) * swing[j]).normalize()
+                }
+                _ => {
+                    let g = align * place(frame, j).rotation;
+                    (g * to_canonical[j]).normalize()
+                }
+            };
         }
         let mut l = [Quat::IDENTITY; NUM_JOINTS];
         l[0] = global[0];
