@@ -3,7 +3,7 @@
 use crate::retarget::Retargeted;
 use crate::{labels, Error, Result};
 use std::path::Path;
-use xrmbt_core::glam::{Quat, Vec3};
+use xrmbt_core::glam::{DVec3, Quat, Vec3};
 use xrmbt_core::skeleton::{mirror_local_rotations, Joint, Pose, Skeleton, NUM_JOINTS};
 
 /// Height of the toe-ball joint at ground contact, measured on the CMU ASF walks whose
@@ -55,6 +55,8 @@ pub struct MotionClip {
     pub mirrored: bool,
     /// Frames rebuilt by [`repair_glitches`] (mocap marker swaps, splices).
     pub repaired_frames: usize,
+    /// The capture floor's tilt [`MotionClip::level_floor`] removed, degrees.
+    pub floor_tilt_deg: f32,
 }
 
 impl MotionClip {
@@ -80,14 +82,108 @@ impl MotionClip {
             local,
             mirrored: false,
             repaired_frames: 0,
+            floor_tilt_deg: 0.0,
         };
         clip.repaired_frames = repair_glitches(&mut clip);
+        clip.floor_tilt_deg = clip.level_floor();
         if format == SourceFormat::Bvh {
             clip.ground();
         }
         Ok(clip)
     }
 
+    /// Level a tilted capture floor: fit a plane to the planted foot (the lower foot joint
+    /// where it moves under [`PLANTED_SPEED_MPS`]) and turn the whole motion about the
+    /// plane's centre so that the plane is horizontal. Some CMU sessions are about 1° off
+    /// (02_01, subject 8's walks: the planted feet rise 1.6–1.9 cm per metre walked). Only a
+    /// clean fit is used — samples spread over at least [`LEVEL_MIN_SPAN_M`], residuals under
+    /// [`LEVEL_MAX_RMS_M`], a tilt between 0.75° and 3° — so climbing, terrain and standing
+    /// clips stay as captured. Returns the tilt removed, in degrees (0 when none).
+    pub fn level_floor(&mut self) -> f32 {
+        let Some((normal, centre)) = self.floor_plane() else {
+            return 0.0;
+        };
+        let tilt = normal.angle_between(Vec3::Y).to_degrees();
+        if !(0.75..=3.0).contains(&tilt) {
+            return 0.0;
+        }
+        let turn = xrmbt_core::rotation::rotation_between(normal, Vec3::Y);
+        for (root, local) in self.root.iter_mut().zip(self.local.iter_mut()) {
+            *root = centre + turn * (*root - centre);
+            local[0] = (turn * local[0]).normalize();
+        }
+        tilt
+    }
+
+    /// The plane through the planted-foot samples (its upward normal and centre), where the
+    /// samples fit one.
+    fn floor_plane(&self) -> Option<(Vec3, Vec3)> {
+        let feet = [Joint::LFoot.index(), Joint::RFoot.index()];
+        let poses: Vec<Pose> = (0..self.frames()).map(|t| self.pose(t)).collect();
+        let mut samples = Vec::new();
+        for w in poses.windows(2) {
+            let lower = feet
+                .into_iter()
+                .min_by(|&a, &b| w[1].positions[a].y.total_cmp(&w[1].positions[b].y))
+                .expect("two feet");
+            let speed = (w[1].positions[lower] - w[0].positions[lower]).length() * self.fps;
+            if speed < PLANTED_SPEED_MPS {
+                samples.push(w[1].positions[lower].as_dvec3());
+            }
+        }
+        if samples.len() < 10 {
+            return None;
+        }
+        // The slope is measured only along horizontal directions the samples spread over:
+        // a straight walk shows its slope along the walk, not across the 20 cm between feet.
+        let n = samples.len() as f64;
+        let mean = samples.iter().copied().sum::<DVec3>() / n;
+        let (mut sxx, mut sxz, mut szz) = (0.0, 0.0, 0.0);
+        for p in &samples {
+            let d = *p - mean;
+            sxx += d.x * d.x;
+            sxz += d.x * d.z;
+            szz += d.z * d.z;
+        }
+        let angle = 0.5 * (2.0 * sxz).atan2(sxx - szz);
+        let axes = [
+            DVec3::new(angle.cos(), 0.0, angle.sin()),
+            DVec3::new(-angle.sin(), 0.0, angle.cos()),
+        ];
+        let mut slope = DVec3::ZERO;
+        for axis in axes {
+            let along: Vec<f64> = samples.iter().map(|p| (*p - mean).dot(axis)).collect();
+            let span = along.iter().fold(f64::MIN, |a, &b| a.max(b))
+                - along.iter().fold(f64::MAX, |a, &b| a.min(b));
+            if span >= LEVEL_MIN_SPAN_M as f64 {
+                let cov: f64 = along
+                    .iter()
+                    .zip(&samples)
+                    .map(|(u, p)| u * (p.y - mean.y))
+                    .sum();
+                let var: f64 = along.iter().map(|u| u * u).sum();
+                slope += axis * (cov / var);
+            }
+        }
+        if slope == DVec3::ZERO {
+            return None;
+        }
+        let rms = (samples
+            .iter()
+            .map(|p| {
+                let d = *p - mean;
+                (d.y - slope.x * d.x - slope.z * d.z).powi(2)
+            })
+            .sum::<f64>()
+            / n)
+            .sqrt();
+        (rms < LEVEL_MAX_RMS_M as f64).then(|| {
+            (
+                Vec3::new(-slope.x as f32, 1.0, -slope.z as f32).normalize(),
+                mean.as_vec3(),
+            )
+        })
+    }
     /// Put the floor under the feet: the 2nd percentile of the lower foot joint's height
     /// goes to [`FOOT_CONTACT_HEIGHT`]. For BVH, whose files carry no reliable floor (the
     /// iClone conversions place the root at different heights from file to file).
@@ -172,6 +268,13 @@ impl MotionClip {
         m
     }
 }
+
+/// A foot joint slower than this is planted (a walking foot's swing is over 2 m/s).
+pub const PLANTED_SPEED_MPS: f32 = 0.25;
+/// The planted feet must spread this far for a floor tilt to be measured.
+pub const LEVEL_MIN_SPAN_M: f32 = 1.5;
+/// Planted feet further than this (RMS) from one plane are not on one floor.
+pub const LEVEL_MAX_RMS_M: f32 = 0.015;
 
 /// Joint speeds above this are mocap glitches, not motion (a sprinter's foot peaks near 15 m/s).
 pub const GLITCH_SPEED_MPS: f32 = 18.0;
@@ -359,6 +462,7 @@ mod tests {
                 .collect(),
             mirrored: false,
             repaired_frames: 0,
+            floor_tilt_deg: 0.0,
         };
         let fast = clip.played_at(2.0).unwrap();
         assert_eq!(fast.frames(), 5);
@@ -389,6 +493,7 @@ pub struct ClipStats {
     pub max_joint_speed_mps: f32,
     pub bone_length_cv_max: f32,
     pub repaired_frames: usize,
+    pub floor_tilt_deg: f32,
     pub action: String,
     pub description: String,
 }
@@ -440,6 +545,7 @@ impl MotionClip {
             max_joint_speed_mps: max_speed,
             bone_length_cv_max: cv_max,
             repaired_frames: self.repaired_frames,
+            floor_tilt_deg: self.floor_tilt_deg,
             action: self.action.clone(),
             description: self.description.clone(),
         }

@@ -10,7 +10,7 @@ use xrmbt_sim::motion::{find_clips, load_clip};
 fn every_clip_is_a_plausible_subject_on_the_floor() {
     let Some(dir) = mocap_dir() else { return };
     let clips = find_clips(&dir).unwrap();
-    assert!(clips.len() >= 80, "found only {} clips", clips.len());
+    assert!(clips.len() >= 170, "found only {} clips", clips.len());
     let mut formats = std::collections::BTreeSet::new();
     for path in clips {
         let clip = load_clip(&path).unwrap_or_else(|e| panic!("{e}"));
@@ -71,4 +71,38 @@ fn mirroring_swaps_sides_and_keeps_the_checks() {
     let (s, ms) = (clip.stats(), m.stats());
     assert!((s.height_m - ms.height_m).abs() < 1e-4);
     assert!((s.foot_floor_median_cm - ms.foot_floor_median_cm).abs() < 1e-2);
+}
+
+/// The hierarchy-aware mapping attaches every rig the name mapping could map (the iClone
+/// clips) exactly as the name mapping does, so their import is unchanged; the Daz rigs, which
+/// the names alone cannot map, drop their prepended T-pose frame and the one after it.
+#[test]
+fn every_bvh_rig_maps_as_by_name_where_names_suffice() {
+    let Some(dir) = mocap_dir() else { return };
+    let mut by_name = 0;
+    let mut daz = 0;
+    for path in find_clips(&dir).unwrap() {
+        if path.extension().is_none_or(|e| e != "bvh") {
+            continue;
+        }
+        let text = std::fs::read_to_string(&path).unwrap();
+        let parsed = xrmbt_sim::bvh::parse(&path, &text).unwrap();
+        let (source, attach) = xrmbt_sim::bvh::to_source(&path, &parsed).unwrap();
+        match xrmbt_sim::retarget::map_by_name(&source.names) {
+            Ok(names) => {
+                assert_eq!(attach, names, "{}", path.display());
+                by_name += 1;
+            }
+            Err(_) => {
+                assert_eq!(
+                    source.frames.len() + 2,
+                    parsed.values.len(),
+                    "{}: the T-pose frame and the one blended from it are dropped",
+                    path.display()
+                );
+                daz += 1;
+            }
+        }
+    }
+    assert!(by_name >= 40 && daz >= 80, "{by_name} by name, {daz} Daz");
 }
