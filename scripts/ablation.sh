@@ -41,6 +41,6 @@ for row in "${rows[@]}"; do
   scripts/ship-weights.sh "$synth" "$run" "out/models/ablation$steps-$row"
 done
 for row in "${rows[@]}"; do
-  $x eval --weights "out/models/ablation$steps-$row" --mocap ../shared/data/mocap --subjects cmu_02,cmu_07 \
+  $x eval --weights "out/models/ablation$steps-$row" --mocap ../shared/data/mocap --split validation \
     --out "out/ablation$steps-$row.json" --action-table --max-frames 600
 done

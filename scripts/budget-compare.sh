@@ -23,6 +23,6 @@ for r in realtime paper regression; do
   scripts/ship-weights.sh "$run" "$run-mpe1" "out/models/budget$minutes-$r"
 done
 for r in realtime regression paper; do
-  $x eval --weights "out/models/budget$minutes-$r" --mocap ../shared/data/mocap --subjects cmu_02,cmu_07 \
+  $x eval --weights "out/models/budget$minutes-$r" --mocap ../shared/data/mocap --split validation \
     --out "out/budget$minutes-$r.json" --max-frames "$frames"
 done

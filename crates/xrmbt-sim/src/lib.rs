@@ -17,6 +17,7 @@ pub mod motion;
 pub mod raster;
 pub mod retarget;
 pub mod sensor;
+pub mod split;
 
 pub use error::{Error, Result};
 pub use motion::{load_clip, MotionClip, SourceFormat};

@@ -8,8 +8,10 @@ use xrmbt_core::Rng;
 use xrmbt_sim::anny::find_wheel;
 use xrmbt_sim::body::{Body, BodyModel, BodyShape};
 use xrmbt_sim::devices::DeviceConfig;
+use xrmbt_sim::labels::label_for;
 use xrmbt_sim::motion::{find_clips, load_clip};
 use xrmbt_sim::sensor::{DepthMode, DepthSensor, Room, SensorConfig, SensorFrame};
+use xrmbt_sim::split::{Part, SubjectSplit};
 
 /// Value of `--name VALUE` in `args`.
 pub fn flag<'a>(args: &[&'a str], name: &str) -> Option<&'a str> {
@@ -29,7 +31,7 @@ pub fn table(args: &[&str]) -> Result<(), String> {
     let dir = args.first().ok_or("data table needs a folder")?;
     let clips = find_clips(Path::new(dir)).map_err(|e| e.to_string())?;
     let mut out = String::from(
-        "| clip | format | subject | action | frames | duration s | height m | foot-floor median cm | max joint speed m/s | bone-length CV max | repaired frames | ok |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n",
+        "| clip | format | subject | action | frames | duration s | height m | foot-floor median cm | max joint speed m/s | bone-length CV max | repaired frames | floor levelled ° | ok |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
     );
     let mut failures = 0;
     for path in &clips {
@@ -48,7 +50,7 @@ pub fn table(args: &[&str]) -> Result<(), String> {
             && (!walking || (0.0..=6.0).contains(&s.foot_floor_median_cm));
         failures += usize::from(!ok);
         out.push_str(&format!(
-            "| {} | {} | {} | {} | {} | {:.1} | {:.3} | {:.1} | {:.2} | {:.5} | {} | {} |\n",
+            "| {} | {} | {} | {} | {} | {:.1} | {:.3} | {:.1} | {:.2} | {:.5} | {} | {:.1} | {} |\n",
             s.name,
             s.format,
             s.subject,
@@ -60,6 +62,7 @@ pub fn table(args: &[&str]) -> Result<(), String> {
             s.max_joint_speed_mps,
             s.bone_length_cv_max,
             s.repaired_frames,
+            s.floor_tilt_deg,
             if ok { "yes" } else { "**no**" }
         ));
     }
@@ -243,18 +246,19 @@ pub fn build(args: &[&str]) -> Result<(), String> {
         },
         other => return Err(format!("--depth: `{other}` is not rendered or surface")),
     };
-    let val: Vec<String> = flag(args, "--val-subjects")
-        .unwrap_or("cmu_02,cmu_07")
-        .split(',')
-        .map(str::to_string)
-        .collect();
+    // Validation subjects go to val.bin; test subjects are left out of the dataset altogether.
+    let split = match flag(args, "--split") {
+        Some(file) => SubjectSplit::load(Path::new(file)).map_err(|e| e.to_string())?,
+        None => SubjectSplit::standard(),
+    };
     let wheel =
         find_wheel().ok_or("no Anny wheel: run scripts/fetch-anny.sh (or set XRMBT_ANNY_WHEEL)")?;
     std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
-    let paths = find_clips(Path::new(dir)).map_err(|e| e.to_string())?;
+    let mut paths = find_clips(Path::new(dir)).map_err(|e| e.to_string())?;
     if paths.is_empty() {
         return Err(format!("no clips under {dir}"));
     }
+    paths.retain(|p| !split.contains(Part::Test, &label_for(p).subject));
     let started = std::time::Instant::now();
     // Jobs: every clip, as captured and mirrored, at every speed, on `shapes` random bodies
     // each. With the default single speed the jobs (and their seeds) are those of before.
@@ -322,14 +326,14 @@ pub fn build(args: &[&str]) -> Result<(), String> {
     let (val_seqs, train_seqs): (Vec<_>, Vec<_>) = results
         .into_iter()
         .map(|r| r.1)
-        .partition(|(s, _)| val.contains(&s.subject));
+        .partition(|(s, _)| split.contains(Part::Validation, &s.subject));
     let subjects = |v: &[(xrmbt_sim::dataset::Sequence, Vec<f32>)]| {
         let mut s: Vec<String> = v.iter().map(|x| x.0.subject.clone()).collect();
         s.sort();
         s.dedup();
         s
     };
-    let split = serde_json::json!({ "train": subjects(&train_seqs), "val": subjects(&val_seqs), "seed": seed, "shapes_per_clip": shapes, "speeds": speeds, "mirrored": true, "depth": format!("{:?}", sensor.mode) });
+    let split = serde_json::json!({ "train": subjects(&train_seqs), "validation": subjects(&val_seqs), "test_left_out": split.test, "seed": seed, "shapes_per_clip": shapes, "speeds": speeds, "mirrored": true, "depth": format!("{:?}", sensor.mode) });
     std::fs::write(
         out.join("split.json"),
         serde_json::to_string_pretty(&split).map_err(|e| e.to_string())?,

@@ -17,8 +17,17 @@ use xrmbt_nn::pipeline::{FrameInput, Pipeline};
 use xrmbt_sim::anny::find_wheel;
 use xrmbt_sim::body::{BodyModel, BodyShape};
 use xrmbt_sim::devices::DeviceConfig;
+use xrmbt_sim::labels::label_for;
 use xrmbt_sim::motion::{find_clips, load_clip};
 use xrmbt_sim::sensor::{DepthSensor, Room, SensorConfig};
+use xrmbt_sim::split::{Part, SubjectSplit};
+
+/// FNV-1a of a clip's name: its body's seed.
+fn name_hash(name: &str) -> u64 {
+    name.bytes().fold(0xcbf2_9ce4_8422_2325, |h, b| {
+        (h ^ b as u64).wrapping_mul(0x0100_0000_01b3)
+    })
+}
 
 /// The metrics of one method, as `results.json` writes them.
 #[derive(Clone, Debug, Default, serde::Serialize)]
@@ -85,8 +94,19 @@ pub fn eval(args: &[&str]) -> Result<(), String> {
     let out = PathBuf::from(flag(args, "--out").ok_or("eval needs --out results.json")?);
     let seed: u64 = number(args, "--seed", 1)?;
     let max_frames: usize = number(args, "--max-frames", usize::MAX)?;
+    // `--split train|validation|test` (split.json) and/or `--subjects a,b`: the clips scored.
+    let part = flag(args, "--split")
+        .map(|p| Part::parse(p).map_err(|e| format!("--split: {e}")))
+        .transpose()?;
+    let split = SubjectSplit::standard();
     let subjects: Option<Vec<String>> =
         flag(args, "--subjects").map(|s| s.split(',').map(str::to_string).collect());
+    let scored = |subject: &str| {
+        part.is_none_or(|p| split.contains(p, subject))
+            && subjects
+                .as_ref()
+                .is_none_or(|s| s.iter().any(|x| x == subject))
+    };
     // Networks only (as published); the product pipeline's hand alignment is applied below to
     // give the `xrmbt` row, with `xrmbt_raw` showing the networks alone.
     let mut synth_only = Pipeline::new(
@@ -174,16 +194,12 @@ pub fn eval(args: &[&str]) -> Result<(), String> {
     let mut frames_total = 0;
     let mut clips_done = 0;
     let started = std::time::Instant::now();
-    paths.retain(|p| p.exists());
-    for (ci, path) in paths.iter().enumerate() {
+    paths.retain(|p| p.exists() && scored(&label_for(p).subject));
+    for path in &paths {
         let clip = load_clip(path).map_err(|e| e.to_string())?;
-        if subjects
-            .as_ref()
-            .is_some_and(|s| !s.contains(&clip.subject))
-        {
-            continue;
-        }
-        let mut rng = Rng::new(seed ^ (ci as u64 + 1).wrapping_mul(0x9E37_79B9_7F4A_7C15));
+        // The body is drawn from the clip's name, so adding clips to the folder changes no
+        // other clip's body.
+        let mut rng = Rng::new(seed ^ name_hash(&clip.name).wrapping_mul(0x9E37_79B9_7F4A_7C15));
         let shape = BodyShape::random_adult(&mut rng);
         let body = model
             .body(&shape)
@@ -337,8 +353,7 @@ pub fn eval(args: &[&str]) -> Result<(), String> {
         }
         methods.insert(name.to_string(), m);
     }
-    let json =
-        serde_json::json!({ "clips": clips_done, "frames": frames_total, "methods": methods });
+    let json = serde_json::json!({ "split": part.map_or("all", Part::name), "subjects": subjects, "clips": clips_done, "frames": frames_total, "methods": methods });
     std::fs::write(
         &out,
         serde_json::to_string_pretty(&json).map_err(|e| e.to_string())?,

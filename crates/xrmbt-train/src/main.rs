@@ -8,7 +8,7 @@ const USAGE: &str = "usage:
   xrmbt data inspect FILE                       one clip's checks as JSON
   xrmbt data render FILE --frame N --out OUT.png [--body-seed S]
   xrmbt data table DIR [--out docs/DATA-table.md]  the checks of every clip under DIR
-  xrmbt data build DIR --out OUT_DIR [--shapes K] [--seed S] [--val-subjects a,b] [--depth rendered|surface] [--surface-points N]
+  xrmbt data build DIR --out OUT_DIR [--shapes K] [--seed S] [--speeds 0.8,1,1.25] [--split FILE] [--depth rendered|surface] [--surface-points N]
   xrmbt data sequence CLIP --out DIR [--frames N] [--body-seed S] [--depth-u16]
   xrmbt data avatar --out FILE.glb [--body-seed S] [--decimate CELL_M]
                                                the Anny body as a skinned glTF (demo avatar)
@@ -20,7 +20,7 @@ const USAGE: &str = "usage:
         [--minutes M] [--mpe-latent D] [--mpe-blocks N] [--spc-encoder 64,128,256]
         [--spc-decoder 128,64] [--spc-feature F] [--pos-weight 0.01] [--ce-weight 0.1] [--spc-weight 0.01]
                                                SPC + MPE on the frozen synthesis (resumes RUN)
-  xrmbt eval --weights DIR --mocap DIR --out results.json [--action-table] [--subjects a,b]
+  xrmbt eval --weights DIR --mocap DIR --out results.json [--action-table] [--split train|validation|test] [--subjects a,b]
         [--max-frames N] [--seed S] [--residual-smoothing A]   IK baseline, AGRoL and XR-MBT on simulated headsets
   xrmbt track SEQUENCE_DIR --out FILE.json [--weights DIR] [--no-depth]
                                                the SDK tracker, natively, over a sequence";

@@ -62,6 +62,33 @@ fn malformed_input_is_a_clear_error_not_a_panic() {
         "1,-0.5",
     ]);
     assert!(!ok && err.contains("--speeds: `-0.5`"), "{err}");
+    let split = dir.join("split.json");
+    std::fs::write(&split, r#"{"train":["a"],"validation":["a"],"test":["b"]}"#).unwrap();
+    let (ok, _, err) = xrmbt(&[
+        "data",
+        "build",
+        dir.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--split",
+        split.to_str().unwrap(),
+    ]);
+    assert!(!ok && err.contains("subject a is in two parts"), "{err}");
+    let (ok, _, err) = xrmbt(&[
+        "eval",
+        "--weights",
+        "w",
+        "--mocap",
+        "m",
+        "--out",
+        "o.json",
+        "--split",
+        "dev",
+    ]);
+    assert!(
+        !ok && err.contains("--split: `dev` is not a split"),
+        "{err}"
+    );
     let (ok, _, err) = xrmbt(&["data", "frobnicate"]);
     assert!(!ok && err.contains("usage"), "{err}");
     std::fs::remove_dir_all(&dir).ok();
