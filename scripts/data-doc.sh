@@ -13,6 +13,30 @@ $x data table "$mocap" --out out/data-table.md
 $x data render "$mocap/cmu_asfamc/01/01_02.amc" --frame legs --out docs/img/render-asfamc-01_02.png 2> out/render-asf.log
 $x data render "$mocap/cmu_bvh_iclone/005/005_04.bvh" --frame legs --out docs/img/render-bvh-005_04.png 2> out/render-bvh.log
 $x data render "$mocap/deepmimic/humanoid3d_kick.txt" --frame legs --out docs/img/render-deepmimic-kick.png 2> out/render-dm.log
+$x data render "$mocap/cmu_bvh_daz/10/10_01.bvh" --frame legs --out docs/img/render-daz-10_01.png 2> out/render-daz.log
+# Minutes and clips per subject, by part of split.json.
+split_table=$(python3 - out/data-table.md crates/xrmbt-sim/split.json <<'PY'
+import json, sys
+rows = [l.split('|') for l in open(sys.argv[1]) if l.startswith('| ') and not l.startswith('| clip')]
+split = json.load(open(sys.argv[2]))
+part = lambda s: 'test' if s in split['test'] else 'validation' if s in split['validation'] else 'train'
+subjects = {}
+for r in rows:
+    s = r[3].strip()
+    n, sec, actions = subjects.get(s, (0, 0.0, set()))
+    subjects[s] = (n + 1, sec + float(r[6]), actions | {r[4].strip()})
+print('| part | subject | clips | minutes | actions |')
+print('|---|---|---|---|---|')
+for p in ['train', 'validation', 'test']:
+    total = [0, 0.0]
+    for s in sorted(subjects):
+        if part(s) == p:
+            n, sec, actions = subjects[s]
+            total[0] += n; total[1] += sec
+            print(f'| {p} | {s} | {n} | {sec / 60:.1f} | {", ".join(sorted(actions))} |')
+    print(f'| **{p}** | all | **{total[0]}** | **{total[1] / 60:.1f}** | |')
+PY
+)
 start=$(date +%s.%N)
 $x data build "$mocap" --out out/dataset 2> out/build.log
 end=$(date +%s.%N)
@@ -30,11 +54,12 @@ Every number below comes from that run; rerun it to regenerate this page.
 
 ## Import checks, every clip
 
-\`xrmbt data table $mocap\` imports each clip (ASF/AMC, iClone BVH, DeepMimic), retargets it
+\`xrmbt data table $mocap\` imports each clip (ASF/AMC, iClone and Daz-friendly BVH, DeepMimic), retargets it
 to the canonical 22-joint skeleton at 60 fps (Y up, metres, facing −Z) and measures:
 standing height of the retargeted subject (rest T-pose, head top to sole), the median over
 frames of the lower foot joint's height above the floor, the largest joint speed, the largest
-coefficient of variation of a bone's length, and how many frames the glitch repair rebuilt.
+coefficient of variation of a bone's length, how many frames the glitch repair rebuilt and
+the capture floor's tilt the import levelled.
 Acceptance: height in [1.45, 2.05] m, bone CV < 0.01, speed < 20 m/s, and for walking clips
 foot-floor median in [0, 6] cm.
 
@@ -49,6 +74,30 @@ Notes on what the importers do (all visible in the code and its tests):
   speeds above 18 m/s are rebuilt by interpolating the local rotations between the good frames
   on either side (±3 frames of margin, so a step becomes a 0.1 s transition); the count is in the
   "repaired frames" column. Nothing else is changed.
+- **Other rigs.** The BVH importer maps the limbs, pelvis and head by name and the spine by
+  the hierarchy: the joints between the pelvis and the head, split where the collars branch
+  off. Three or more spine joints give spine1, spine2 and spine3 (the first, the middle and
+  the branch joint; the others' rotations fold into the canonical joint above them); the Daz
+  rig's two (abdomen, chest) are shared out: the longer bone carries two canonical joints, the
+  lower one at the source joint with half its rotation, the upper one halfway along the bone
+  with all of it. The neck is the lowest neck joint (3dsMax-friendly: LowerNeck; the upper
+  neck's rotation folds into the head). A foot without a toe joint (Daz's \`lFoot\` has only
+  an end site) puts the canonical foot joint at the end site. Tests:
+  \`crates/xrmbt-sim/tests/bvh_rigs.rs\` (two, three and four spine joints, one and no neck,
+  no toes, extra finger and eye joints: every canonical joint within 1° of a known pose).
+- **Prepended frames.** The iClone files start with their T-pose rest, which is used as the
+  rest and dropped. The Daz-friendly files start with a T-pose frame (every joint within 11°
+  of the hierarchy's rest) and a frame blended halfway from it (the wrists then jump 30 cm,
+  18 m/s, to the next frame); a first frame within 20° of rest from which some joint turns
+  more than 20° in one frame is dropped, and the next one too where it jumps again. A
+  capture that merely starts in a T-pose keeps its frames.
+- **Tilted floors.** Some CMU sessions' floors are about 1° off level in the capture frame:
+  in 02_01, 007_02 and subject 8's walks the planted foot rises 1.6–1.9 cm per metre walked.
+  Every clip's planted feet (the lower foot joint where it moves under 0.25 m/s) are fitted
+  with a plane, along the horizontal directions they spread over 1.5 m or more; where they
+  fit one (RMS under 1.5 cm) tilted 0.75–3°, the whole motion is turned about the plane's
+  centre to level it (the "floor levelled" column). Climbing, terrain, dance and standing
+  clips fit no plane or spread too little and stay as captured.
 - **"walk on uneven terrain"** (subject 3) is classed \`terrain\`, not \`walking\`: the subject
   walks on raised blocks, so the feet are 23–32 cm above the capture floor most of the time
   (their lowest point, 5 cm, shows the floor itself is right).
@@ -79,10 +128,28 @@ DeepMimic, humanoid3d_kick, frame $(frame_of out/render-dm.log):
 
 ![DeepMimic](img/render-deepmimic-kick.png)
 
+Daz-friendly BVH, 10_01 (soccer kick), frame $(frame_of out/render-daz.log):
+\`xrmbt data render $mocap/cmu_bvh_daz/10/10_01.bvh --frame legs --out docs/img/render-daz-10_01.png\`
+
+![Daz-friendly BVH](img/render-daz-10_01.png)
+
+## The split
+
+\`crates/xrmbt-sim/split.json\` splits the subjects three ways. **Test** (cmu_02, cmu_07, as
+before): reported, never used to choose anything, and not in the dataset at all. **Validation**:
+every choice of recipe, step count, seed and draw is made here (\`val.bin\`, \`xrmbt eval
+--split validation\`). **Train**: the rest, and any subject named nowhere (\`train.bin\`).
+Until 2026-12-16 there was no validation split: every choice was made on cmu_02 and cmu_07,
+so figures in \`docs/RESULTS.md\` from before that date on those subjects are not clean test
+figures.
+
+${split_table}
+
 ## The dataset
 
-\`xrmbt data build $mocap --out out/dataset\` (defaults: every clip as captured and mirrored,
-one random adult Anny body each, seed 1, validation subjects cmu_02 and cmu_07, 2 threads):
+\`xrmbt data build $mocap --out out/dataset\` (defaults: every clip of the train and validation
+subjects as captured and mirrored, one random adult Anny body each, seed 1, the split of
+\`split.json\`, 2 threads):
 
 - time: **${build_s} s** for the whole folder
 - size: **${size}** (\`out/dataset/train.bin\`, \`val.bin\`, \`split.json\`)
@@ -92,6 +159,14 @@ Each frame record holds the 3-point joint poses (from noisy simulated devices), 
 features, the ground-truth local 6D rotations and joint positions, the depth sensor pose,
 100 sampled points with labels and the valid-point count; see
 \`crates/xrmbt-sim/src/dataset.rs\` for the layout.
+
+Variants: \`--shapes K\` draws K random bodies per clip (each clip and its mirror rendered K
+times); \`--depth surface [--surface-points N]\` replaces the headset-rendered depth by the
+paper's simulation, N points (default 1,000) sampled uniformly over the whole skinned surface,
+then the same noise, outliers, body filter and P points (the depth-simulation row of the
+ablation in \`docs/RESULTS.md\`); \`--speeds 0.8,1,1.25\` also plays every clip (and its
+mirror) 0.8 and 1.25 times as fast, resampled in time at the same 60 fps, each on its own
+random body; \`--split FILE\` takes another split.
 
 ## Simulator defaults and where they come from
 

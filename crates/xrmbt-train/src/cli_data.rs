@@ -333,10 +333,10 @@ pub fn build(args: &[&str]) -> Result<(), String> {
         s.dedup();
         s
     };
-    let split = serde_json::json!({ "train": subjects(&train_seqs), "validation": subjects(&val_seqs), "test_left_out": split.test, "seed": seed, "shapes_per_clip": shapes, "speeds": speeds, "mirrored": true, "depth": format!("{:?}", sensor.mode) });
+    let record = serde_json::json!({ "train": subjects(&train_seqs), "validation": subjects(&val_seqs), "test_left_out": split.test, "seed": seed, "shapes_per_clip": shapes, "speeds": speeds, "mirrored": true, "depth": format!("{:?}", sensor.mode) });
     std::fs::write(
         out.join("split.json"),
-        serde_json::to_string_pretty(&split).map_err(|e| e.to_string())?,
+        serde_json::to_string_pretty(&record).map_err(|e| e.to_string())?,
     )
     .map_err(|e| e.to_string())?;
     let train_frames =
