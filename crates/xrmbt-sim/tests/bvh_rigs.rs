@@ -276,6 +276,17 @@ fn known_pose() -> [Quat; 22] {
     ]
 }
 
+/// Mixamo's (and CMU MotionBuilder-friendly) names for [`limbs`].
+const MIXAMO_LIMBS: [[&str; 2]; 7] = [
+    ["LeftUpLeg", "RightUpLeg"],
+    ["LeftLeg", "RightLeg"],
+    ["LeftFoot", "RightFoot"],
+    ["LeftShoulder", "RightShoulder"],
+    ["LeftArm", "RightArm"],
+    ["LeftForeArm", "RightForeArm"],
+    ["LeftHand", "RightHand"],
+];
+
 /// Legs and arms named `names[k][side]` for hip, knee, ankle, collar, shoulder, elbow, wrist,
 /// on the canonical bone lengths; the collars hang from `collar_parent`.
 fn limbs(
@@ -459,20 +470,7 @@ fn four_spine_joints_and_a_lower_neck() {
         ("Neck", "LowerNeck", [0.0, 10.5, 0.0]),
         ("Head", "Neck", [0.0, 9.0, 0.0]),
     ];
-    spec.extend(limbs(
-        "Hips",
-        "Chest2",
-        [
-            ["LeftUpLeg", "RightUpLeg"],
-            ["LeftLeg", "RightLeg"],
-            ["LeftFoot", "RightFoot"],
-            ["LeftShoulder", "RightShoulder"],
-            ["LeftArm", "RightArm"],
-            ["LeftForeArm", "RightForeArm"],
-            ["LeftHand", "RightHand"],
-        ],
-        12.0,
-    ));
+    spec.extend(limbs("Hips", "Chest2", MIXAMO_LIMBS, 12.0));
     spec.extend([
         ("LeftToeBase", "LeftFoot", [0.0, -6.0, -13.0]),
         ("RightToeBase", "RightFoot", [0.0, -6.0, -13.0]),
@@ -526,20 +524,7 @@ fn one_spine_joint_and_no_neck() {
         ("Spine", "Hips", [0.0, 11.0, 0.0]),
         ("Head", "Spine", [0.0, 40.0, 0.0]),
     ];
-    spec.extend(limbs(
-        "Hips",
-        "Spine",
-        [
-            ["LeftUpLeg", "RightUpLeg"],
-            ["LeftLeg", "RightLeg"],
-            ["LeftFoot", "RightFoot"],
-            ["LeftShoulder", "RightShoulder"],
-            ["LeftArm", "RightArm"],
-            ["LeftForeArm", "RightForeArm"],
-            ["LeftHand", "RightHand"],
-        ],
-        30.0,
-    ));
+    spec.extend(limbs("Hips", "Spine", MIXAMO_LIMBS, 30.0));
     // A pose whose spine and neck joints all turn alike, as one spine joint can show.
     let share = Quat::from_rotation_x(0.1) * Quat::from_rotation_y(0.05);
     let mut want = known_pose();

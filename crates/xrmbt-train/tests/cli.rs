@@ -52,27 +52,15 @@ fn malformed_input_is_a_clear_error_not_a_panic() {
     let (ok, _, err) = xrmbt(&["data", "inspect", "/no/such/file.bvh"]);
     assert!(!ok && err.contains("No such file"), "{err}");
     let out = dir.join("built");
-    let (ok, _, err) = xrmbt(&[
-        "data",
-        "build",
-        dir.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-        "--speeds",
-        "1,-0.5",
-    ]);
+    let build = |flag: &str, value: &str| {
+        let (dir, out) = (dir.to_str().unwrap(), out.to_str().unwrap());
+        xrmbt(&["data", "build", dir, "--out", out, flag, value])
+    };
+    let (ok, _, err) = build("--speeds", "1,-0.5");
     assert!(!ok && err.contains("--speeds: `-0.5`"), "{err}");
     let split = dir.join("split.json");
     std::fs::write(&split, r#"{"train":["a"],"validation":["a"],"test":["b"]}"#).unwrap();
-    let (ok, _, err) = xrmbt(&[
-        "data",
-        "build",
-        dir.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-        "--split",
-        split.to_str().unwrap(),
-    ]);
+    let (ok, _, err) = build("--split", split.to_str().unwrap());
     assert!(!ok && err.contains("subject a is in two parts"), "{err}");
     let (ok, _, err) = xrmbt(&[
         "eval",
