@@ -97,14 +97,14 @@ impl MotionClip {
     /// plane's centre so that the plane is horizontal. Some CMU sessions are about 1° off
     /// (02_01, subject 8's walks: the planted feet rise 1.6–1.9 cm per metre walked). Only a
     /// clean fit is used — samples spread over at least [`LEVEL_MIN_SPAN_M`], residuals under
-    /// [`LEVEL_MAX_RMS_M`], a tilt between 0.75° and 3° — so climbing, terrain and standing
+    /// [`LEVEL_MAX_RMS_M`], a tilt between [`LEVEL_MIN_TILT_DEG`] and [`LEVEL_MAX_TILT_DEG`] — so climbing, terrain and standing
     /// clips stay as captured. Returns the tilt removed, in degrees (0 when none).
     pub fn level_floor(&mut self) -> f32 {
         let Some((normal, centre)) = self.floor_plane() else {
             return 0.0;
         };
         let tilt = normal.angle_between(Vec3::Y).to_degrees();
-        if !(0.75..=3.0).contains(&tilt) {
+        if !(LEVEL_MIN_TILT_DEG..=LEVEL_MAX_TILT_DEG).contains(&tilt) {
             return 0.0;
         }
         let turn = xrmbt_core::rotation::rotation_between(normal, Vec3::Y);
@@ -184,6 +184,7 @@ impl MotionClip {
             )
         })
     }
+
     /// Put the floor under the feet: the 2nd percentile of the lower foot joint's height
     /// goes to [`FOOT_CONTACT_HEIGHT`]. For BVH, whose files carry no reliable floor (the
     /// iClone conversions place the root at different heights from file to file).
@@ -275,6 +276,10 @@ pub const PLANTED_SPEED_MPS: f32 = 0.25;
 pub const LEVEL_MIN_SPAN_M: f32 = 1.5;
 /// Planted feet further than this (RMS) from one plane are not on one floor.
 pub const LEVEL_MAX_RMS_M: f32 = 0.015;
+/// Smaller tilts are within the fit's noise (0.3–0.6° on DeepMimic's synthetic floors).
+pub const LEVEL_MIN_TILT_DEG: f32 = 0.75;
+/// Larger ones are a slope the subject walked on, not a capture frame off level.
+pub const LEVEL_MAX_TILT_DEG: f32 = 3.0;
 
 /// Joint speeds above this are mocap glitches, not motion (a sprinter's foot peaks near 15 m/s).
 pub const GLITCH_SPEED_MPS: f32 = 18.0;
@@ -442,6 +447,53 @@ mod tests {
         assert!((r[1].x - 0.5).abs() < 1e-6);
         assert!(l2[1][3].abs_diff_eq(Quat::from_rotation_y(0.05), 1e-5));
         assert!(l[2][0].abs_diff_eq(Quat::from_rotation_y(0.4), 1e-5));
+    }
+
+    /// A T-posed body stepping 30 cm at a time along −Z on a floor rising 2 cm per metre
+    /// (1.15°): levelling removes the tilt and leaves the planted feet at one height; the
+    /// same steps on a level floor, or in place, are left alone.
+    #[test]
+    fn a_tilted_floor_is_levelled_and_a_level_one_kept() {
+        let steps = |rise: f32, stride: f32| {
+            let root: Vec<Vec3> = (0..120)
+                .map(|t| {
+                    let z = -stride * (t / 10) as f32;
+                    Vec3::new(0.0, 0.97 - rise * z, z)
+                })
+                .collect();
+            MotionClip {
+                name: "steps".into(),
+                subject: "test".into(),
+                description: String::new(),
+                action: "walking".into(),
+                format: SourceFormat::Bvh,
+                fps: MODEL_FPS,
+                skeleton: Skeleton::default(),
+                head_top: Vec3::Y,
+                local: vec![[Quat::IDENTITY; NUM_JOINTS]; root.len()],
+                root,
+                mirrored: false,
+                repaired_frames: 0,
+                floor_tilt_deg: 0.0,
+            }
+        };
+        let mut tilted = steps(0.02, 0.3);
+        let tilt = tilted.level_floor();
+        assert!((tilt - 0.02f32.atan().to_degrees()).abs() < 0.05, "{tilt}");
+        let feet: Vec<f32> = (0..tilted.frames())
+            .map(|t| tilted.pose(t).positions[Joint::LFoot.index()].y)
+            .collect();
+        let (lo, hi) = feet
+            .iter()
+            .fold((f32::MAX, f32::MIN), |(a, b), &y| (a.min(y), b.max(y)));
+        assert!(hi - lo < 2e-3, "planted feet span {} cm", 100.0 * (hi - lo));
+        assert_eq!(steps(0.0, 0.3).level_floor(), 0.0);
+        assert_eq!(steps(0.02, 0.0).level_floor(), 0.0, "no spread, no fit");
+        assert_eq!(
+            steps(0.1, 0.3).level_floor(),
+            0.0,
+            "5.7° is a slope, not a tilt"
+        );
     }
 
     /// Twice as fast: every other frame, the same path; half as fast: twice the frames.
