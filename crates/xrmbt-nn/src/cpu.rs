@@ -232,13 +232,16 @@ pub fn time_mix(m: &[f32], b: &[f32], x: &[f32], wo: usize, wi: usize, d: usize,
     }
 }
 
-/// Layer norm over the last dimension (ε = 1e-5, PyTorch's and burn's default).
+/// Layer norm's ε (PyTorch's and burn's default); the WGSL kernel reads it from here.
+pub const LAYER_NORM_EPSILON: f32 = 1e-5;
+
+/// Layer norm over the last dimension.
 pub fn layer_norm(x: &[f32], rows: usize, dim: usize, gamma: &[f32], beta: &[f32], y: &mut [f32]) {
     for r in 0..rows {
         let row = &x[r * dim..(r + 1) * dim];
         let mean = row.iter().sum::<f32>() / dim as f32;
         let var = row.iter().map(|v| (v - mean) * (v - mean)).sum::<f32>() / dim as f32;
-        let inv = 1.0 / (var + 1e-5).sqrt();
+        let inv = 1.0 / (var + LAYER_NORM_EPSILON).sqrt();
         for (k, out) in y[r * dim..(r + 1) * dim].iter_mut().enumerate() {
             *out = (row[k] - mean) * inv * gamma[k] + beta[k];
         }

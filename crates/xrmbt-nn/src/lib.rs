@@ -19,4 +19,5 @@ pub mod synthesis;
 pub mod weights;
 
 pub use config::{MpeConfig, SpcConfig, SynthesisConfig};
+pub use model::Networks;
 pub use weights::{Weights, WeightsError};

@@ -3,10 +3,16 @@
 //! XR-MBT, `spc.*` and `mpe.*`. Without SPC + MPE the model is AGRoL (3-point only).
 
 use crate::mpe::Mpe;
-use crate::pipeline::Networks;
 use crate::spc::Spc;
 use crate::synthesis::Synthesis;
 use crate::{MpeConfig, SpcConfig, SynthesisConfig, Weights};
+
+/// The networks of a model. Without SPC + MPE the pipeline is AGRoL (3-point only).
+pub struct Networks {
+    pub synthesis: Synthesis,
+    pub spc: Option<Spc>,
+    pub mpe: Option<Mpe>,
+}
 
 /// The files a model may have, in the order a loader should fetch them.
 pub const MODEL_FILES: [&str; 6] = [

@@ -4,9 +4,10 @@
 //! frame's pose, mapped back to world space with the root placed under the observed head.
 
 use crate::config::{MOTION_DIM, NUM_CLASSES};
-use crate::mpe::{Mpe, MpeScratch};
-use crate::spc::{softmax_rows, Spc, SpcScratch};
-use crate::synthesis::{Synthesis, SynthesisScratch};
+use crate::model::Networks;
+use crate::mpe::MpeScratch;
+use crate::spc::{softmax_rows, SpcScratch};
+use crate::synthesis::SynthesisScratch;
 use std::collections::VecDeque;
 use xrmbt_core::features::{three_point_features, ThreePoint, FEATURE_DIM};
 use xrmbt_core::glam::{Quat, Vec3};
@@ -16,13 +17,6 @@ use xrmbt_core::points::NUM_POINTS;
 use xrmbt_core::rotation::quat_from_6d;
 use xrmbt_core::skeleton::{Skeleton, NUM_JOINTS};
 use xrmbt_core::Rng;
-
-/// The networks of a model. Without SPC + MPE the pipeline is AGRoL (3-point only).
-pub struct Networks {
-    pub synthesis: Synthesis,
-    pub spc: Option<Spc>,
-    pub mpe: Option<Mpe>,
-}
 
 /// One frame in: the 3-point joint poses (after the device → joint offsets) and, when the
 /// depth sensor gave enough body points, exactly P of them in world space with the sensor
@@ -306,9 +300,9 @@ impl Pipeline {
                 noise: frame.session_start.then_some(&self.noise[..]),
             })
             .await?;
-        self.last.copy_from_slice(&result.y_last);
-        if result.z_last.len() == MOTION_DIM {
-            self.z.copy_from_slice(&result.z_last);
+        self.last.copy_from_slice(&result.synthesis_pose);
+        if result.mpe_pose.len() == MOTION_DIM {
+            self.z.copy_from_slice(&result.mpe_pose);
         }
         self.labels_valid = false;
         if let Some(logits) = result.logits {
@@ -573,6 +567,7 @@ impl Pipeline {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::{mpe::Mpe, spc::Spc, synthesis::Synthesis};
     use crate::{MpeConfig, SpcConfig, SynthesisConfig, Weights};
     use xrmbt_core::features::RigidPose;
 

@@ -9,9 +9,10 @@ use xrmbt_core::points::NUM_POINTS;
 use xrmbt_core::Rng;
 use xrmbt_nn::gpu::GpuNetworks;
 use xrmbt_nn::mpe::Mpe;
-use xrmbt_nn::pipeline::{FrameInput, FrameOutput, Networks, Pipeline};
+use xrmbt_nn::pipeline::{FrameInput, FrameOutput, Pipeline};
 use xrmbt_nn::spc::Spc;
 use xrmbt_nn::synthesis::Synthesis;
+use xrmbt_nn::Networks;
 use xrmbt_nn::{MpeConfig, SpcConfig, SynthesisConfig, Weights};
 
 const TOLERANCE: f32 = 1e-3;

@@ -10,7 +10,7 @@ use std::rc::Rc;
 use tracker::{out, DepthData, DepthImage, DepthInput, PoseInput, TrackInput, Tracker};
 use wasm_bindgen::prelude::*;
 use xrmbt_nn::model::load_networks;
-use xrmbt_nn::pipeline::Networks;
+use xrmbt_nn::Networks;
 
 /// Floats per packed pose: position (3) + orientation quaternion (4).
 const POSE_FLOATS: usize = 7;

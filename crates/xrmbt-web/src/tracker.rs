@@ -10,7 +10,8 @@ use xrmbt_core::points::{BodyPoints, DepthRays, DepthView, NUM_POINTS};
 use xrmbt_core::skeleton::NUM_JOINTS;
 use xrmbt_core::Rng;
 use xrmbt_nn::config::NUM_CLASSES;
-use xrmbt_nn::pipeline::{FrameInput, FrameOutput, Networks, Pipeline};
+use xrmbt_nn::pipeline::{FrameInput, FrameOutput, Pipeline};
+use xrmbt_nn::Networks;
 
 /// The networks' frame rate: display frames (72–120 Hz on Quest) are resampled to it.
 pub const MODEL_RATE_HZ: f64 = 60.0;

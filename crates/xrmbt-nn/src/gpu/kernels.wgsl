@@ -1,23 +1,8 @@
 // The WebGPU backend's compute kernels. Every kernel has the same bindings (one bind-group
 // layout for all): a uniform of sizes, offsets and constants, three read-only inputs and one
-// output. Matrices are row-major f32, as in the CPU kernels (`cpu.rs`).
-
-struct Params {
-    rows: u32,
-    inp: u32,
-    out: u32,
-    // Bits 0–1: activation (0 none, 1 SiLU, 2 ReLU); bit 2: add to the output instead of
-    // overwriting it.
-    flags: u32,
-    x_off: u32,
-    w_off: u32,
-    y_off: u32,
-    extra: u32,
-    c0: f32,
-    c1: f32,
-    c2: f32,
-    c3: f32,
-}
+// output. Matrices are row-major f32, as in the CPU kernels (`cpu.rs`). `program.rs` puts the
+// numbers shared with Rust in front of this file: WORKGROUP_SIZE, the flag bits (ACTIVATION_MASK,
+// SILU, RELU, ACCUMULATE), LAYER_NORM_EPSILON and `struct Params`.
 
 @group(0) @binding(0) var<uniform> p: Params;
 @group(0) @binding(1) var<storage, read> x: array<f32>;
@@ -26,24 +11,24 @@ struct Params {
 @group(0) @binding(4) var<storage, read_write> y: array<f32>;
 
 fn activate(v: f32) -> f32 {
-    switch p.flags & 3u {
-        case 1u: { return v / (1.0 + exp(-v)); }
-        case 2u: { return max(v, 0.0); }
+    switch p.flags & ACTIVATION_MASK {
+        case SILU: { return v / (1.0 + exp(-v)); }
+        case RELU: { return max(v, 0.0); }
         default: { return v; }
     }
 }
 
 fn store(i: u32, v: f32) {
     let a = activate(v);
-    if (p.flags & 4u) != 0u {
+    if (p.flags & ACCUMULATE) != 0u {
         y[i] = y[i] + a;
     } else {
         y[i] = a;
     }
 }
 
-// y[r, o] = act(x[r, :] · W[:, o] + b[o]); W at `w_off`, [inp × out].
-@compute @workgroup_size(64)
+// y[r, o] = act(x[r, :] · W[:, o] + b[o]); W at `w_offset`, [inp × out].
+@compute @workgroup_size(WORKGROUP_SIZE)
 fn linear(@builtin(global_invocation_id) id: vec3<u32>) {
     let i = id.x;
     if i >= p.rows * p.out {
@@ -52,16 +37,16 @@ fn linear(@builtin(global_invocation_id) id: vec3<u32>) {
     let r = i / p.out;
     let o = i % p.out;
     var acc = bias[o];
-    let xr = p.x_off + r * p.inp;
+    let xr = p.x_offset + r * p.inp;
     for (var k = 0u; k < p.inp; k++) {
-        acc += x[xr + k] * w[p.w_off + k * p.out + o];
+        acc += x[xr + k] * w[p.w_offset + k * p.out + o];
     }
-    store(p.y_off + i, acc);
+    store(p.y_offset + i, acc);
 }
 
 // Mixing over frames: y[t, j] = act(Σ_k M[t, k] · x[k, j] + b[t]); `rows` frames out, `inp`
 // frames in, `out` channels.
-@compute @workgroup_size(64)
+@compute @workgroup_size(WORKGROUP_SIZE)
 fn time_mix(@builtin(global_invocation_id) id: vec3<u32>) {
     let i = id.x;
     if i >= p.rows * p.out {
@@ -76,8 +61,8 @@ fn time_mix(@builtin(global_invocation_id) id: vec3<u32>) {
     store(i, acc);
 }
 
-// Layer norm of each of `rows` rows of width `out` (ε = 1e-5); γ in `w`, β in `bias`.
-@compute @workgroup_size(64)
+// Layer norm of each of `rows` rows of width `out` (ε = LAYER_NORM_EPSILON); γ in `w`, β in `bias`.
+@compute @workgroup_size(WORKGROUP_SIZE)
 fn layer_norm(@builtin(global_invocation_id) id: vec3<u32>) {
     let r = id.x;
     if r >= p.rows {
@@ -94,25 +79,25 @@ fn layer_norm(@builtin(global_invocation_id) id: vec3<u32>) {
         let d = x[base + k] - mean;
         variance += d * d;
     }
-    let inv = 1.0 / sqrt(variance / f32(p.out) + 1e-5);
+    let inv = 1.0 / sqrt(variance / f32(p.out) + LAYER_NORM_EPSILON);
     for (var k = 0u; k < p.out; k++) {
         y[base + k] = (x[base + k] - mean) * inv * w[k] + bias[k];
     }
 }
 
-// y[r, j] += x[x_off + j] for every row: a per-block timestep embedding.
-@compute @workgroup_size(64)
+// y[r, j] += x[x_offset + j] for every row: a per-block timestep embedding.
+@compute @workgroup_size(WORKGROUP_SIZE)
 fn add_rows(@builtin(global_invocation_id) id: vec3<u32>) {
     let i = id.x;
     if i >= p.rows * p.out {
         return;
     }
-    y[i] = y[i] + x[p.x_off + i % p.out];
+    y[i] = y[i] + x[p.x_offset + i % p.out];
 }
 
 // One DDIM (η = 0) update in place: x_t → x_{t'} from the predicted clean motion x0 in `x`.
 // c0 = √ᾱ', c1 = √(1 − ᾱ'), c2 = √ᾱ, c3 = √(1 − ᾱ).
-@compute @workgroup_size(64)
+@compute @workgroup_size(WORKGROUP_SIZE)
 fn ddim(@builtin(global_invocation_id) id: vec3<u32>) {
     let i = id.x;
     if i >= p.out {
@@ -123,8 +108,8 @@ fn ddim(@builtin(global_invocation_id) id: vec3<u32>) {
     y[i] = p.c0 * x0 + p.c1 * eps;
 }
 
-// PointNet's max-pool: y[y_off + j] = max over `rows` points of x[k, j], `out` channels.
-@compute @workgroup_size(64)
+// PointNet's max-pool: y[y_offset + j] = max over `rows` points of x[k, j], `out` channels.
+@compute @workgroup_size(WORKGROUP_SIZE)
 fn max_pool(@builtin(global_invocation_id) id: vec3<u32>) {
     let j = id.x;
     if j >= p.out {
@@ -134,12 +119,12 @@ fn max_pool(@builtin(global_invocation_id) id: vec3<u32>) {
     for (var k = 1u; k < p.rows; k++) {
         m = max(m, x[k * p.out + j]);
     }
-    y[p.y_off + j] = m;
+    y[p.y_offset + j] = m;
 }
 
 // The temporal mean of the global features: the `inp` newest of a ring of `rows` slots of
-// width `out`, the newest at slot `extra`.
-@compute @workgroup_size(64)
+// width `out`, the newest at slot `ring_slot`.
+@compute @workgroup_size(WORKGROUP_SIZE)
 fn ring_mean(@builtin(global_invocation_id) id: vec3<u32>) {
     let j = id.x;
     if j >= p.out {
@@ -147,31 +132,32 @@ fn ring_mean(@builtin(global_invocation_id) id: vec3<u32>) {
     }
     var acc = 0.0;
     for (var back = 0u; back < p.inp; back++) {
-        let slot = (p.extra + p.rows - back) % p.rows;
+        let slot = (p.ring_slot + p.rows - back) % p.rows;
         acc += x[slot * p.out + j];
     }
     y[j] = acc / f32(p.inp);
 }
 
-// MPE's input rows: [measured: 3-point features [‖ IK legs] (x_off wide) ‖ synthesis pose (w_off wide) ‖ ring slot (feature ‖
-// depth flag, inp wide)] for `rows` frames; frame k reads ring slot (extra + k) % rows.
-@compute @workgroup_size(64)
+// MPE's input rows for `rows` frames: [measured (3-point features [‖ IK legs], `inp` wide) ‖
+// synthesis pose (`out` wide) ‖ ring slot (SPC feature ‖ depth flag, `ring_width` wide)];
+// frame k reads ring slot (ring_slot + k) % rows.
+@compute @workgroup_size(WORKGROUP_SIZE)
 fn mpe_input(@builtin(global_invocation_id) id: vec3<u32>) {
     let i = id.x;
-    let ns = p.x_off;
-    let np = p.w_off;
-    let width = ns + np + p.inp;
+    let measured = p.inp;
+    let pose = p.out;
+    let width = measured + pose + p.ring_width;
     if i >= p.rows * width {
         return;
     }
     let k = i / width;
     let c = i % width;
-    if c < ns {
-        y[i] = x[k * ns + c];
-    } else if c < ns + np {
-        y[i] = w[k * np + c - ns];
+    if c < measured {
+        y[i] = x[k * measured + c];
+    } else if c < measured + pose {
+        y[i] = w[k * pose + c - measured];
     } else {
-        let slot = (p.extra + k) % p.rows;
-        y[i] = bias[slot * p.inp + c - ns - np];
+        let slot = (p.ring_slot + k) % p.rows;
+        y[i] = bias[slot * p.ring_width + c - measured - pose];
     }
 }
