@@ -1,5 +1,6 @@
 //! `xrmbt data …` and `xrmbt demo`.
 
+use crate::error::{self, Result};
 use crate::render::{depth_panel, third_person, Image, ViewCamera};
 use std::path::Path;
 use xrmbt_core::glam::Vec3;
@@ -18,18 +19,16 @@ pub fn flag<'a>(args: &[&'a str], name: &str) -> Option<&'a str> {
     args.windows(2).find(|w| w[0] == name).map(|w| w[1])
 }
 
-pub fn inspect(file: &str) -> Result<(), String> {
-    let clip = load_clip(Path::new(file)).map_err(|e| e.to_string())?;
-    println!(
-        "{}",
-        serde_json::to_string_pretty(&clip.stats()).map_err(|e| e.to_string())?
-    );
+pub fn inspect(file: &str) -> Result<()> {
+    let clip = load_clip(Path::new(file))?;
+    let json = serde_json::to_string_pretty(&clip.stats()).map_err(|e| e.to_string())?;
+    println!("{json}");
     Ok(())
 }
 
-pub fn table(args: &[&str]) -> Result<(), String> {
+pub fn table(args: &[&str]) -> Result<()> {
     let dir = args.first().ok_or("data table needs a folder")?;
-    let clips = find_clips(Path::new(dir)).map_err(|e| e.to_string())?;
+    let clips = find_clips(Path::new(dir))?;
     let mut out = String::from(
         "| clip | format | subject | action | frames | duration s | height m | foot-floor median cm | max joint speed m/s | bone-length CV max | repaired frames | floor levelled ° | ok |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
     );
@@ -72,7 +71,7 @@ pub fn table(args: &[&str]) -> Result<(), String> {
         failures
     ));
     match flag(args, "--out") {
-        Some(p) => std::fs::write(p, &out).map_err(|e| format!("{p}: {e}"))?,
+        Some(p) => error::write(Path::new(p), &out)?,
         None => print!("{out}"),
     }
     eprintln!("{} clips, {failures} failing", clips.len());
@@ -90,19 +89,16 @@ pub struct Scene {
 }
 
 impl Scene {
-    pub fn new(clip_path: &Path, body_seed: Option<u64>) -> Result<Scene, String> {
-        let clip = load_clip(clip_path).map_err(|e| e.to_string())?;
+    pub fn new(clip_path: &Path, body_seed: Option<u64>) -> Result<Scene> {
+        let clip = load_clip(clip_path)?;
         let wheel = find_wheel()
             .ok_or("no Anny wheel: run scripts/fetch-anny.sh (or set XRMBT_ANNY_WHEEL)")?;
-        let mut model = BodyModel::load(&wheel).map_err(|e| e.to_string())?;
+        let mut model = BodyModel::load(&wheel)?;
         let shape = match body_seed {
             Some(seed) => BodyShape::random_adult(&mut Rng::new(seed)),
             None => BodyShape::AVERAGE,
         };
-        let body = model
-            .body(&shape)
-            .map_err(|e| e.to_string())?
-            .decimated(0.015);
+        let body = model.body(&shape)?.decimated(0.015);
         let clip = clip.on_skeleton(&body.skeleton);
         let parts = body.vertex_joint();
         let room = Room::around(&clip);
@@ -164,12 +160,13 @@ impl Scene {
             .map_or(0, |x| x.0)
     }
 
-    pub fn picture(&self, frame: usize, seed: u64) -> Result<Image, String> {
+    pub fn picture(&self, frame: usize, seed: u64) -> Result<Image> {
         if frame >= self.clip.frames() {
             return Err(format!(
                 "frame {frame} is past the clip's {} frames",
                 self.clip.frames()
-            ));
+            )
+            .into());
         }
         let pose = self.clip.pose(frame);
         let (skinned, sensed) = self.simulate(frame, seed);
@@ -184,7 +181,7 @@ impl Scene {
     }
 }
 
-pub fn render(args: &[&str]) -> Result<(), String> {
+pub fn render(args: &[&str]) -> Result<()> {
     let file = args
         .first()
         .filter(|a| !a.starts_with("--"))
@@ -209,17 +206,17 @@ pub fn render(args: &[&str]) -> Result<(), String> {
     Ok(())
 }
 
-pub fn build(args: &[&str]) -> Result<(), String> {
+pub fn build(args: &[&str]) -> Result<()> {
     use xrmbt_sim::dataset::{simulate_sequence, write_split, FRAME_FLOATS};
     let dir = args
         .first()
         .filter(|a| !a.starts_with("--"))
         .ok_or("data build needs a mocap folder")?;
     let out = Path::new(flag(args, "--out").ok_or("data build needs --out OUT_DIR")?);
-    let parse = |name: &str, default: u64| -> Result<u64, String> {
+    let parse = |name: &str, default: u64| -> Result<u64> {
         flag(args, name).map_or(Ok(default), |v| {
             v.parse()
-                .map_err(|_| format!("{name}: `{v}` is not a number"))
+                .map_err(|_| format!("{name}: `{v}` is not a number").into())
         })
     };
     let shapes = parse("--shapes", 1)? as usize;
@@ -229,9 +226,9 @@ pub fn build(args: &[&str]) -> Result<(), String> {
         .split(',')
         .map(|v| match v.trim().parse::<f32>() {
             Ok(s) if s.is_finite() && s > 0.0 => Ok(s),
-            _ => Err(format!("--speeds: `{v}` is not a positive playback speed")),
+            _ => Err(format!("--speeds: `{v}` is not a positive playback speed").into()),
         })
-        .collect::<Result<_, _>>()?;
+        .collect::<Result<_>>()?;
     let seed = parse("--seed", 1)?;
     let threads = parse("--threads", 2)?.max(1) as usize;
     // The depth-simulation ablation: the paper's plain surface sampling instead of the
@@ -244,19 +241,19 @@ pub fn build(args: &[&str]) -> Result<(), String> {
             },
             ..SensorConfig::default()
         },
-        other => return Err(format!("--depth: `{other}` is not rendered or surface")),
+        other => return Err(format!("--depth: `{other}` is not rendered or surface").into()),
     };
     // Validation subjects go to val.bin; test subjects are left out of the dataset altogether.
     let split = match flag(args, "--split") {
-        Some(file) => SubjectSplit::load(Path::new(file)).map_err(|e| e.to_string())?,
+        Some(file) => SubjectSplit::load(Path::new(file))?,
         None => SubjectSplit::standard(),
     };
     let wheel =
         find_wheel().ok_or("no Anny wheel: run scripts/fetch-anny.sh (or set XRMBT_ANNY_WHEEL)")?;
-    std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
-    let mut paths = find_clips(Path::new(dir)).map_err(|e| e.to_string())?;
+    error::create_dir_all(out)?;
+    let mut paths = find_clips(Path::new(dir))?;
     if paths.is_empty() {
-        return Err(format!("no clips under {dir}"));
+        return Err(format!("no clips under {dir}").into());
     }
     paths.retain(|p| !split.contains(Part::Test, &label_for(p).subject));
     let started = std::time::Instant::now();
@@ -273,30 +270,27 @@ pub fn build(args: &[&str]) -> Result<(), String> {
     let next = std::sync::atomic::AtomicUsize::new(0);
     let done = std::sync::atomic::AtomicUsize::new(0);
     let results = std::sync::Mutex::new(Vec::new());
-    std::thread::scope(|scope| -> Result<(), String> {
+    std::thread::scope(|scope| -> Result<()> {
         let workers: Vec<_> = (0..threads)
             .map(|_| {
-                scope.spawn(|| -> Result<(), String> {
-                    let mut model = BodyModel::load(&wheel).map_err(|e| e.to_string())?;
+                scope.spawn(|| -> Result<()> {
+                    let mut model = BodyModel::load(&wheel)?;
                     let devices = DeviceConfig::default();
                     loop {
                         let i = next.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
                         let Some(&(c, mirrored, k)) = jobs.get(i) else {
                             return Ok(());
                         };
-                        let clip = load_clip(&paths[c]).map_err(|e| e.to_string())?;
+                        let clip = load_clip(&paths[c])?;
                         let clip = if mirrored { clip.mirrored() } else { clip };
-                        let clip = clip
-                            .played_at(speeds[k / shapes])
-                            .map_err(|e| e.to_string())?;
+                        let clip = clip.played_at(speeds[k / shapes])?;
                         let mut rng = Rng::new(
                             seed.wrapping_mul(1_000_003) ^ (i as u64).wrapping_mul(0x9E37_79B9),
                         );
                         let shape = BodyShape::random_adult(&mut rng);
                         let seq = simulate_sequence(
                             &clip, &mut model, &shape, &sensor, &devices, &mut rng,
-                        )
-                        .map_err(|e| e.to_string())?;
+                        )?;
                         let n = done.fetch_add(1, std::sync::atomic::Ordering::SeqCst) + 1;
                         let elapsed = started.elapsed().as_secs_f32();
                         eprintln!(
@@ -334,14 +328,9 @@ pub fn build(args: &[&str]) -> Result<(), String> {
         s
     };
     let record = serde_json::json!({ "train": subjects(&train_seqs), "validation": subjects(&val_seqs), "test_left_out": split.test, "seed": seed, "shapes_per_clip": shapes, "speeds": speeds, "mirrored": true, "depth": format!("{:?}", sensor.mode) });
-    std::fs::write(
-        out.join("split.json"),
-        serde_json::to_string_pretty(&record).map_err(|e| e.to_string())?,
-    )
-    .map_err(|e| e.to_string())?;
-    let train_frames =
-        write_split(&out.join("train.bin"), train_seqs).map_err(|e| e.to_string())?;
-    let val_frames = write_split(&out.join("val.bin"), val_seqs).map_err(|e| e.to_string())?;
+    error::write_json(&out.join("split.json"), &record)?;
+    let train_frames = write_split(&out.join("train.bin"), train_seqs)?;
+    let val_frames = write_split(&out.join("val.bin"), val_seqs)?;
     let bytes = (train_frames + val_frames) * FRAME_FLOATS * 4;
     eprintln!(
         "built {} + {} frames (train + val) from {} clips in {:.1} s, {:.1} MB",
@@ -360,7 +349,7 @@ pub fn build(args: &[&str]) -> Result<(), String> {
 /// and `DIR/depth.f32` (per frame the sensor's width × height view depths, little-endian f32,
 /// 0 = no reading, row 0 at the top, as `XRCPUDepthInformation` `float32` data; with
 /// `--depth-u16`, `DIR/depth.u16`: millimetres as `unsigned-short` data, half the size).
-pub fn sequence(args: &[&str]) -> Result<(), String> {
+pub fn sequence(args: &[&str]) -> Result<()> {
     let file = args
         .first()
         .filter(|a| !a.starts_with("--"))
@@ -370,7 +359,7 @@ pub fn sequence(args: &[&str]) -> Result<(), String> {
     let u16_depth = args.contains(&"--depth-u16");
     let scene = Scene::new(Path::new(file), Some(seed))?;
     let frames = crate::train::number(args, "--frames", usize::MAX)?.min(scene.clip.frames());
-    std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
+    error::create_dir_all(out)?;
     let mut sensor = DepthSensor::new(scene.sensor);
     let mut rng = Rng::new(seed);
     let (mut skinned, mut depth, mut list) = (Vec::new(), Vec::new(), Vec::new());
@@ -390,10 +379,7 @@ pub fn sequence(args: &[&str]) -> Result<(), String> {
         let view = sensed.sensor.unwrap_or(d.headset);
         let pixels = scene.sensor.width * scene.sensor.height;
         if sensed.depth.len() != pixels {
-            return Err(format!(
-                "sensor gave {} depths, not {pixels}",
-                sensed.depth.len()
-            ));
+            return Err(format!("sensor gave {} depths, not {pixels}", sensed.depth.len()).into());
         }
         if u16_depth {
             let mm = |v: f32| (v * 1000.0).round().clamp(0.0, u16::MAX as f32) as u16;
@@ -428,9 +414,9 @@ pub fn sequence(args: &[&str]) -> Result<(), String> {
         "rawValueToMeters": if u16_depth { 0.001 } else { 1.0 },
         "frames": list,
     });
-    std::fs::write(out.join("sequence.json"), json.to_string()).map_err(|e| e.to_string())?;
+    error::write(&out.join("sequence.json"), json.to_string())?;
     let name = if u16_depth { "depth.u16" } else { "depth.f32" };
-    std::fs::write(out.join(name), &depth).map_err(|e| e.to_string())?;
+    error::write(&out.join(name), &depth)?;
     eprintln!("wrote {frames} frames of {file} to {}", out.display());
     Ok(())
 }
@@ -438,11 +424,11 @@ pub fn sequence(args: &[&str]) -> Result<(), String> {
 /// `xrmbt data avatar --out FILE.glb [--body-seed S] [--decimate CELL_M]`: the Anny body (the
 /// average adult, or the random adult of `--body-seed` as `data sequence` draws it) as a
 /// skinned glTF on the canonical skeleton, for the demo page.
-pub fn avatar(args: &[&str]) -> Result<(), String> {
+pub fn avatar(args: &[&str]) -> Result<()> {
     let out = flag(args, "--out").ok_or("data avatar needs --out FILE.glb")?;
     let wheel =
         find_wheel().ok_or("no Anny wheel: run scripts/fetch-anny.sh (or set XRMBT_ANNY_WHEEL)")?;
-    let mut model = BodyModel::load(&wheel).map_err(|e| e.to_string())?;
+    let mut model = BodyModel::load(&wheel)?;
     let shape = match flag(args, "--body-seed") {
         Some(s) => {
             let seed = s
@@ -452,7 +438,7 @@ pub fn avatar(args: &[&str]) -> Result<(), String> {
         }
         None => BodyShape::AVERAGE,
     };
-    let mut body = model.body(&shape).map_err(|e| e.to_string())?;
+    let mut body = model.body(&shape)?;
     let cell: f32 = crate::train::number(args, "--decimate", 0.0)?;
     if cell > 0.0 {
         body = body.decimated(cell);
@@ -460,9 +446,9 @@ pub fn avatar(args: &[&str]) -> Result<(), String> {
     // A light, warm grey: the demo tints it per joint by evidence.
     let glb = xrmbt_sim::gltf::body_glb(&body, [0.62, 0.58, 0.55]);
     if let Some(dir) = Path::new(out).parent() {
-        std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+        error::create_dir_all(dir)?;
     }
-    std::fs::write(out, &glb).map_err(|e| format!("{out}: {e}"))?;
+    error::write(Path::new(out), &glb)?;
     eprintln!(
         "{out}: {} vertices, {} triangles, {} bytes",
         body.vertices.len(),

@@ -2,6 +2,7 @@
 //! the last ~1/(1 − decay) steps sits in the middle of where SGD's last steps wandered. (At
 //! 1,000 steps it did not beat the last step's weights: `docs/RESULTS.md`.)
 
+use crate::error::Result;
 use xrmbt_nn::Weights;
 
 /// The running sum `Σ_s (1 − d) d^(t−s) w_s`, started at zero; [`WeightAverage::average`]
@@ -16,17 +17,17 @@ pub struct WeightAverage {
 
 impl WeightAverage {
     /// `decay` in (0, 1); `sum` and `steps` from a checkpoint (empty weights and 0 when new).
-    pub fn new(decay: f32, sum: Weights, steps: usize) -> Result<Self, String> {
+    pub fn new(decay: f32, sum: Weights, steps: usize) -> Result<Self> {
         if !(decay > 0.0 && decay < 1.0) {
-            return Err(format!(
-                "the weight average's decay must be in (0, 1), got {decay}"
-            ));
+            return Err(
+                format!("the weight average's decay must be in (0, 1), got {decay}").into(),
+            );
         }
         Ok(Self { decay, steps, sum })
     }
 
     /// Fold in the weights after one more step.
-    pub fn update(&mut self, current: &Weights) -> Result<(), String> {
+    pub fn update(&mut self, current: &Weights) -> Result<()> {
         let d = self.decay;
         for (name, (shape, values)) in &current.tensors {
             let (s, sum) = self
@@ -35,7 +36,7 @@ impl WeightAverage {
                 .entry(name.clone())
                 .or_insert_with(|| (shape.clone(), vec![0.0; values.len()]));
             if s != shape {
-                return Err(format!("`{name}` changed shape from {s:?} to {shape:?}"));
+                return Err(format!("`{name}` changed shape from {s:?} to {shape:?}").into());
             }
             for (a, v) in sum.iter_mut().zip(values) {
                 *a = d * *a + (1.0 - d) * v;

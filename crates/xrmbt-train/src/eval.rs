@@ -3,6 +3,7 @@
 //! metrics overall and per action.
 
 use crate::cli_data::flag;
+use crate::error::{self, Error, Result};
 use crate::render::Image;
 use crate::train::number;
 use std::collections::BTreeMap;
@@ -88,7 +89,7 @@ fn pc_loss(points: &[Vec3], vertices: &[Vec3]) -> f32 {
     total / points.len().max(1) as f32
 }
 
-pub fn eval(args: &[&str]) -> Result<(), String> {
+pub fn eval(args: &[&str]) -> Result<()> {
     let weights = PathBuf::from(flag(args, "--weights").ok_or("eval needs --weights DIR")?);
     let mocap = PathBuf::from(flag(args, "--mocap").ok_or("eval needs --mocap DIR")?);
     let out = PathBuf::from(flag(args, "--out").ok_or("eval needs --out results.json")?);
@@ -138,7 +139,7 @@ pub fn eval(args: &[&str]) -> Result<(), String> {
         Some(v) => {
             let parts: Vec<f32> = v.split(',').filter_map(|x| x.parse().ok()).collect();
             let [min_cutoff_hz, beta] = parts[..] else {
-                return Err(format!("--one-euro: `{v}` is not MIN_CUTOFF_HZ,BETA"));
+                return Err(format!("--one-euro: `{v}` is not MIN_CUTOFF_HZ,BETA").into());
             };
             Some(xrmbt_nn::pipeline::OneEuro {
                 min_cutoff_hz,
@@ -171,9 +172,7 @@ pub fn eval(args: &[&str]) -> Result<(), String> {
             seed,
         );
         if full.is_none() || !p.has_depth_networks() {
-            return Err(format!(
-                "--ensemble {dir}: needs SPC + MPE here and in --weights"
-            ));
+            return Err(format!("--ensemble {dir}: needs SPC + MPE here and in --weights").into());
         }
         configure(&mut p);
         extras.push(p);
@@ -182,29 +181,27 @@ pub fn eval(args: &[&str]) -> Result<(), String> {
         return Err(format!(
             "{}: spc found without mpe (or the reverse)",
             weights.display()
-        ));
+        )
+        .into());
     }
     let wheel = find_wheel().ok_or("no Anny wheel: run scripts/fetch-anny.sh")?;
-    let mut model = BodyModel::load(&wheel).map_err(|e| e.to_string())?;
+    let mut model = BodyModel::load(&wheel)?;
     let devices = DeviceConfig::default();
     let mut sensor = DepthSensor::new(SensorConfig::default());
 
-    let mut paths = find_clips(&mocap).map_err(|e| e.to_string())?;
+    let mut paths = find_clips(&mocap)?;
     let mut results: BTreeMap<&str, Vec<ClipResult>> = BTreeMap::new();
     let mut frames_total = 0;
     let mut clips_done = 0;
     let started = std::time::Instant::now();
     paths.retain(|p| p.exists() && scored(&label_for(p).subject));
     for path in &paths {
-        let clip = load_clip(path).map_err(|e| e.to_string())?;
+        let clip = load_clip(path)?;
         // The body is drawn from the clip's name, so adding clips to the folder changes no
         // other clip's body.
         let mut rng = Rng::new(seed ^ name_hash(&clip.name).wrapping_mul(0x9E37_79B9_7F4A_7C15));
         let shape = BodyShape::random_adult(&mut rng);
-        let body = model
-            .body(&shape)
-            .map_err(|e| e.to_string())?
-            .decimated(0.02);
+        let body = model.body(&shape)?.decimated(0.02);
         let clip = clip.on_skeleton(&body.skeleton);
         let parts = body.vertex_joint();
         let room = Room::around(&clip);
@@ -306,7 +303,7 @@ pub fn eval(args: &[&str]) -> Result<(), String> {
         }
         for (m, name) in methods.iter().enumerate() {
             let metrics = evaluate_sequence(&pred_pos[m], &gt_pos, &pred_rot[m], &gt_rot, clip.fps)
-                .map_err(|e| e.to_string())?;
+                .map_err(|e| Error::content(path, format!("{name}: {e}")))?;
             let pc = if pcs[m].is_empty() {
                 f32::NAN
             } else {
@@ -338,7 +335,7 @@ pub fn eval(args: &[&str]) -> Result<(), String> {
         );
     }
     if clips_done == 0 {
-        return Err(format!("no clips to evaluate under {}", mocap.display()));
+        return Err(format!("no clips to evaluate under {}", mocap.display()).into());
     }
     let mut methods = BTreeMap::new();
     for (name, list) in &results {
@@ -354,11 +351,7 @@ pub fn eval(args: &[&str]) -> Result<(), String> {
         methods.insert(name.to_string(), m);
     }
     let json = serde_json::json!({ "split": part.map_or("all", Part::name), "subjects": subjects, "clips": clips_done, "frames": frames_total, "methods": methods });
-    std::fs::write(
-        &out,
-        serde_json::to_string_pretty(&json).map_err(|e| e.to_string())?,
-    )
-    .map_err(|e| e.to_string())?;
+    error::write_json(&out, &json)?;
     print_tables(&methods, args.contains(&"--action-table"));
     let plot = out.with_extension("png");
     box_plot(&results, &plot)?;
@@ -415,7 +408,7 @@ fn print_tables(methods: &BTreeMap<String, MethodMetrics>, by_action: bool) {
 
 /// Lower-body MPJPE per clip, boxes per action (x) and method (colour): the paper's Fig. 6.
 /// Boxes span the quartiles, whiskers the extremes; the y axis runs from 0 to the largest value.
-fn box_plot(results: &BTreeMap<&str, Vec<ClipResult>>, path: &Path) -> Result<(), String> {
+fn box_plot(results: &BTreeMap<&str, Vec<ClipResult>>, path: &Path) -> Result<()> {
     const COLORS: [[u8; 3]; 4] = [[150, 150, 150], [30, 90, 230], [230, 60, 30], [40, 160, 60]];
     let mut actions: Vec<&str> = results
         .values()

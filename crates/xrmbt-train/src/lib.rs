@@ -3,6 +3,7 @@
 
 pub mod cli_data;
 pub mod ema;
+pub mod error;
 pub mod eval;
 pub mod model;
 pub mod recording;

@@ -48,7 +48,7 @@ fn main() -> ExitCode {
             println!("{USAGE}");
             Ok(())
         }
-        _ => Err(format!("unrecognised arguments\n{USAGE}")),
+        _ => Err(format!("unrecognised arguments\n{USAGE}").into()),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -8,6 +8,8 @@
 //!         u16 point count N, N × 3 f32 points (reference space)
 //! ```
 
+use crate::error::{self, Error, Result};
+use std::path::Path;
 use xrmbt_core::glam::{Quat, Vec3};
 
 pub const MAGIC: &[u8; 8] = b"XRMBTREC";
@@ -43,38 +45,39 @@ struct Reader<'a> {
 }
 
 impl Reader<'_> {
-    fn take(&mut self, n: usize, what: &str) -> Result<&[u8], String> {
+    fn take(&mut self, n: usize, what: &str) -> Result<&[u8]> {
         let end = self.at.checked_add(n).filter(|&e| e <= self.bytes.len());
         let Some(end) = end else {
             return Err(format!(
                 "the recording ends inside {what} (byte {} of {})",
                 self.at,
                 self.bytes.len()
-            ));
+            )
+            .into());
         };
         let s = &self.bytes[self.at..end];
         self.at = end;
         Ok(s)
     }
-    fn u32(&mut self, what: &str) -> Result<u32, String> {
+    fn u32(&mut self, what: &str) -> Result<u32> {
         Ok(u32::from_le_bytes(self.take(4, what)?.try_into().unwrap()))
     }
-    fn f32(&mut self, what: &str) -> Result<f32, String> {
+    fn f32(&mut self, what: &str) -> Result<f32> {
         Ok(f32::from_le_bytes(self.take(4, what)?.try_into().unwrap()))
     }
 }
 
 impl Recording {
-    pub fn parse(bytes: &[u8]) -> Result<Self, String> {
+    pub fn parse(bytes: &[u8]) -> Result<Self> {
         let mut r = Reader { bytes, at: 0 };
         if r.take(8, "the header")? != MAGIC {
             return Err("not an xr-mbt recording (no XRMBTREC header)".into());
         }
         let version = r.u32("the header")?;
         if version != VERSION {
-            return Err(format!(
-                "recording version {version}; this build reads version {VERSION}"
-            ));
+            return Err(
+                format!("recording version {version}; this build reads version {VERSION}").into(),
+            );
         }
         let count = r.u32("the header")? as usize;
         let mut frames = Vec::with_capacity(count.min(1 << 20));
@@ -87,13 +90,14 @@ impl Recording {
                 *v = r.f32(&what)?;
             }
             if !time.is_finite() || values.iter().any(|v| !v.is_finite()) {
-                return Err(format!("{what} has a value that is not a finite number"));
+                return Err(format!("{what} has a value that is not a finite number").into());
             }
             if let Some(previous) = frames.last().map(|f: &RecordedFrame| f.time) {
                 if time < previous {
                     return Err(format!(
                         "{what}: time {time} s is before the previous {previous} s"
-                    ));
+                    )
+                    .into());
                 }
             }
             let pose = |i: usize| RecordedPose {
@@ -117,7 +121,8 @@ impl Recording {
             return Err(format!(
                 "{} bytes after the last of {count} frames",
                 bytes.len() - r.at
-            ));
+            )
+            .into());
         }
         Ok(Recording { frames })
     }
@@ -152,10 +157,10 @@ impl Recording {
 }
 
 /// `xrmbt data recording FILE`: checks a recording and prints its summary as JSON.
-pub fn inspect(args: &[&str]) -> Result<(), String> {
+pub fn inspect(args: &[&str]) -> Result<()> {
     let file = args.first().ok_or("data recording needs a FILE.xrmbtrec")?;
-    let bytes = std::fs::read(file).map_err(|e| format!("{file}: {e}"))?;
-    let recording = Recording::parse(&bytes).map_err(|e| format!("{file}: {e}"))?;
+    let path = Path::new(file);
+    let recording = Recording::parse(&error::read(path)?).map_err(|e| Error::content(path, e))?;
     println!(
         "{}",
         serde_json::to_string_pretty(&recording.summary()).unwrap()
@@ -219,7 +224,7 @@ mod tests {
     #[test]
     fn malformed_recordings_are_errors_that_say_why() {
         let good = file(&[frame(0.5, 3, poses(), &[1.0, 2.0, 3.0])]);
-        let err = |b: &[u8]| Recording::parse(b).unwrap_err();
+        let err = |b: &[u8]| Recording::parse(b).unwrap_err().to_string();
         assert!(err(b"GLTF....").contains("no XRMBTREC header"));
         let mut v2 = good.clone();
         v2[8] = 2;

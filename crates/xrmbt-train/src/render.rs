@@ -1,6 +1,7 @@
 //! Inspection pictures: a third-person view of the skinned body and skeleton with the headset
 //! frustum and the sampled points coloured by label, beside the simulated headset depth image.
 
+use crate::error::{Error, Result};
 use std::path::Path;
 use xrmbt_core::features::RigidPose;
 use xrmbt_core::glam::{Quat, Vec3};
@@ -64,8 +65,8 @@ impl Image {
         }
     }
 
-    pub fn save_png(&self, path: &Path) -> Result<(), String> {
-        let file = std::fs::File::create(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    pub fn save_png(&self, path: &Path) -> Result<()> {
+        let file = std::fs::File::create(path).map_err(|e| Error::io(path, e))?;
         let mut enc = png::Encoder::new(
             std::io::BufWriter::new(file),
             self.width as u32,
@@ -73,9 +74,10 @@ impl Image {
         );
         enc.set_color(png::ColorType::Rgb);
         enc.set_depth(png::BitDepth::Eight);
-        let mut w = enc.write_header().map_err(|e| e.to_string())?;
+        let mut w = enc.write_header().map_err(|e| Error::content(path, e))?;
         let data: Vec<u8> = self.rgb.iter().flatten().copied().collect();
-        w.write_image_data(&data).map_err(|e| e.to_string())
+        w.write_image_data(&data)
+            .map_err(|e| Error::content(path, e))
     }
 }
 

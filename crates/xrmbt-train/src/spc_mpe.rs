@@ -5,6 +5,7 @@
 
 use crate::cli_data::flag;
 use crate::ema::WeightAverage;
+use crate::error::{self, Error, Result};
 use crate::model::layers::values;
 use crate::model::losses::{
     cross_entropy, forward_kinematics, lower_position_loss, mse, pc_loss, place_on_head,
@@ -12,15 +13,15 @@ use crate::model::losses::{
 };
 use crate::model::mpe::MpeNet;
 use crate::model::spc::SpcNet;
-use crate::train::{export_network, number, open_log, plot, print_progress, Checkpoint};
+use crate::train::{export_network, number, open_log, plot, run_dir, spread, step_rng};
+use crate::train::{Budget, Checkpoint, Pace, RunState, RunningLoss};
 use crate::windows::{DepthBatch, Split, WindowSampler};
 use burn::module::Module;
 use burn::optim::{AdamConfig, GradientsParams};
 use burn::prelude::*;
 use burn::tensor::activation::softmax;
 use std::io::Write;
-use std::path::PathBuf;
-use std::time::Instant;
+use std::path::{Path, PathBuf};
 use xrmbt_core::features::FEATURE_DIM;
 use xrmbt_core::ik::LEG_FEATURE_DIM;
 use xrmbt_core::points::NUM_POINTS;
@@ -210,34 +211,119 @@ fn scalar(t: Tensor<1>) -> f32 {
 }
 
 /// A comma-separated list of layer widths, e.g. `--spc-encoder 32,64,128`.
-fn widths(args: &[&str], name: &str, default: &[usize]) -> Result<Vec<usize>, String> {
+fn widths(args: &[&str], name: &str, default: &[usize]) -> Result<Vec<usize>> {
     flag(args, name).map_or(Ok(default.to_vec()), |v| {
         v.split(',')
             .map(|w| {
-                w.trim()
-                    .parse()
-                    .map_err(|_| format!("{name}: `{v}` is not a list of widths like 64,128,256"))
+                w.trim().parse().map_err(|_| {
+                    format!("{name}: `{v}` is not a list of widths like 64,128,256").into()
+                })
             })
             .collect()
     })
 }
 
-pub fn train(args: &[&str]) -> Result<(), String> {
-    let out = PathBuf::from(flag(args, "--out").ok_or("train spc-mpe needs --out RUN_DIR")?);
-    std::fs::create_dir_all(&out).map_err(|e| format!("{}: {e}", out.display()))?;
+/// `xrmbt train spc-mpe`: configure, open the data and the frozen synthesis, then train with
+/// validation, log lines and checkpoints until the iterations or the minutes are spent.
+pub fn train(args: &[&str]) -> Result<()> {
+    let out = run_dir(args, "train spc-mpe")?;
+    let run = configure(args, &out)?;
+    let budget = Budget::from_args(args, 100)?;
+    let data = SpcMpeData::open(&run)?;
+    let w = data.synthesis.config.window;
+    let device = Device::flex().autodiff();
+    // burn draws the initial weights from its own generator: seed it, or no two runs match.
+    device.seed(run.seed);
+    let ckpt = Checkpoint::new(&out)?;
+    let mut state = ckpt.state();
+    let fresh = SpcMpe {
+        spc: SpcNet::new(&run.spc, &device),
+        mpe: MpeNet::new(&run.mpe, &device),
+    };
+    let (mut model, mut optim) = ckpt.resume(&state, fresh, AdamConfig::new().init())?;
+    let mut averages = resume_averages(&run, &ckpt, &state)?;
+    let log_path = out.join("log.csv");
+    let header = "step,train_loss,val_loss,val_rot,val_pos_cm,val_ce,val_spc,elapsed_s,val_pc_cm";
+    let mut log = open_log(&log_path, header, state.step == 0)?;
+    let pace = Pace::start(&state, budget.minutes);
+    let mut running = RunningLoss::default();
+    while state.step < run.iterations {
+        let mut rng = step_rng(run.seed, state.step);
+        let picks: Vec<usize> = (0..run.batch)
+            .map(|_| data.sampler.draw(&mut rng))
+            .collect();
+        let batch = data.train.depth_batch(&picks, w);
+        let y = synthesis_samples(&data.synthesis, &batch, &mut rng);
+        let surface = data.surface.as_ref();
+        let loss = terms(&model, &run.spc, &run.mpe, &batch, y, surface, &device);
+        let loss = loss.total(&run.weights);
+        running.add(scalar(loss.clone()));
+        let grads = GradientsParams::from_grads(loss.backward(), &model);
+        model = optim.step(run.learning_rate_at(state.step), model, grads);
+        if let Some([spc, mpe]) = &mut averages {
+            spc.update(&model.spc.to_weights())?;
+            mpe.update(&model.mpe.to_weights())?;
+        }
+
+        let done = pace.step(&mut state, run.iterations);
+        if state.step.is_multiple_of(10) || done {
+            pace.print(&state, run.iterations, running.mean());
+        }
+        if budget.evaluate_at(state.step) || done {
+            let v = validate(&model, &run, &data, &device);
+            let line = format!(
+                "{},{:.6},{:.6},{:.6},{:.3},{:.5},{:.5},{:.1},{:.3}",
+                state.step,
+                running.mean(),
+                v.total,
+                v.rot,
+                100.0 * v.pos.sqrt(),
+                v.ce,
+                v.spc,
+                state.elapsed_s,
+                100.0 * v.pc
+            );
+            writeln!(log, "{line}").map_err(|e| Error::io(&log_path, e))?;
+            running = RunningLoss::default();
+        }
+        if budget.checkpoint_at(state.step) || done {
+            ckpt.save(&model, &optim, &state)?;
+            save(&out, &ckpt, &run, &model, averages.as_ref())?;
+            plot(&log_path, &out.join("curves.png"))?;
+        }
+        if done {
+            break;
+        }
+    }
+    eprintln!("done: step {}, weights in {}", state.step, out.display());
+    Ok(())
+}
+
+impl SpcMpeRun {
+    /// The learning rate of step `step`: constant, or annealed along half a cosine.
+    fn learning_rate_at(&self, step: usize) -> f64 {
+        if self.cosine {
+            let progress = step as f64 / self.iterations as f64;
+            0.5 * self.learning_rate * (1.0 + (std::f64::consts::PI * progress).cos())
+        } else {
+            self.learning_rate
+        }
+    }
+}
+
+/// The run's configuration: a resumed run's own `run.json` (only `--iters` may change it),
+/// else one from the flags; checked and written back to `run.json`.
+fn configure(args: &[&str], out: &Path) -> Result<SpcMpeRun> {
     let config_path = out.join("run.json");
     let run: SpcMpeRun = if config_path.is_file() {
-        let mut r: SpcMpeRun = serde_json::from_str(
-            &std::fs::read_to_string(&config_path).map_err(|e| e.to_string())?,
-        )
-        .map_err(|e| format!("{}: {e}", config_path.display()))?;
+        let mut r: SpcMpeRun = error::read_json(&config_path)?;
         r.iterations = number(args, "--iters", r.iterations)?;
         r
     } else {
         let synthesis = PathBuf::from(
             flag(args, "--synthesis").ok_or("train spc-mpe needs --synthesis SYNTHESIS_RUN")?,
         );
-        let sc: SynthesisConfig = read_json(&synthesis.join("synthesis.json"))?;
+        let sc: SynthesisConfig = error::read_json(&synthesis.join("synthesis.json"))?;
         let default = SpcConfig::default();
         let spc = SpcConfig {
             temporal_frames: number(args, "--temporal-frames", default.temporal_frames)?,
@@ -271,9 +357,9 @@ pub fn train(args: &[&str]) -> Result<(), String> {
                 "constant" => false,
                 "cosine" => true,
                 other => {
-                    return Err(format!(
-                        "--lr-schedule: `{other}` is not constant or cosine"
-                    ))
+                    return Err(
+                        format!("--lr-schedule: `{other}` is not constant or cosine").into(),
+                    )
                 }
             },
             weights: LossWeights {
@@ -292,201 +378,165 @@ pub fn train(args: &[&str]) -> Result<(), String> {
         return Err("--batch must be ≥ 1 and --lr positive".into());
     }
     WindowSampler::check_balance(run.balance)?;
-    std::fs::write(
-        &config_path,
-        serde_json::to_string_pretty(&run).map_err(|e| e.to_string())?,
-    )
-    .map_err(|e| e.to_string())?;
-    let minutes: f64 = number(args, "--minutes", f64::INFINITY)?;
-    let eval_every: usize = number::<usize>(args, "--eval-every", 100)?.max(1);
-    let checkpoint_every: usize = number::<usize>(args, "--checkpoint-every", 100)?.max(1);
-
-    let sc: SynthesisConfig = read_json(&run.synthesis.join("synthesis.json"))?;
-    let bytes =
-        std::fs::read(run.synthesis.join("synthesis.safetensors")).map_err(|e| e.to_string())?;
-    let synthesis = Synthesis::load(
-        &sc,
-        &Weights::from_safetensors(&bytes).map_err(|e| e.to_string())?,
-    )
-    .map_err(|e| e.to_string())?;
-    let w = sc.window;
-    let train = Split::open(&run.data.join("train.bin"))?;
-    let val = Split::open(&run.data.join("val.bin"))?;
-    let sampler = train
-        .sampler(w, run.balance)
-        .map_err(|e| format!("{}: {e}", run.data.display()))?;
-    let val_starts: Vec<usize> = {
-        let all = val.window_starts(w);
-        let n = all.len().min(64);
-        (0..n).map(|i| all[i * all.len() / n.max(1)]).collect()
-    };
-    if val_starts.is_empty() {
-        return Err(format!(
-            "no windows of {w} frames in {}",
-            run.data.display()
-        ));
-    }
-    // The PC-loss's body: MakeHuman's average shape (the paper: "a default shape").
-    let surface = if run.weights.pc > 0.0 {
-        let wheel = xrmbt_sim::anny::find_wheel()
-            .ok_or("--pc-weight needs the Anny wheel: run scripts/fetch-anny.sh")?;
-        let mut model = xrmbt_sim::body::BodyModel::load(&wheel).map_err(|e| e.to_string())?;
-        let body = model
-            .body(&xrmbt_sim::body::BodyShape::AVERAGE)
-            .map_err(|e| e.to_string())?
-            .decimated(PC_SURFACE_CELL);
-        eprintln!("PC-loss surface: {} vertices", body.vertices.len());
-        Some(RigidSurface::of(&body))
-    } else {
-        None
-    };
-    let device = Device::flex().autodiff();
-    // burn draws the initial weights from its own generator: seed it, or no two runs match.
-    device.seed(run.seed);
-    let ckpt = Checkpoint::new(&out)?;
-    let mut state = ckpt.state();
-    let fresh = SpcMpe {
-        spc: SpcNet::new(&run.spc, &device),
-        mpe: MpeNet::new(&run.mpe, &device),
-    };
-    let (mut model, mut optim) = ckpt.resume(&state, fresh, AdamConfig::new().init())?;
-    // The moving averages of SPC and MPE (checkpointed as their uncorrected sums).
-    let mut averages = if run.ema > 0.0 {
-        let sum = |name: &str| -> Result<Weights, String> {
-            if state.step == 0 {
-                return Ok(Weights::default());
-            }
-            let path = ckpt.path(&format!("ema-{name}.safetensors"));
-            let bytes = std::fs::read(&path).map_err(|e| format!("{}: {e}", path.display()))?;
-            Weights::from_safetensors(&bytes).map_err(|e| format!("{}: {e}", path.display()))
-        };
-        Some([
-            WeightAverage::new(run.ema, sum("spc")?, state.step)?,
-            WeightAverage::new(run.ema, sum("mpe")?, state.step)?,
-        ])
-    } else {
-        None
-    };
-    let log_path = out.join("log.csv");
-    let header = "step,train_loss,val_loss,val_rot,val_pos_cm,val_ce,val_spc,elapsed_s,val_pc_cm";
-    let mut log = open_log(&log_path, header, state.step == 0)?;
-    let (started, first, base) = (Instant::now(), state.step, state.elapsed_s);
-    let mut running = (0.0f64, 0usize);
-    while state.step < run.iterations {
-        let mut rng = Rng::new(run.seed ^ (state.step as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15));
-        let picks: Vec<usize> = (0..run.batch).map(|_| sampler.draw(&mut rng)).collect();
-        let batch = train.depth_batch(&picks, w);
-        let y = synthesis_samples(&synthesis, &batch, &mut rng);
-        let loss = terms(
-            &model,
-            &run.spc,
-            &run.mpe,
-            &batch,
-            y,
-            surface.as_ref(),
-            &device,
-        )
-        .total(&run.weights);
-        running.0 += scalar(loss.clone()) as f64;
-        running.1 += 1;
-        let grads = GradientsParams::from_grads(loss.backward(), &model);
-        let lr = if run.cosine {
-            let progress = state.step as f64 / run.iterations as f64;
-            0.5 * run.learning_rate * (1.0 + (std::f64::consts::PI * progress).cos())
-        } else {
-            run.learning_rate
-        };
-        model = optim.step(lr, model, grads);
-        if let Some([spc, mpe]) = &mut averages {
-            spc.update(&model.spc.to_weights())?;
-            mpe.update(&model.mpe.to_weights())?;
-        }
-        state.step += 1;
-        state.elapsed_s = base + started.elapsed().as_secs_f64();
-        let done = state.step >= run.iterations || started.elapsed().as_secs_f64() > minutes * 60.0;
-        if state.step.is_multiple_of(10) || done {
-            let loss = running.0 / running.1.max(1) as f64;
-            print_progress(&state, run.iterations, loss, started, first, minutes);
-        }
-        if state.step.is_multiple_of(eval_every) || done {
-            let mut vrng = Rng::new(777);
-            let mut sums = [0.0f64; 6];
-            let chunks: Vec<&[usize]> = val_starts.chunks(run.batch).collect();
-            for chunk in &chunks {
-                let vb = val.depth_batch(chunk, w);
-                let y = synthesis_samples(&synthesis, &vb, &mut vrng);
-                let t = terms(
-                    &model,
-                    &run.spc,
-                    &run.mpe,
-                    &vb,
-                    y,
-                    surface.as_ref(),
-                    &device,
-                );
-                let parts = [
-                    scalar(t.total(&run.weights)),
-                    scalar(t.rot),
-                    scalar(t.pos),
-                    scalar(t.ce),
-                    scalar(t.spc),
-                    scalar(t.pc),
-                ];
-                for (s, v) in sums.iter_mut().zip(parts) {
-                    *s += v as f64 / chunks.len() as f64;
-                }
-            }
-            writeln!(
-                log,
-                "{},{:.6},{:.6},{:.6},{:.3},{:.5},{:.5},{:.1},{:.3}",
-                state.step,
-                running.0 / running.1.max(1) as f64,
-                sums[0],
-                sums[1],
-                100.0 * sums[2].sqrt(),
-                sums[3],
-                sums[4],
-                state.elapsed_s,
-                100.0 * sums[5]
-            )
-            .map_err(|e| e.to_string())?;
-            running = (0.0, 0);
-        }
-        if state.step.is_multiple_of(checkpoint_every) || done {
-            ckpt.save(&model, &optim, &state)?;
-            let (spc, mpe) = match &averages {
-                Some([spc, mpe]) => {
-                    for (name, avg) in [("spc", spc), ("mpe", mpe)] {
-                        let bytes = avg.sum().to_safetensors().map_err(|e| e.to_string())?;
-                        std::fs::write(ckpt.path(&format!("ema-{name}.safetensors")), bytes)
-                            .map_err(|e| e.to_string())?;
-                    }
-                    // The last step's weights beside them, to compare against.
-                    let last = out.join("last");
-                    std::fs::create_dir_all(&last).map_err(|e| e.to_string())?;
-                    export_network(&last, "spc", &model.spc.to_weights(), &run.spc)?;
-                    export_network(&last, "mpe", &model.mpe.to_weights(), &run.mpe)?;
-                    (spc.average(), mpe.average())
-                }
-                None => (model.spc.to_weights(), model.mpe.to_weights()),
-            };
-            export_network(&out, "spc", &spc, &run.spc)?;
-            export_network(&out, "mpe", &mpe, &run.mpe)?;
-            plot(&log_path, &out.join("curves.png"))?;
-        }
-        if done {
-            break;
-        }
-    }
-    eprintln!("done: step {}, weights in {}", state.step, out.display());
-    Ok(())
+    error::write_json(&config_path, &run)?;
+    Ok(run)
 }
 
-fn read_json<T: serde::de::DeserializeOwned>(path: &std::path::Path) -> Result<T, String> {
-    serde_json::from_str(
-        &std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?,
-    )
-    .map_err(|e| format!("{}: {e}", path.display()))
+/// What an SPC + MPE run trains on: the frozen synthesis, the dataset's splits, the window
+/// sampler, the validation windows and (for the PC-loss) the body surface.
+struct SpcMpeData {
+    synthesis: Synthesis,
+    train: Split,
+    val: Split,
+    sampler: WindowSampler,
+    /// Up to 64 validation windows spread over the split.
+    val_starts: Vec<usize>,
+    surface: Option<RigidSurface>,
+}
+
+impl SpcMpeData {
+    fn open(run: &SpcMpeRun) -> Result<Self> {
+        let sc: SynthesisConfig = error::read_json(&run.synthesis.join("synthesis.json"))?;
+        let weights_path = run.synthesis.join("synthesis.safetensors");
+        let weights = Weights::from_safetensors(&error::read(&weights_path)?)
+            .map_err(|e| Error::content(&weights_path, e))?;
+        let synthesis =
+            Synthesis::load(&sc, &weights).map_err(|e| Error::content(&weights_path, e))?;
+        let w = sc.window;
+        let train = Split::open(&run.data.join("train.bin"))?;
+        let val = Split::open(&run.data.join("val.bin"))?;
+        let sampler = train
+            .sampler(w, run.balance)
+            .map_err(|e| Error::content(&run.data, e))?;
+        let val_starts = spread(&val.window_starts(w), 64);
+        if val_starts.is_empty() {
+            let data = run.data.display();
+            return Err(format!("no windows of {w} frames in {data}").into());
+        }
+        Ok(Self {
+            synthesis,
+            train,
+            val,
+            sampler,
+            val_starts,
+            surface: pc_surface(run)?,
+        })
+    }
+}
+
+/// The PC-loss's body when the run has one: MakeHuman's average shape (the paper: "a default
+/// shape").
+fn pc_surface(run: &SpcMpeRun) -> Result<Option<RigidSurface>> {
+    if run.weights.pc <= 0.0 {
+        return Ok(None);
+    }
+    let wheel = xrmbt_sim::anny::find_wheel()
+        .ok_or("--pc-weight needs the Anny wheel: run scripts/fetch-anny.sh")?;
+    let mut model = xrmbt_sim::body::BodyModel::load(&wheel)?;
+    let body = model
+        .body(&xrmbt_sim::body::BodyShape::AVERAGE)?
+        .decimated(PC_SURFACE_CELL);
+    eprintln!("PC-loss surface: {} vertices", body.vertices.len());
+    Ok(Some(RigidSurface::of(&body)))
+}
+
+/// The moving averages of SPC and MPE when the run keeps them (checkpointed as their
+/// uncorrected sums).
+fn resume_averages(
+    run: &SpcMpeRun,
+    ckpt: &Checkpoint,
+    state: &RunState,
+) -> Result<Option<[WeightAverage; 2]>> {
+    if run.ema <= 0.0 {
+        return Ok(None);
+    }
+    let sum = |name: &str| -> Result<Weights> {
+        if state.step == 0 {
+            return Ok(Weights::default());
+        }
+        let path = ckpt.path(&format!("ema-{name}.safetensors"));
+        Weights::from_safetensors(&error::read(&path)?).map_err(|e| Error::content(&path, e))
+    };
+    Ok(Some([
+        WeightAverage::new(run.ema, sum("spc")?, state.step)?,
+        WeightAverage::new(run.ema, sum("mpe")?, state.step)?,
+    ]))
+}
+
+/// The validation windows' mean loss terms (rot, pos and pc are squared metres / radians).
+struct Validation {
+    total: f64,
+    rot: f64,
+    pos: f64,
+    ce: f64,
+    spc: f64,
+    pc: f64,
+}
+
+/// The loss terms on the validation windows, with a fixed synthesis-noise stream.
+fn validate(model: &SpcMpe, run: &SpcMpeRun, data: &SpcMpeData, device: &Device) -> Validation {
+    let w = data.synthesis.config.window;
+    let mut rng = Rng::new(777);
+    let mut sums = [0.0f64; 6];
+    let chunks: Vec<&[usize]> = data.val_starts.chunks(run.batch).collect();
+    for chunk in &chunks {
+        let batch = data.val.depth_batch(chunk, w);
+        let y = synthesis_samples(&data.synthesis, &batch, &mut rng);
+        let surface = data.surface.as_ref();
+        let t = terms(model, &run.spc, &run.mpe, &batch, y, surface, device);
+        let parts = [
+            scalar(t.total(&run.weights)),
+            scalar(t.rot),
+            scalar(t.pos),
+            scalar(t.ce),
+            scalar(t.spc),
+            scalar(t.pc),
+        ];
+        for (s, v) in sums.iter_mut().zip(parts) {
+            *s += v as f64 / chunks.len() as f64;
+        }
+    }
+    let [total, rot, pos, ce, spc, pc] = sums;
+    Validation {
+        total,
+        rot,
+        pos,
+        ce,
+        spc,
+        pc,
+    }
+}
+
+/// The weights the runtime loads: the moving averages when the run keeps them (then the last
+/// step's weights go to `last/` beside them, and the averages' sums to the checkpoint), else
+/// the last step's.
+fn save(
+    out: &Path,
+    ckpt: &Checkpoint,
+    run: &SpcMpeRun,
+    model: &SpcMpe,
+    averages: Option<&[WeightAverage; 2]>,
+) -> Result<()> {
+    let (spc, mpe) = match averages {
+        Some([spc, mpe]) => {
+            for (name, avg) in [("spc", spc), ("mpe", mpe)] {
+                let path = ckpt.path(&format!("ema-{name}.safetensors"));
+                let bytes = avg
+                    .sum()
+                    .to_safetensors()
+                    .map_err(|e| Error::content(&path, e))?;
+                error::write(&path, bytes)?;
+            }
+            let last = out.join("last");
+            error::create_dir_all(&last)?;
+            export_network(&last, "spc", &model.spc.to_weights(), &run.spc)?;
+            export_network(&last, "mpe", &model.mpe.to_weights(), &run.mpe)?;
+            (spc.average(), mpe.average())
+        }
+        None => (model.spc.to_weights(), model.mpe.to_weights()),
+    };
+    export_network(out, "spc", &spc, &run.spc)?;
+    export_network(out, "mpe", &mpe, &run.mpe)
 }
 
 #[cfg(test)]

@@ -4,12 +4,13 @@
 //! against, and the native per-stage timings.
 
 use crate::cli_data::flag;
+use crate::error::{self, Result};
 use serde_json::Value;
 use std::path::Path;
 use xrmbt_nn::model::load_networks_dir;
 use xrmbt_web::tracker::{out, DepthData, DepthImage, DepthInput, PoseInput, TrackInput, Tracker};
 
-fn floats<const N: usize>(v: &Value, field: &str) -> Result<[f32; N], String> {
+fn floats<const N: usize>(v: &Value, field: &str) -> Result<[f32; N]> {
     let a = v
         .as_array()
         .filter(|a| a.len() == N)
@@ -21,14 +22,14 @@ fn floats<const N: usize>(v: &Value, field: &str) -> Result<[f32; N], String> {
     Ok(out)
 }
 
-fn pose(v: &Value, field: &str) -> Result<PoseInput, String> {
+fn pose(v: &Value, field: &str) -> Result<PoseInput> {
     Ok(PoseInput {
         position: floats(&v["position"], &format!("{field}.position"))?,
         orientation: floats(&v["orientation"], &format!("{field}.orientation"))?,
     })
 }
 
-pub fn track(args: &[&str]) -> Result<(), String> {
+pub fn track(args: &[&str]) -> Result<()> {
     let dir = Path::new(
         args.first()
             .filter(|a| !a.starts_with("--"))
@@ -37,11 +38,8 @@ pub fn track(args: &[&str]) -> Result<(), String> {
     let weights = flag(args, "--weights").unwrap_or("pkg/models/default");
     let out_path = flag(args, "--out").ok_or("track needs --out FILE.json")?;
     let with_depth = !args.contains(&"--no-depth");
-    let seq: Value = serde_json::from_str(
-        &std::fs::read_to_string(dir.join("sequence.json")).map_err(|e| e.to_string())?,
-    )
-    .map_err(|e| e.to_string())?;
-    let bytes = std::fs::read(dir.join("depth.f32")).map_err(|e| e.to_string())?;
+    let seq: Value = error::read_json(&dir.join("sequence.json"))?;
+    let bytes = error::read(&dir.join("depth.f32"))?;
     let depth: Vec<f32> = bytes
         .chunks_exact(4)
         .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
@@ -61,7 +59,8 @@ pub fn track(args: &[&str]) -> Result<(), String> {
             "depth.f32 has {} values, expected {} frames × {w} × {h}",
             depth.len(),
             frames.len()
-        ));
+        )
+        .into());
     }
     let nets = load_networks_dir(Path::new(weights), with_depth)?;
     let mut tracker = Tracker::new(nets, 1, xrmbt_web::clock_ms);
@@ -102,6 +101,6 @@ pub fn track(args: &[&str]) -> Result<(), String> {
         Value::Object(medians.clone())
     );
     let json = serde_json::json!({ "joints": joints, "median_ms": medians });
-    std::fs::write(out_path, json.to_string()).map_err(|e| e.to_string())?;
+    error::write(Path::new(out_path), json.to_string())?;
     Ok(())
 }

@@ -3,6 +3,7 @@
 //! a CSV log, a PNG of the curves and the exported weights for the runtime.
 
 use crate::cli_data::flag;
+use crate::error::{self, Error, Result};
 use crate::model::losses::mse;
 use crate::model::synthesis::SynthesisNet;
 use crate::render::Image;
@@ -42,9 +43,9 @@ pub struct Checkpoint {
 }
 
 impl Checkpoint {
-    pub fn new(run: &Path) -> Result<Self, String> {
+    pub fn new(run: &Path) -> Result<Self> {
         let dir = run.join("checkpoint");
-        std::fs::create_dir_all(&dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+        error::create_dir_all(&dir)?;
         Ok(Self { dir })
     }
 
@@ -67,16 +68,17 @@ impl Checkpoint {
         state: &RunState,
         model: M,
         optim: ModuleOptimizer,
-    ) -> Result<(M, ModuleOptimizer), String> {
+    ) -> Result<(M, ModuleOptimizer)> {
         if state.step == 0 {
             return Ok((model, optim));
         }
+        let (model_path, optim_path) = (self.dir.join("model.bpk"), self.dir.join("optim.bpk"));
         let model = model
-            .try_load_file(self.dir.join("model.bpk"))
-            .map_err(|e| format!("resume: {e}"))?;
+            .try_load_file(&model_path)
+            .map_err(|e| Error::content(&model_path, format!("cannot resume from it: {e}")))?;
         let optim = optim
-            .load(self.dir.join("optim.bpk"))
-            .map_err(|e| format!("resume: {e}"))?;
+            .load(&optim_path)
+            .map_err(|e| Error::content(&optim_path, format!("cannot resume from it: {e}")))?;
         eprintln!("resumed at step {}", state.step);
         Ok((model, optim))
     }
@@ -86,20 +88,22 @@ impl Checkpoint {
         model: &M,
         optim: &ModuleOptimizer,
         state: &RunState,
-    ) -> Result<(), String> {
+    ) -> Result<()> {
+        let (model_path, optim_path) = (self.dir.join("model.bpk"), self.dir.join("optim.bpk"));
         model
             .clone()
-            .save_file(self.dir.join("model.bpk"))
-            .map_err(|e| e.to_string())?;
+            .save_file(&model_path)
+            .map_err(|e| Error::content(&model_path, format!("cannot save the model: {e}")))?;
         optim
-            .save(self.dir.join("optim.bpk"))
-            .map_err(|e| e.to_string())?;
-        let json = serde_json::to_string(state).map_err(|e| e.to_string())?;
-        std::fs::write(self.dir.join("state.json"), json).map_err(|e| e.to_string())
+            .save(&optim_path)
+            .map_err(|e| Error::content(&optim_path, format!("cannot save Adam's state: {e}")))?;
+        let path = self.dir.join("state.json");
+        let json = serde_json::to_string(state).map_err(|e| Error::content(&path, e))?;
+        error::write(&path, json)
     }
 }
 
-fn preset(name: &str) -> Result<SynthesisConfig, String> {
+fn preset(name: &str) -> Result<SynthesisConfig> {
     match name {
         "paper" => Ok(SynthesisConfig::paper()),
         "regression" => Ok(SynthesisConfig::regression()),
@@ -110,16 +114,14 @@ fn preset(name: &str) -> Result<SynthesisConfig, String> {
             sampling_steps: 2,
             ..SynthesisConfig::paper()
         }),
-        other => Err(format!(
-            "unknown preset `{other}` (paper, regression, realtime)"
-        )),
+        other => Err(format!("unknown preset `{other}` (paper, regression, realtime)").into()),
     }
 }
 
-pub fn number<T: std::str::FromStr>(args: &[&str], name: &str, default: T) -> Result<T, String> {
+pub fn number<T: std::str::FromStr>(args: &[&str], name: &str, default: T) -> Result<T> {
     flag(args, name).map_or(Ok(default), |v| {
         v.parse()
-            .map_err(|_| format!("{name}: `{v}` is not a valid number"))
+            .map_err(|_| format!("{name}: `{v}` is not a valid number").into())
     })
 }
 
@@ -161,16 +163,196 @@ fn scalar(t: Tensor<1>) -> f32 {
     crate::model::layers::values(t)[0]
 }
 
-pub fn synthesis(args: &[&str]) -> Result<(), String> {
-    let out = PathBuf::from(flag(args, "--out").ok_or("train synthesis needs --out RUN_DIR")?);
-    std::fs::create_dir_all(&out).map_err(|e| format!("{}: {e}", out.display()))?;
+/// The run directory of `--out`, made if new.
+pub fn run_dir(args: &[&str], command: &str) -> Result<PathBuf> {
+    let out = PathBuf::from(flag(args, "--out").ok_or(format!("{command} needs --out RUN_DIR"))?);
+    error::create_dir_all(&out)?;
+    Ok(out)
+}
+
+/// How long a run may go and how often it evaluates and checkpoints.
+pub struct Budget {
+    /// `--minutes`: wall-clock minutes of this invocation (unbounded by default).
+    pub minutes: f64,
+    pub eval_every: usize,
+    pub checkpoint_every: usize,
+}
+
+impl Budget {
+    pub fn from_args(args: &[&str], checkpoint_every: usize) -> Result<Self> {
+        let budget = Self {
+            minutes: number(args, "--minutes", f64::INFINITY)?,
+            eval_every: number(args, "--eval-every", 100)?,
+            checkpoint_every: number(args, "--checkpoint-every", checkpoint_every)?,
+        };
+        if budget.eval_every == 0 || budget.checkpoint_every == 0 {
+            return Err("--eval-every and --checkpoint-every must be at least 1".into());
+        }
+        Ok(budget)
+    }
+
+    /// Whether step `step` (just taken) is one to evaluate / checkpoint at.
+    pub fn evaluate_at(&self, step: usize) -> bool {
+        step.is_multiple_of(self.eval_every)
+    }
+
+    pub fn checkpoint_at(&self, step: usize) -> bool {
+        step.is_multiple_of(self.checkpoint_every)
+    }
+}
+
+/// A run's clock: when this invocation started, from which step, and its time budget.
+pub struct Pace {
+    started: Instant,
+    first_step: usize,
+    base_elapsed: f64,
+    minutes: f64,
+}
+
+impl Pace {
+    pub fn start(state: &RunState, minutes: f64) -> Self {
+        Self {
+            started: Instant::now(),
+            first_step: state.step,
+            base_elapsed: state.elapsed_s,
+            minutes,
+        }
+    }
+
+    /// Count a step taken; true when the run is done (all iterations, or the minutes spent).
+    pub fn step(&self, state: &mut RunState, iterations: usize) -> bool {
+        state.step += 1;
+        let elapsed = self.started.elapsed().as_secs_f64();
+        state.elapsed_s = self.base_elapsed + elapsed;
+        state.step >= iterations || elapsed > self.minutes * 60.0
+    }
+
+    /// One progress line: step, mean loss since the last line, pace and the time left
+    /// (bounded by the run's `--minutes` budget).
+    pub fn print(&self, state: &RunState, total: usize, loss: f64) {
+        let elapsed = self.started.elapsed().as_secs_f64();
+        let per = elapsed / (state.step - self.first_step).max(1) as f64;
+        let left = (self.minutes * 60.0 - elapsed).max(0.0);
+        eprintln!(
+            "step {:>6}/{}  loss {:.5}  {:.2} s/step  elapsed {:>6.0} s  ETA {:>6.0} s",
+            state.step,
+            total,
+            loss,
+            per,
+            state.elapsed_s,
+            (per * (total - state.step) as f64).min(left)
+        );
+    }
+}
+
+/// The mean training loss since the last log line.
+#[derive(Default)]
+pub struct RunningLoss {
+    sum: f64,
+    steps: usize,
+}
+
+impl RunningLoss {
+    pub fn add(&mut self, loss: f32) {
+        self.sum += loss as f64;
+        self.steps += 1;
+    }
+
+    pub fn mean(&self) -> f64 {
+        self.sum / self.steps.max(1) as f64
+    }
+}
+
+/// `xrmbt train synthesis`: configure, open the data, then train with validation, log lines
+/// and checkpoints until the iterations or the minutes are spent.
+pub fn synthesis(args: &[&str]) -> Result<()> {
+    let out = run_dir(args, "train synthesis")?;
+    let config = configure_synthesis(args, &out)?;
+    let budget = Budget::from_args(args, 200)?;
+    if config.batch == 0 {
+        return Err("--batch must be at least 1".into());
+    }
+    let data = SynthesisData::open(&config)?;
+    let c = &config.model;
+    eprintln!(
+        "synthesis {}×{} W{} ({} parameters): {} train windows, {} val windows",
+        c.blocks,
+        c.latent,
+        c.window,
+        c.num_parameters(),
+        data.starts.len(),
+        data.val_starts.len()
+    );
+
+    let device = Device::flex().autodiff();
+    // burn draws the initial weights from its own generator: seed it, or no two runs match.
+    device.seed(config.seed);
+    let ckpt = Checkpoint::new(&out)?;
+    let mut state = ckpt.state();
+    let fresh = SynthesisNet::new(c, &device);
+    let (mut model, mut optim) = ckpt.resume(&state, fresh, AdamConfig::new().init())?;
+    let alphas = cosine_alphas_cumprod(c.diffusion_steps);
+    let log_path = out.join("log.csv");
+    let header = "step,train_loss,val_loss,elapsed_s";
+    let mut log = open_log(&log_path, header, state.step == 0)?;
+    let pace = Pace::start(&state, budget.minutes);
+    let mut running = RunningLoss::default();
+    while state.step < config.iterations {
+        // Each step draws from its own stream, so a resumed run sees the batches it would have.
+        let mut rng = step_rng(config.seed, state.step);
+        let batch = data
+            .train
+            .random_batch(&data.starts, config.batch, c.window, &mut rng);
+        let (x_t, sparse, target, emb) = diffusion_inputs(&batch, c, &alphas, &mut rng, &device);
+        let loss = mse(model.forward(x_t, sparse, emb), target);
+        running.add(scalar(loss.clone()));
+        let grads = GradientsParams::from_grads(loss.backward(), &model);
+        model = optim.step(config.learning_rate, model, grads);
+
+        let done = pace.step(&mut state, config.iterations);
+        if state.step.is_multiple_of(10) || done {
+            pace.print(&state, config.iterations, running.mean());
+        }
+        if budget.evaluate_at(state.step) || done {
+            let val_loss = synthesis_validation_loss(&model, &config, &data, &alphas, &device);
+            let line = format!(
+                "{},{:.6},{:.6},{:.1}",
+                state.step,
+                running.mean(),
+                val_loss,
+                state.elapsed_s
+            );
+            writeln!(log, "{line}").map_err(|e| Error::io(&log_path, e))?;
+            running = RunningLoss::default();
+        }
+        if budget.checkpoint_at(state.step) || done {
+            ckpt.save(&model, &optim, &state)?;
+            export_network(&out, "synthesis", &model.to_weights(), c)?;
+            plot(&log_path, &out.join("curves.png"))?;
+        }
+        if done {
+            break;
+        }
+    }
+    eprintln!(
+        "done: step {}, weights in {}",
+        state.step,
+        out.join("synthesis.safetensors").display()
+    );
+    Ok(())
+}
+
+/// A training step's own random stream (so a resumed run draws the batches it would have).
+pub fn step_rng(seed: u64, step: usize) -> Rng {
+    Rng::new(seed ^ (step as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15))
+}
+
+/// The run's configuration: a resumed run's own `run.json` (only `--iters` may change it),
+/// else one from the flags; written back to `run.json`.
+fn configure_synthesis(args: &[&str], out: &Path) -> Result<RunConfig> {
     let config_path = out.join("run.json");
-    let config: RunConfig = if config_path.is_file() && flag(args, "--preset").is_none() {
-        // Resuming: the run's own configuration wins; only the iteration budget may grow.
-        let mut c: RunConfig = serde_json::from_str(
-            &std::fs::read_to_string(&config_path).map_err(|e| e.to_string())?,
-        )
-        .map_err(|e| format!("{}: {e}", config_path.display()))?;
+    let config = if config_path.is_file() && flag(args, "--preset").is_none() {
+        let mut c: RunConfig = error::read_json(&config_path)?;
         c.iterations = number(args, "--iters", c.iterations)?;
         c
     } else {
@@ -191,182 +373,79 @@ pub fn synthesis(args: &[&str]) -> Result<(), String> {
             ),
         }
     };
-    std::fs::write(
-        &config_path,
-        serde_json::to_string_pretty(&config).map_err(|e| e.to_string())?,
-    )
-    .map_err(|e| e.to_string())?;
-    let minutes: f64 = number(args, "--minutes", f64::INFINITY)?;
-    let eval_every: usize = number(args, "--eval-every", 100)?;
-    let checkpoint_every: usize = number(args, "--checkpoint-every", 200)?;
-    if eval_every == 0 || checkpoint_every == 0 || config.batch == 0 {
-        return Err("--batch, --eval-every and --checkpoint-every must be at least 1".into());
+    let lr = config.learning_rate;
+    if lr.is_nan() || lr <= 0.0 || lr.is_infinite() {
+        return Err(format!("--lr must be a positive number, got {lr}").into());
     }
-    if config.learning_rate.is_nan()
-        || config.learning_rate <= 0.0
-        || config.learning_rate.is_infinite()
-    {
-        return Err(format!(
-            "--lr must be a positive number, got {}",
-            config.learning_rate
-        ));
+    error::write_json(&config_path, &config)?;
+    Ok(config)
+}
+
+/// The dataset's splits and the windows a synthesis run draws from and validates on.
+struct SynthesisData {
+    train: Split,
+    val: Split,
+    starts: Vec<usize>,
+    /// Up to 256 validation windows spread over the split.
+    val_starts: Vec<usize>,
+}
+
+impl SynthesisData {
+    fn open(config: &RunConfig) -> Result<Self> {
+        let window = config.model.window;
+        let train = Split::open(&config.data.join("train.bin"))?;
+        let val = Split::open(&config.data.join("val.bin"))?;
+        let starts = train.window_starts(window);
+        let val_starts = spread(&val.window_starts(window), 256);
+        if starts.is_empty() || val_starts.is_empty() {
+            let data = config.data.display();
+            return Err(format!("no windows of {window} frames in {data}").into());
+        }
+        Ok(Self {
+            train,
+            val,
+            starts,
+            val_starts,
+        })
     }
+}
+
+/// At most `n` of `all`, evenly spread.
+pub fn spread(all: &[usize], n: usize) -> Vec<usize> {
+    let n = all.len().min(n);
+    (0..n).map(|i| all[i * all.len() / n.max(1)]).collect()
+}
+
+/// The diffusion loss on the validation windows, with a fixed noise stream.
+fn synthesis_validation_loss(
+    model: &SynthesisNet,
+    config: &RunConfig,
+    data: &SynthesisData,
+    alphas: &[f64],
+    device: &Device,
+) -> f64 {
     let c = &config.model;
-
-    let train = Split::open(&config.data.join("train.bin"))?;
-    let val = Split::open(&config.data.join("val.bin"))?;
-    let starts = train.window_starts(c.window);
-    let val_starts: Vec<usize> = {
-        let all = val.window_starts(c.window);
-        let n = all.len().min(256);
-        (0..n).map(|i| all[i * all.len() / n.max(1)]).collect()
-    };
-    if starts.is_empty() || val_starts.is_empty() {
-        return Err(format!(
-            "no windows of {} frames in {}",
-            c.window,
-            config.data.display()
-        ));
+    let mut rng = Rng::new(12345);
+    let mut total = 0.0f64;
+    for chunk in data.val_starts.chunks(config.batch) {
+        let batch = data.val.batch(chunk, c.window);
+        let (x_t, sparse, target, emb) = diffusion_inputs(&batch, c, alphas, &mut rng, device);
+        total += scalar(mse(model.forward(x_t, sparse, emb), target)) as f64 * chunk.len() as f64;
     }
-    eprintln!(
-        "synthesis {}×{} W{} ({} parameters): {} train windows, {} val windows",
-        c.blocks,
-        c.latent,
-        c.window,
-        c.num_parameters(),
-        starts.len(),
-        val_starts.len()
-    );
-
-    let device = Device::flex().autodiff();
-    // burn draws the initial weights from its own generator: seed it, or no two runs match.
-    device.seed(config.seed);
-    let ckpt = Checkpoint::new(&out)?;
-    let mut state = ckpt.state();
-    let (mut model, mut optim) = ckpt.resume(
-        &state,
-        SynthesisNet::new(c, &device),
-        AdamConfig::new().init(),
-    )?;
-    let alphas = cosine_alphas_cumprod(c.diffusion_steps);
-    let log_path = out.join("log.csv");
-    let mut log = open_log(
-        &log_path,
-        "step,train_loss,val_loss,elapsed_s",
-        state.step == 0,
-    )?;
-    let started = Instant::now();
-    let base_elapsed = state.elapsed_s;
-    let mut running = 0.0f64;
-    let mut running_n = 0usize;
-    let first_step = state.step;
-    let save =
-        |model: &SynthesisNet, optim: &ModuleOptimizer, state: &RunState| -> Result<(), String> {
-            ckpt.save(model, optim, state)?;
-            export_network(&out, "synthesis", &model.to_weights(), c)?;
-            plot(&log_path, &out.join("curves.png"))
-        };
-    while state.step < config.iterations {
-        // Each step draws from its own stream, so a resumed run sees the batches it would have.
-        let mut rng =
-            Rng::new(config.seed ^ (state.step as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15));
-        let batch = train.random_batch(&starts, config.batch, c.window, &mut rng);
-        let (x_t, sparse, target, emb) = diffusion_inputs(&batch, c, &alphas, &mut rng, &device);
-        let loss = mse(model.forward(x_t, sparse, emb), target);
-        running += scalar(loss.clone()) as f64;
-        running_n += 1;
-        let grads = GradientsParams::from_grads(loss.backward(), &model);
-        model = optim.step(config.learning_rate, model, grads);
-        state.step += 1;
-        state.elapsed_s = base_elapsed + started.elapsed().as_secs_f64();
-
-        let done =
-            state.step >= config.iterations || started.elapsed().as_secs_f64() > minutes * 60.0;
-        if state.step.is_multiple_of(10) || done {
-            let loss = running / running_n.max(1) as f64;
-            print_progress(
-                &state,
-                config.iterations,
-                loss,
-                started,
-                first_step,
-                minutes,
-            );
-        }
-        if state.step.is_multiple_of(eval_every) || done {
-            let mut vrng = Rng::new(12345);
-            let mut total = 0.0f64;
-            let mut n = 0;
-            for chunk in val_starts.chunks(config.batch) {
-                let vb = val.batch(chunk, c.window);
-                let (x_t, sparse, target, emb) =
-                    diffusion_inputs(&vb, c, &alphas, &mut vrng, &device);
-                total += scalar(mse(model.forward(x_t, sparse, emb), target)) as f64
-                    * chunk.len() as f64;
-                n += chunk.len();
-            }
-            let train_loss = running / running_n.max(1) as f64;
-            writeln!(
-                log,
-                "{},{:.6},{:.6},{:.1}",
-                state.step,
-                train_loss,
-                total / n as f64,
-                state.elapsed_s
-            )
-            .map_err(|e| e.to_string())?;
-            running = 0.0;
-            running_n = 0;
-        }
-        if state.step.is_multiple_of(checkpoint_every) || done {
-            save(&model, &optim, &state)?;
-        }
-        if done {
-            break;
-        }
-    }
-    eprintln!(
-        "done: step {}, weights in {}",
-        state.step,
-        out.join("synthesis.safetensors").display()
-    );
-    Ok(())
+    total / data.val_starts.len() as f64
 }
 
 /// The run's CSV log, opened for appending; a new run (`fresh`) gets the header first.
-pub fn open_log(path: &Path, header: &str, fresh: bool) -> Result<std::fs::File, String> {
+pub fn open_log(path: &Path, header: &str, fresh: bool) -> Result<std::fs::File> {
     let mut log = std::fs::OpenOptions::new()
         .create(true)
         .append(true)
         .open(path)
-        .map_err(|e| format!("{}: {e}", path.display()))?;
+        .map_err(|e| Error::io(path, e))?;
     if fresh {
-        writeln!(log, "{header}").map_err(|e| e.to_string())?;
+        writeln!(log, "{header}").map_err(|e| Error::io(path, e))?;
     }
     Ok(log)
-}
-
-/// One progress line: step, mean loss since the last line, pace and the time left (bounded by
-/// the run's `--minutes` budget).
-pub fn print_progress(
-    state: &RunState,
-    total: usize,
-    loss: f64,
-    started: Instant,
-    first_step: usize,
-    minutes: f64,
-) {
-    let per = started.elapsed().as_secs_f64() / (state.step - first_step).max(1) as f64;
-    let left = (minutes * 60.0 - started.elapsed().as_secs_f64()).max(0.0);
-    eprintln!(
-        "step {:>6}/{}  loss {:.5}  {:.2} s/step  elapsed {:>6.0} s  ETA {:>6.0} s",
-        state.step,
-        total,
-        loss,
-        per,
-        state.elapsed_s,
-        (per * (total - state.step) as f64).min(left)
-    );
 }
 
 /// `NAME.safetensors` + `NAME.json` (its config), what the runtime loads.
@@ -375,16 +454,18 @@ pub fn export_network(
     name: &str,
     weights: &Weights,
     config: &impl serde::Serialize,
-) -> Result<(), String> {
-    let bytes = weights.to_safetensors().map_err(|e| e.to_string())?;
-    std::fs::write(out.join(format!("{name}.safetensors")), bytes).map_err(|e| e.to_string())?;
-    let json = serde_json::to_string_pretty(config).map_err(|e| e.to_string())?;
-    std::fs::write(out.join(format!("{name}.json")), json).map_err(|e| e.to_string())
+) -> Result<()> {
+    let path = out.join(format!("{name}.safetensors"));
+    let bytes = weights
+        .to_safetensors()
+        .map_err(|e| Error::content(&path, e))?;
+    error::write(&path, bytes)?;
+    error::write_json(&out.join(format!("{name}.json")), config)
 }
 
 /// Train and validation loss against step, log scale, on a 800 × 400 PNG.
-pub fn plot(log: &Path, png: &Path) -> Result<(), String> {
-    let text = std::fs::read_to_string(log).map_err(|e| e.to_string())?;
+pub fn plot(log: &Path, png: &Path) -> Result<()> {
+    let text = error::read_to_string(log)?;
     let rows: Vec<[f64; 3]> = text
         .lines()
         .skip(1)

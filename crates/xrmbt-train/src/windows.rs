@@ -1,6 +1,7 @@
 //! Training windows from a dataset split: W consecutive frames of one sequence, expressed in
 //! the heading frame of the window's last frame (what the runtime sees at that frame).
 
+use crate::error::Result;
 use xrmbt_core::features::{three_point_features, RigidPose, ThreePoint, FEATURE_DIM};
 use xrmbt_core::glam::{Quat, Vec3};
 use xrmbt_core::heading::HeadingFrame;
@@ -51,16 +52,16 @@ pub struct WindowSampler {
 
 impl WindowSampler {
     /// The trainer checks `--balance` with this before it writes the run's config.
-    pub fn check_balance(balance: f32) -> Result<(), String> {
+    pub fn check_balance(balance: f32) -> Result<()> {
         if (0.0..=1.0).contains(&balance) {
             Ok(())
         } else {
-            Err(format!("--balance {balance} is not in [0, 1]"))
+            Err(format!("--balance {balance} is not in [0, 1]").into())
         }
     }
 
     /// `ranges` are (first frame, frame count) per sequence; shorter ones than `w` are skipped.
-    pub fn new(ranges: &[(usize, usize)], w: usize, balance: f32) -> Result<Self, String> {
+    pub fn new(ranges: &[(usize, usize)], w: usize, balance: f32) -> Result<Self> {
         Self::check_balance(balance)?;
         let (mut starts, mut bounds, mut cumulative) = (Vec::new(), vec![0], Vec::new());
         let mut total = 0.0f64;
@@ -75,7 +76,7 @@ impl WindowSampler {
             cumulative.push(total);
         }
         if starts.is_empty() {
-            return Err(format!("no sequence has a window of {w} frames"));
+            return Err(format!("no sequence has a window of {w} frames").into());
         }
         Ok(Self {
             starts,
@@ -136,8 +137,8 @@ pub struct Batch {
 }
 
 impl Split {
-    pub fn open(path: &std::path::Path) -> Result<Self, String> {
-        let (header, values) = read_split(path).map_err(|e| e.to_string())?;
+    pub fn open(path: &std::path::Path) -> Result<Self> {
+        let (header, values) = read_split(path)?;
         let ranges = header
             .sequences
             .iter()
@@ -206,7 +207,7 @@ impl Split {
 
     /// Draws training windows of `w` frames, weighting sequences by `balance` (see
     /// [`WindowSampler`]).
-    pub fn sampler(&self, w: usize, balance: f32) -> Result<WindowSampler, String> {
+    pub fn sampler(&self, w: usize, balance: f32) -> Result<WindowSampler> {
         WindowSampler::new(&self.ranges, w, balance)
     }
 
