@@ -8,28 +8,27 @@ import init, {
   jointNames,
   jointParents,
   modelFileNames,
+  outputFieldNames,
   outputLayout,
   restOffsets,
 } from './wasm/xrmbt_web.js';
 import { DepthReadback } from './depth-readback.js';
+import { JOINT_COUNT, JOINT_NAMES, JOINT_PARENTS } from './joints.js';
 
 export { applyToSkeleton, applyToVRM, MIXAMO_BONE_MAP, VRM_BONE_MAP } from './retarget.js';
+export { BACKGROUND_LABEL, JOINT_NAMES, JOINT_PARENTS } from './joints.js';
 
-/** The canonical joints, in the order of every per-joint array of a `Body`. */
-export const JOINT_NAMES = Object.freeze([
-  'pelvis', 'l_hip', 'r_hip', 'spine1', 'l_knee', 'r_knee', 'spine2',
-  'l_ankle', 'r_ankle', 'spine3', 'l_foot', 'r_foot', 'neck', 'l_collar',
-  'r_collar', 'head', 'l_shoulder', 'r_shoulder', 'l_elbow', 'r_elbow',
-  'l_wrist', 'r_wrist',
-]);
+/** The fields of the wasm output record this file reads. */
+const OUTPUT_FIELDS = ['rotations', 'root', 'joints', 'evidence', 'points', 'labels', 'pointCount', 'stageMs', 'modelFrames', 'depthSamples', 'length'];
 
-/** Parent index of each joint (−1 for the pelvis). */
-export const JOINT_PARENTS = Object.freeze([
-  -1, 0, 0, 0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 9, 9, 12, 13, 14, 16, 17, 18, 19,
-]);
-
-/** The SPC classes of `body.labels`: the 22 joints, then 22 = background. */
-export const BACKGROUND_LABEL = 22;
+/** The output record's offsets by name, from the module. */
+function namedOutputLayout() {
+  const offsets = outputLayout();
+  const layout = Object.fromEntries(outputFieldNames().map((name, i) => [name, offsets[i]]));
+  const missing = OUTPUT_FIELDS.filter((name) => !Number.isInteger(layout[name]));
+  if (missing.length) throw new Error(`xr-mbt: the wasm module's output record has no ${missing.join(', ')}`);
+  return Object.freeze(layout);
+}
 
 const DEFAULT_MODEL = new URL('./models/default/', import.meta.url);
 const isNode = typeof process !== 'undefined' && !!process.versions?.node;
@@ -57,7 +56,7 @@ function loadModule() {
     modulePromise = (async () => {
       const url = new URL('./wasm/xrmbt_web_bg.wasm', import.meta.url);
       const wasm = await init({ module_or_path: isNode ? await readBytes(url) : url });
-      // Sanity check: the JS constants above mirror the Rust ones.
+      // Sanity check: the JS joint table (joints.js) mirrors the Rust one.
       if (jointNames().join() !== JOINT_NAMES.join() || jointParents().join() !== JOINT_PARENTS.join()) {
         throw new Error('xr-mbt: JS joint tables differ from the wasm module');
       }
@@ -205,7 +204,7 @@ function typedDepth(data, format, field) {
 class BodyTracker {
   #wasm;
   #tracker;
-  #layout = outputLayout();
+  #layout = namedOutputLayout();
   #poses = new Float32Array(21);
   #matrices = new Float32Array(48);
   #readback = null;
@@ -381,21 +380,22 @@ class BodyTracker {
 
   #read(time) {
     const L = this.#layout;
-    const all = new Float32Array(this.#wasm.memory.buffer, this.#tracker.outputPtr(), L[9]);
-    const n = all[L[6]];
-    const s = L[7];
+    const all = new Float32Array(this.#wasm.memory.buffer, this.#tracker.outputPtr(), L.length);
+    const n = all[L.pointCount];
+    const field = (at, length) => all.slice(at, at + length);
+    const s = L.stageMs;
     const ms = { depth: all[s], features: all[s + 1], synthesis: all[s + 2], spc: all[s + 3], mpe: all[s + 4], gpu: all[s + 5] };
     ms.total = ms.depth + ms.features + ms.synthesis + ms.spc + ms.mpe + ms.gpu;
     return {
       time,
-      rotations: all.slice(L[0], L[0] + 88),
-      root: all.slice(L[1], L[1] + 3),
-      joints: all.slice(L[2], L[2] + 66),
-      evidence: all.slice(L[3], L[3] + 22),
-      points: all.slice(L[4], L[4] + 3 * n),
-      labels: Int8Array.from(all.subarray(L[5], L[5] + n)),
-      modelFrames: all[L[8]],
-      depthSamples: all[L[10]],
+      rotations: field(L.rotations, 4 * JOINT_COUNT),
+      root: field(L.root, 3),
+      joints: field(L.joints, 3 * JOINT_COUNT),
+      evidence: field(L.evidence, JOINT_COUNT),
+      points: field(L.points, 3 * n),
+      labels: Int8Array.from(all.subarray(L.labels, L.labels + n)),
+      modelFrames: all[L.modelFrames],
+      depthSamples: all[L.depthSamples],
       milliseconds: ms,
     };
   }

@@ -6,9 +6,11 @@
 // (bind) world rotation and F the rotation that turns the canonical rest into the rig's rest
 // (a half turn about Y for rigs facing +Z, the glTF/VRM 1.0/Mixamo convention). Bones the map
 // does not name keep their rest rotation relative to their parent. No three.js import: the
-// helpers use the rig's own Quaternion/Vector3 instances.
+// helpers use the rig's own Quaternion/Vector3 instances. Everything a frame needs is made
+// when a rig is first seen, so posing it allocates nothing per frame.
 
-const PARENTS = [-1, 0, 0, 0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 9, 9, 12, 13, 14, 16, 17, 18, 19];
+import { JOINT_COUNT, JOINT_INDEX, JOINT_PARENTS } from './joints.js';
+
 /** Rest height of the canonical pelvis (metres), to scale the root to the rig. */
 const CANONICAL_PELVIS_HEIGHT = 0.97;
 
@@ -31,15 +33,10 @@ export const VRM_BONE_MAP = Object.freeze({
 });
 
 const JOINTS = Object.keys(MIXAMO_BONE_MAP);
-const JOINT_INDEX = {
-  pelvis: 0, l_hip: 1, r_hip: 2, spine1: 3, l_knee: 4, r_knee: 5, spine2: 6,
-  l_ankle: 7, r_ankle: 8, spine3: 9, l_foot: 10, r_foot: 11, neck: 12,
-  l_collar: 13, r_collar: 14, head: 15, l_shoulder: 16, r_shoulder: 17,
-  l_elbow: 18, r_elbow: 19, l_wrist: 20, r_wrist: 21,
-};
+const NO_OPTIONS = Object.freeze({});
 
-// Plain quaternion maths on [x, y, z, w] arrays (no allocation of three.js objects per frame).
-function mul(a, b, out = [0, 0, 0, 1]) {
+// Plain quaternion maths on [x, y, z, w] arrays, into `out` (which may be `a` or `b`).
+function mul(a, b, out) {
   const [ax, ay, az, aw] = a;
   const [bx, by, bz, bw] = b;
   out[0] = aw * bx + ax * bw + ay * bz - az * by;
@@ -48,14 +45,28 @@ function mul(a, b, out = [0, 0, 0, 1]) {
   out[3] = aw * bw - ax * bx - ay * by - az * bz;
   return out;
 }
-const inv = (q) => [-q[0], -q[1], -q[2], q[3]];
+function conjugate(q, out) {
+  out[0] = -q[0]; out[1] = -q[1]; out[2] = -q[2]; out[3] = q[3];
+  return out;
+}
+const identity = () => [0, 0, 0, 1];
+const IDENTITY = Object.freeze(identity());
 
-/** World rotations of the 22 canonical joints from body.rotations. */
-function jointWorld(rotations) {
-  const world = [];
-  for (let j = 0; j < 22; j++) {
-    const local = [rotations[4 * j], rotations[4 * j + 1], rotations[4 * j + 2], rotations[4 * j + 3]];
-    world.push(PARENTS[j] < 0 ? local : mul(world[PARENTS[j]], local));
+/** A node's world rotation into `out` (identity without a node), through the three.js
+ * Quaternion `scratch`. */
+function worldQuat(node, scratch, out) {
+  if (!node) return Object.assign(out, IDENTITY);
+  const q = node.getWorldQuaternion(scratch);
+  out[0] = q.x; out[1] = q.y; out[2] = q.z; out[3] = q.w;
+  return out;
+}
+
+/** World rotations of the canonical joints from body.rotations, into `world`. */
+function jointWorld(rotations, world) {
+  for (let j = 0; j < JOINT_COUNT; j++) {
+    const w = world[j];
+    for (let k = 0; k < 4; k++) w[k] = rotations[4 * j + k];
+    if (JOINT_PARENTS[j] >= 0) mul(world[JOINT_PARENTS[j]], w, w);
   }
   return world;
 }
@@ -67,103 +78,102 @@ function facingRotation(facing) {
 }
 
 function checkBody(body) {
-  if (!body || !(body.rotations?.length === 88) || !(body.root?.length === 3)) {
-    throw new Error('xr-mbt: body must be a Body from tracker.track() (rotations: 88 values, root: 3)');
+  if (!body || !(body.rotations?.length === 4 * JOINT_COUNT) || !(body.root?.length === 3)) {
+    throw new Error(`xr-mbt: body must be a Body from tracker.track() (rotations: ${4 * JOINT_COUNT} values, root: 3)`);
   }
 }
 
-/** Rest data of a rig, captured once per rig (its first call must see the bind pose). */
-const rigs = new WeakMap();
-
-function worldQuat(node) {
-  if (!node) return [0, 0, 0, 1];
-  const q = node.getWorldQuaternion(node.quaternion.clone());
-  return [q.x, q.y, q.z, q.w];
+/** The bones with every parent before its children. */
+function parentsFirst(bones) {
+  const inRig = new Set(bones);
+  const placed = new Set();
+  const order = [];
+  const place = (bone) => {
+    if (placed.has(bone)) return;
+    if (inRig.has(bone.parent)) place(bone.parent);
+    placed.add(bone);
+    order.push(bone);
+  };
+  bones.forEach(place);
+  return order;
 }
+
+/** Rest data and per-frame scratch of a rig, captured once per rig (its first call must see
+ * the bind pose). */
+const rigs = new WeakMap();
 
 // The body is posed in the space of the hips' parent (the rig's container), so a rig can be
 // placed and turned in the scene like any object.
 function captureRig(bones, nodeOf, facing) {
+  if (bones.length === 0) throw new Error('xr-mbt: the rig has none of the bones the map names');
   const hips = nodeOf('pelvis');
   const container = hips?.parent ?? null;
-  const toContainer = inv(worldQuat(container));
-  const rest = new Map();
-  for (const bone of bones) {
-    rest.set(bone, {
-      world: mul(toContainer, worldQuat(bone)),
-      local: [bone.quaternion.x, bone.quaternion.y, bone.quaternion.z, bone.quaternion.w],
-    });
-  }
+  const any = hips ?? bones[0];
+  const scratch = { quaternion: any.quaternion.clone(), position: any.position.clone(), container: any.position.clone() };
+  const toContainer = conjugate(worldQuat(container, scratch.quaternion, identity()), identity());
+  const jointOf = new Map();
+  JOINTS.forEach((name) => {
+    const node = nodeOf(name);
+    if (node) jointOf.set(node, JOINT_INDEX[name]);
+  });
+  const order = parentsFirst(bones);
+  const index = new Map(order.map((bone, i) => [bone, i]));
+  const records = order.map((bone) => ({
+    bone,
+    joint: jointOf.get(bone),
+    parent: index.get(bone.parent) ?? -1,
+    restWorld: mul(toContainer, worldQuat(bone, scratch.quaternion, identity()), identity()),
+    restLocal: [bone.quaternion.x, bone.quaternion.y, bone.quaternion.z, bone.quaternion.w],
+    world: identity(),
+  }));
   let hipsHeight = CANONICAL_PELVIS_HEIGHT;
   if (hips) {
-    const y = hips.getWorldPosition(hips.position.clone()).y;
-    const floor = container ? container.getWorldPosition(hips.position.clone()).y : 0;
+    const y = hips.getWorldPosition(scratch.position).y;
+    const floor = container ? container.getWorldPosition(scratch.position).y : 0;
     if (y - floor > 0.1) hipsHeight = y - floor;
   }
-  return { rest, container, F: facingRotation(facing), hipsHeight };
+  return {
+    records, hips, container, hipsHeight,
+    Finv: conjugate(facingRotation(facing), identity()),
+    scratch,
+    joints: Array.from({ length: JOINT_COUNT }, identity),
+    containerWorld: identity(),
+    parentWorld: identity(),
+    q: identity(),
+  };
 }
 
-function apply(body, nodeOf, bones, key, options) {
-  checkBody(body);
-  const { facing = '+z', moveRoot = true } = options;
-  let rig = rigs.get(key);
-  if (!rig) {
-    rig = captureRig(bones, nodeOf, facing);
-    rigs.set(key, rig);
-  }
-  const C = worldQuat(rig.container);
-  const G = jointWorld(body.rotations);
-  const Finv = inv(rig.F);
-  const world = new Map();
-  const worldOf = (bone) => {
-    if (world.has(bone)) return world.get(bone);
-    const r = rig.rest.get(bone);
-    let w;
-    const joint = bone.userData.__xrmbtJoint;
-    if (joint !== undefined) {
-      w = mul(C, mul(mul(G[joint], Finv), r.world));
-    } else if (r && bone.parent && rig.rest.has(bone.parent)) {
-      w = mul(worldOf(bone.parent), r.local);
+function apply(body, rig, options) {
+  const { moveRoot = true } = options;
+  const C = worldQuat(rig.container, rig.scratch.quaternion, rig.containerWorld);
+  const G = jointWorld(body.rotations, rig.joints);
+  const q = rig.q;
+  for (const r of rig.records) {
+    if (r.joint !== undefined) {
+      mul(C, mul(mul(G[r.joint], rig.Finv, q), r.restWorld, q), r.world);
+    } else if (r.parent >= 0) {
+      mul(rig.records[r.parent].world, r.restLocal, r.world);
     } else {
-      w = r ? mul(C, r.world) : [0, 0, 0, 1];
+      mul(C, r.restWorld, r.world);
     }
-    world.set(bone, w);
-    return w;
-  };
-  for (const bone of bones) {
-    const w = worldOf(bone);
-    let parentWorld;
-    if (bone.parent && rig.rest.has(bone.parent)) {
-      parentWorld = worldOf(bone.parent);
-    } else if (bone.parent) {
-      const q = bone.parent.getWorldQuaternion(bone.quaternion.clone());
-      parentWorld = [q.x, q.y, q.z, q.w];
-    } else {
-      parentWorld = [0, 0, 0, 1];
-    }
-    const local = mul(inv(parentWorld), w);
-    bone.quaternion.set(local[0], local[1], local[2], local[3]);
+    let parentWorld = IDENTITY;
+    if (r.parent >= 0) parentWorld = rig.records[r.parent].world;
+    else if (r.bone.parent) parentWorld = worldQuat(r.bone.parent, rig.scratch.quaternion, rig.parentWorld);
+    const local = mul(conjugate(parentWorld, q), r.world, q);
+    r.bone.quaternion.set(local[0], local[1], local[2], local[3]);
   }
-  const hips = nodeOf('pelvis');
-  if (moveRoot && hips) {
+  if (moveRoot && rig.hips) {
     // Scale the tracked root to the rig's leg length so its feet stay on the floor.
     // body.root, in metres, relative to the container's origin and turned with it; the
     // container's scale (e.g. a 0.01 FBX armature) is undone by worldToLocal.
     const s = rig.hipsHeight / CANONICAL_PELVIS_HEIGHT;
-    const target = hips.position.clone().set(body.root[0], body.root[1] * s, body.root[2]);
+    const target = rig.scratch.position.set(body.root[0], body.root[1] * s, body.root[2]);
     if (rig.container) {
-      const q = hips.quaternion.clone().set(C[0], C[1], C[2], C[3]);
-      target.applyQuaternion(q).add(rig.container.getWorldPosition(hips.position.clone()));
+      const turn = rig.scratch.quaternion.set(C[0], C[1], C[2], C[3]);
+      target.applyQuaternion(turn).add(rig.container.getWorldPosition(rig.scratch.container));
       rig.container.worldToLocal(target);
     }
-    hips.position.copy(target);
-  }
-}
-
-function tagJoints(nodeOf) {
-  for (const joint of JOINTS) {
-    const node = nodeOf(joint);
-    if (node) node.userData.__xrmbtJoint = JOINT_INDEX[joint];
+    rig.hips.position.copy(target);
   }
 }
 
@@ -174,26 +184,35 @@ function tagJoints(nodeOf) {
  * Options: `facing` ('+z' default, the rig's forward at rest), `moveRoot` (true: put the hips
  * at body.root, scaled to the rig's hip height).
  */
-export function applyToSkeleton(skeleton, body, boneMap = MIXAMO_BONE_MAP, options = {}) {
+export function applyToSkeleton(skeleton, body, boneMap = MIXAMO_BONE_MAP, options = NO_OPTIONS) {
   if (!skeleton?.bones?.length) throw new Error('xr-mbt: applyToSkeleton needs a THREE.Skeleton');
-  const byName = new Map(skeleton.bones.map((b) => [b.name.replace(/^mixamorig\d*:?/, ''), b]));
-  const nodeOf = (joint) => {
-    const name = boneMap[joint];
-    return name ? byName.get(name.replace(/^mixamorig\d*:?/, '')) ?? null : null;
-  };
-  if (!rigs.has(skeleton)) tagJoints(nodeOf);
-  apply(body, nodeOf, skeleton.bones, skeleton, options);
+  checkBody(body);
+  let rig = rigs.get(skeleton);
+  if (!rig) {
+    const byName = new Map(skeleton.bones.map((b) => [b.name.replace(/^mixamorig\d*:?/, ''), b]));
+    const nodeOf = (joint) => {
+      const name = boneMap[joint];
+      return name ? byName.get(name.replace(/^mixamorig\d*:?/, '')) ?? null : null;
+    };
+    rig = captureRig(skeleton.bones, nodeOf, options.facing ?? '+z');
+    rigs.set(skeleton, rig);
+  }
+  apply(body, rig, options);
 }
 
 /**
  * Pose a three-vrm VRM with a Body through its normalised humanoid bones (then call
  * `vrm.update(dt)`). VRM 1.0 faces +Z (for VRM 0.x call `VRMUtils.rotateVRM0(vrm)` first).
  */
-export function applyToVRM(vrm, body, options = {}) {
+export function applyToVRM(vrm, body, options = NO_OPTIONS) {
   const humanoid = vrm?.humanoid;
   if (!humanoid?.getNormalizedBoneNode) throw new Error('xr-mbt: applyToVRM needs a three-vrm VRM');
-  const nodeOf = (joint) => humanoid.getNormalizedBoneNode(VRM_BONE_MAP[joint]) ?? null;
-  const bones = JOINTS.map(nodeOf).filter(Boolean);
-  if (!rigs.has(vrm)) tagJoints(nodeOf);
-  apply(body, nodeOf, bones, vrm, options);
+  checkBody(body);
+  let rig = rigs.get(vrm);
+  if (!rig) {
+    const nodeOf = (joint) => humanoid.getNormalizedBoneNode(VRM_BONE_MAP[joint]) ?? null;
+    rig = captureRig(JOINTS.map(nodeOf).filter(Boolean), nodeOf, options.facing ?? '+z');
+    rigs.set(vrm, rig);
+  }
+  apply(body, rig, options);
 }

@@ -5,9 +5,11 @@ import { GLTFLoader } from 'three/addons/loaders/GLTFLoader.js';
 import * as SkeletonUtils from 'three/addons/utils/SkeletonUtils.js';
 import { JOINT_NAMES, JOINT_PARENTS } from 'xr-mbt';
 
+const HEAD = JOINT_NAMES.indexOf('head');
+
 /** Canonical bones (rest = identity frames) from body.rotations (22 × xyzw) and the root. */
 function poseBones(bones, rotations, root) {
-  for (let j = 0; j < 22; j++) {
+  for (let j = 0; j < JOINT_NAMES.length; j++) {
     bones[j].quaternion.set(rotations[4 * j], rotations[4 * j + 1], rotations[4 * j + 2], rotations[4 * j + 3]);
   }
   bones[0].position.set(root[0], root[1], root[2]);
@@ -26,7 +28,7 @@ export class Avatar {
     });
     this.jointMaterials = [];
     const jointGeometry = new THREE.SphereGeometry(0.035, 12, 8);
-    for (let j = 0; j < 22; j++) {
+    for (let j = 0; j < JOINT_NAMES.length; j++) {
       const bone = new THREE.Bone();
       const p = JOINT_PARENTS[j];
       const offset = new THREE.Vector3(offsets[3 * j], offsets[3 * j + 1], offsets[3 * j + 2]);
@@ -38,7 +40,7 @@ export class Avatar {
         // A capsule from the parent joint to this one, in the parent's frame.
         const length = offset.length();
         if (length > 1e-3) {
-          const limb = new THREE.Mesh(new THREE.CapsuleGeometry(j === 15 ? 0.09 : 0.035, Math.max(length - 0.07, 0.01), 4, 8), this.material);
+          const limb = new THREE.Mesh(new THREE.CapsuleGeometry(j === HEAD ? 0.09 : 0.035, Math.max(length - 0.07, 0.01), 4, 8), this.material);
           limb.position.copy(offset).multiplyScalar(0.5);
           limb.quaternion.setFromUnitVectors(new THREE.Vector3(0, 1, 0), offset.clone().normalize());
           this.bones[p].add(limb);
@@ -59,7 +61,7 @@ export class Avatar {
   /** Colour each joint by its evidence: 0 = the avatar's colour … 1 = green (seen in depth). */
   setEvidence(evidence) {
     const seen = new THREE.Color(0x3ee37a);
-    for (let j = 0; j < 22; j++) {
+    for (let j = 0; j < JOINT_NAMES.length; j++) {
       this.jointMaterials[j].color.copy(this.material.color).lerp(seen, Math.min(1, Math.max(0, evidence[j])));
     }
   }
@@ -100,7 +102,7 @@ export class MeshAvatar {
     }
     this.colors = new THREE.BufferAttribute(new Float32Array(3 * index.count), 3);
     mesh.geometry.setAttribute('color', this.colors);
-    this.setEvidence(new Float32Array(22));
+    this.setEvidence(new Float32Array(JOINT_NAMES.length));
   }
 
   setPose(rotations, root) {
@@ -111,7 +113,7 @@ export class MeshAvatar {
   setEvidence(evidence) {
     const seen = new THREE.Color(0x3ee37a);
     const tints = [];
-    for (let j = 0; j < 22; j++) tints.push(this.base.clone().lerp(seen, Math.min(1, Math.max(0, evidence[j]))));
+    for (let j = 0; j < JOINT_NAMES.length; j++) tints.push(this.base.clone().lerp(seen, Math.min(1, Math.max(0, evidence[j]))));
     const c = this.colors.array;
     for (let v = 0; v < this.part.length; v++) {
       const t = tints[this.part[v]];

@@ -11,6 +11,7 @@ import { Recorder } from './recorder.js';
 
 const $ = (id) => document.getElementById(id);
 const LOWER = ['l_hip', 'r_hip', 'l_knee', 'r_knee', 'l_ankle', 'r_ankle', 'l_foot', 'r_foot'].map((n) => JOINT_NAMES.indexOf(n));
+const HEAD = JOINT_NAMES.indexOf('head');
 const params = new URLSearchParams(location.search);
 
 // --- scene ---------------------------------------------------------------------------------
@@ -91,11 +92,42 @@ function setDevice(mesh, pose) {
   mesh.quaternion.fromArray(pose.orientation);
 }
 
-// --- trackers --------------------------------------------------------------------------------
-let full = null;
+// --- state -----------------------------------------------------------------------------------
+// Everything the modes below share, declared before any function uses it.
+let full = null; // the XR-MBT tracker
+let threePoint = null; // the 3-point-only tracker beside it
 // One chain of clip steps at a time (on WebGPU each step awaits the GPU).
 let stepping = false;
-let threePoint = null;
+let clip = null; // the simulator's sequence
+let avatars = null; // its avatars: gt, gt3, threePoint, xrmbt
+let frame = 0;
+let playing = !params.has('paused');
+let sums = null; // the error readout's running sums
+// Side by side: the 3-point avatar (with its own ground-truth ghost) this far to the side.
+const SIDE_OFFSET = 1.4;
+const AVATAR_TOGGLES = { gt: 'show-gt', gt3: 'show-gt', threePoint: 'show-3pt', xrmbt: 'show-xrmbt' };
+// The clip's right (the picture's left from the front) and the point the camera follows.
+const clipRight = new THREE.Vector3(1, 0, 0);
+const followed = new THREE.Vector3(0, 1, 0);
+let xrAvatar = null; // the WebXR mode's avatar
+let mirror = null; // the WebXR mode's mirror group, while a session runs
+let xrSpace = null;
+const recorder = new Recorder();
+// The animation loop's clock and the model frames it owes.
+let last = performance.now();
+let debt = 0;
+
+// The Anny body mesh (assets/avatar.glb, built by scripts/demo.sh); the capsule rig where it
+// is missing or switched off.
+const { template: avatarTemplate, reason: noMeshReason } = await loadAvatarTemplate('./assets/avatar.glb');
+if (!avatarTemplate) console.warn(`xr-mbt demo: capsule avatars (${noMeshReason})`);
+$('show-mesh').disabled = !avatarTemplate;
+$('show-mesh').checked = !!avatarTemplate;
+function makeAvatar(offsets, style) {
+  return avatarTemplate && $('show-mesh').checked ? new MeshAvatar(avatarTemplate, style) : new Avatar(offsets, style);
+}
+
+// --- trackers --------------------------------------------------------------------------------
 async function makeTrackers(backend) {
   full?.dispose();
   threePoint?.dispose();
@@ -119,26 +151,9 @@ function rebuildXrAvatar() {
   if (mirror?.parent) mirror.add(xrAvatar.group);
 }
 
-// The Anny body mesh (assets/avatar.glb, built by scripts/demo.sh); the capsule rig where it
-// is missing or switched off.
-const { template: avatarTemplate, reason: noMeshReason } = await loadAvatarTemplate('./assets/avatar.glb');
-if (!avatarTemplate) console.warn(`xr-mbt demo: capsule avatars (${noMeshReason})`);
-$('show-mesh').disabled = !avatarTemplate;
-$('show-mesh').checked = !!avatarTemplate;
-function makeAvatar(offsets, style) {
-  return avatarTemplate && $('show-mesh').checked ? new MeshAvatar(avatarTemplate, style) : new Avatar(offsets, style);
-}
-
 // --- simulator mode --------------------------------------------------------------------------
 const clips = await (await fetch('./assets/sequences/index.json')).json();
 for (const c of clips) $('clip').add(new Option(`${c.name} (${c.action})`, c.name));
-let clip = null;
-let avatars = null;
-let frame = 0;
-let playing = !params.has('paused');
-let sums = null;
-let xrAvatar = null;
-let mirror = null; // the WebXR mode's mirror group, while a session runs
 await makeTrackers(params.get('backend') ?? 'auto');
 
 async function loadClip(name) {
@@ -155,9 +170,6 @@ async function loadClip(name) {
   resetErrors();
 }
 
-// Side by side: the 3-point avatar (with its own ground-truth ghost) this far to the side.
-const SIDE_OFFSET = 1.4;
-const AVATAR_TOGGLES = { gt: 'show-gt', gt3: 'show-gt', threePoint: 'show-3pt', xrmbt: 'show-xrmbt' };
 function buildAvatars() {
   if (avatars) Object.values(avatars).forEach((a) => a.group.removeFromParent());
   avatars = {
@@ -182,7 +194,6 @@ function layoutAvatars() {
 
 // The clip's first heading: the 3-point avatar goes to the body's right (the picture's left
 // from the front), and each clip starts with the camera in front of the body.
-const clipRight = new THREE.Vector3(1, 0, 0);
 function faceClip(f) {
   const q = new THREE.Quaternion(f.rotations[0], f.rotations[1], f.rotations[2], f.rotations[3]);
   const forward = new THREE.Vector3(0, 0, -1).applyQuaternion(q).setY(0);
@@ -196,7 +207,6 @@ function faceClip(f) {
 
 // The camera follows the body over the floor (clips travel), keeping the user's orbit: it
 // eases its target towards the pelvis (between the two avatars when side by side).
-const followed = new THREE.Vector3(0, 1, 0);
 function follow() {
   const want = followed.clone();
   if ($('side-by-side').checked) want.addScaledVector(clipRight, SIDE_OFFSET / 2);
@@ -221,8 +231,8 @@ function resetErrors() {
 function errors(body, gt) {
   const e = (j) => Math.hypot(body.joints[3 * j] - gt[3 * j], body.joints[3 * j + 1] - gt[3 * j + 1], body.joints[3 * j + 2] - gt[3 * j + 2]);
   let all = 0;
-  for (let j = 0; j < 22; j++) all += e(j);
-  return [all / 22, LOWER.reduce((s, j) => s + e(j), 0) / LOWER.length];
+  for (let j = 0; j < JOINT_NAMES.length; j++) all += e(j);
+  return [all / JOINT_NAMES.length, LOWER.reduce((s, j) => s + e(j), 0) / LOWER.length];
 }
 
 async function stepClip() {
@@ -315,8 +325,6 @@ $('play').textContent = playing ? 'Pause' : 'Play';
 await loadClip(params.get('clip') ?? clips[0].name);
 
 // --- WebXR mode ------------------------------------------------------------------------------
-const recorder = new Recorder();
-let xrSpace = null;
 async function setUpXR() {
   const status = $('xr-status');
   if (!navigator.xr) {
@@ -400,7 +408,7 @@ async function xrFrame(frameXR) {
   if (!body || !mirror) return;
   if (mirror && !mirror.userData.placed) {
     // Mirror plane 1.2 m ahead of the user's first pose, facing them.
-    const head = new THREE.Vector3(...body.joints.slice(45, 48));
+    const head = new THREE.Vector3(...body.joints.slice(3 * HEAD, 3 * HEAD + 3));
     mirror.position.set(0, 0, 2 * (head.z - 1.2));
     mirror.scale.set(1, 1, -1);
     mirror.userData.placed = true;
@@ -421,8 +429,6 @@ async function xrFrame(frameXR) {
 }
 
 // --- loop ------------------------------------------------------------------------------------
-let last = performance.now();
-let debt = 0;
 async function advance(steps) {
   stepping = true;
   try {

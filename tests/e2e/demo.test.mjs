@@ -41,13 +41,18 @@ for (const [mode, extra] of [['cpu', []], ['webgpu', ['--enable-unsafe-webgpu']]
   test(`demo page plays the simulator (${mode})`, { skip: !ready && 'needs /usr/bin/chromium and scripts/demo.sh --build-only', timeout: 600_000 }, async () => {
     await withPage(extra, `?clip=kick&backend=${mode === 'cpu' ? 'cpu' : 'auto'}`, async (page, problems) => {
       await page.waitForFunction(() => (window.__xrmbtDemo?.steps ?? 0) >= 20, null, { timeout: 300_000 });
-      const early = await page.evaluate(() => window.__xrmbtDemo.bones);
-      await page.waitForFunction(() => window.__xrmbtDemo.steps >= 300, null, { timeout: 600_000, polling: 1000 });
-      const state = await page.evaluate(() => window.__xrmbtDemo);
+      const early = await page.evaluate(() => ({ frame: window.__xrmbtDemo.frame, bones: window.__xrmbtDemo.bones }));
+      // Each loop of the clip restarts the session and replays the same poses, so the check
+      // compares two different frames of the clip, read in the same poll.
+      const later = await page.waitForFunction((f) => {
+        const d = window.__xrmbtDemo;
+        return d.steps >= 300 && d.frame !== f ? d : null;
+      }, early.frame, { timeout: 600_000, polling: 1000 });
+      const state = await later.jsonValue();
       mkdirSync(artifacts, { recursive: true });
       await page.screenshot({ path: resolve(artifacts, `demo-${mode}.png`) });
       assert.deepEqual(problems, []);
-      const moved = state.bones.some((q, j) => q.some((v, k) => Math.abs(v - early[j][k]) > 1e-3));
+      const moved = state.bones.some((q, j) => q.some((v, k) => Math.abs(v - early.bones[j][k]) > 1e-3));
       assert.ok(moved, 'the avatar bones move');
       assert.equal(state.avatar, 'mesh', 'the avatars are the Anny mesh (web/assets/avatar.glb)');
       if (mode === 'cpu') {

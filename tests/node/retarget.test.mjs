@@ -66,3 +66,40 @@ test('applyToSkeleton poses a +Z-facing rig with arbitrary bone frames like the 
   assert.ok(at(0).distanceTo(joint(0)) < 0.05, `hips ${at(0).toArray()} vs ${joint(0).toArray()}`);
   assert.throws(() => applyToSkeleton(skeleton, { rotations: [] }), /body must be a Body/);
 });
+
+test('posing a captured rig allocates no three.js objects and keeps no state between frames', async () => {
+  const tracker = await createBodyTracker({ backend: 'cpu' });
+  const bodies = [];
+  for (let i = 0; i < 30; i++) {
+    const s = Math.sin(i / 5) * 0.4;
+    bodies.push(tracker.track({
+      time: i / 60,
+      head: { position: [0.1 * s, 1.6, -0.1], orientation: [0, 0.2 * s, 0, 1] },
+      left: { position: [-0.3, 1.1 + s, -0.3], orientation: [0, 0, 0, 1] },
+      right: { position: [0.4, 1.0 - s, -0.2], orientation: [0, 0, 0, 1] },
+    }));
+  }
+  const posed = rig(tracker.restOffsets);
+  applyToSkeleton(posed.skeleton, bodies[0]);
+  // Every per-frame three.js object would come from a clone or a constructor call.
+  const counted = [THREE.Quaternion.prototype, THREE.Vector3.prototype];
+  const originals = counted.map((p) => p.clone);
+  let clones = 0;
+  counted.forEach((p, i) => { p.clone = function clone() { clones++; return originals[i].call(this); }; });
+  try {
+    for (const body of bodies) applyToSkeleton(posed.skeleton, body);
+  } finally {
+    counted.forEach((p, i) => { p.clone = originals[i]; });
+  }
+  assert.equal(clones, 0, `${clones} clones while posing ${bodies.length} frames`);
+  // The last frame's pose equals that of a rig that saw only that frame.
+  const fresh = rig(tracker.restOffsets);
+  applyToSkeleton(fresh.skeleton, bodies.at(-1));
+  let worst = 0;
+  posed.skeleton.bones.forEach((bone, j) => {
+    worst = Math.max(worst, bone.quaternion.angleTo(fresh.skeleton.bones[j].quaternion));
+    worst = Math.max(worst, 100 * bone.position.distanceTo(fresh.skeleton.bones[j].position));
+  });
+  assert.ok(worst < 1e-5, `posed after 30 frames differs from a fresh rig by ${worst}`);
+  assert.throws(() => applyToSkeleton(posed.skeleton, { rotations: new Float32Array(88) }), /body must be a Body/);
+});

@@ -106,6 +106,9 @@ impl Synthesis {
         s
     }
 
+    /// The network of `config` from its weights: the input and concat layers folded into one
+    /// motion and one sparse projection, and every block's step embedding computed ahead for
+    /// the sampler's respaced steps. An error names a missing or misshapen tensor.
     pub fn load(config: &SynthesisConfig, w: &Weights) -> Result<Self, WeightsError> {
         config.validate().map_err(WeightsError::Format)?;
         let d = config.latent;
@@ -154,6 +157,8 @@ impl Synthesis {
         }
     }
 
+    /// Working memory for [`Synthesis::sample`], made once per session so a frame allocates
+    /// nothing.
     pub fn scratch(&self) -> SynthesisScratch {
         let (w, d) = (self.config.window, self.config.latent);
         SynthesisScratch {

@@ -116,6 +116,8 @@ impl<'a> Tokens<'a> {
     }
 }
 
+/// A BVH file's hierarchy and motion as written (`path` only names the file in errors, which
+/// give its line).
 pub fn parse(path: &Path, text: &str) -> Result<Bvh> {
     let mut t = Tokens::new(path, text);
     t.expect("HIERARCHY")?;
@@ -486,6 +488,8 @@ pub fn to_source(path: &Path, bvh: &Bvh) -> Result<(SourceMotion, [Attach; NUM_J
     ))
 }
 
+/// A BVH file as a clip on the canonical skeleton: parsed, its rig mapped onto the canonical
+/// joints (`to_source`: `map_humanoid`, a converter's prepended frames dropped), retargeted.
 pub fn load(path: &Path) -> Result<MotionClip> {
     let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
     let bvh = parse(path, &text)?;

@@ -94,25 +94,19 @@ pub fn rest_offsets() -> Vec<f32> {
         .collect()
 }
 
-/// Offsets into the output record: rotations, root, joints, evidence, points, labels,
-/// point count, stage milliseconds, model frames, length, depth samples.
+/// The names of the output record's fields, in the order of `outputLayout()`.
+#[wasm_bindgen(js_name = outputFieldNames)]
+pub fn output_field_names() -> Vec<String> {
+    out::FIELDS
+        .iter()
+        .map(|(name, _)| name.to_string())
+        .collect()
+}
+
+/// Offsets (in floats) into the output record of the fields `outputFieldNames()` names.
 #[wasm_bindgen(js_name = outputLayout)]
 pub fn output_layout() -> Vec<u32> {
-    [
-        out::ROTATIONS,
-        out::ROOT,
-        out::JOINTS,
-        out::EVIDENCE,
-        out::POINTS,
-        out::LABELS,
-        out::POINT_COUNT,
-        out::STAGE_MS,
-        out::MODEL_FRAMES,
-        out::LEN,
-        out::DEPTH_SAMPLES,
-    ]
-    .map(|v| v as u32)
-    .to_vec()
+    out::FIELDS.iter().map(|&(_, at)| at as u32).collect()
 }
 
 /// WebGPU is compiled into the wasm module (natively the backend is tested in `xrmbt-nn`).
@@ -275,7 +269,7 @@ impl WasmTracker {
         Ok(s.tracker.macs_per_frame().map(|m| m as f64).to_vec())
     }
 
-    /// Pointer to the output record (`outputLayout()[9]` floats) in the module's memory.
+    /// Pointer to the output record (`length` floats, see `outputLayout()`) in the module's memory.
     #[wasm_bindgen(js_name = outputPtr)]
     pub fn output_ptr(&self) -> Result<*const f32, JsError> {
         let s = self.state.try_borrow().map_err(|_| busy())?;
@@ -431,19 +425,4 @@ impl WasmTracker {
             .map(|_| ())
             .map_err(|e| JsError::new(&e.0))
     }
-}
-
-/// Kernel benchmark: milliseconds per `linear` of `rows × inp → out` (for docs/PERF.md).
-#[wasm_bindgen(js_name = benchLinear)]
-pub fn bench_linear(rows: u32, inp: u32, out: u32, iterations: u32) -> f64 {
-    let (rows, inp, out) = (rows as usize, inp as usize, out as usize);
-    let x = vec![0.5f32; rows * inp];
-    let w = vec![0.01f32; inp * out];
-    let b = vec![0.0f32; out];
-    let mut y = vec![0.0f32; rows * out];
-    let start = clock_ms();
-    for _ in 0..iterations.max(1) {
-        xrmbt_nn::cpu::linear(&x, rows, &w, &b, inp, out, &mut y);
-    }
-    (clock_ms() - start) / iterations.max(1) as f64
 }

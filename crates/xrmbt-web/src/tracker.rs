@@ -38,6 +38,21 @@ pub mod out {
     pub const MODEL_FRAMES: usize = STAGE_MS + 6; // model frames run by the last call
     pub const DEPTH_SAMPLES: usize = MODEL_FRAMES + 1; // depth readings back-projected this call
     pub const LEN: usize = DEPTH_SAMPLES + 1;
+
+    /// Every offset by the name the JS side reads it by (`outputLayout()`).
+    pub const FIELDS: [(&str, usize); 11] = [
+        ("rotations", ROTATIONS),
+        ("root", ROOT),
+        ("joints", JOINTS),
+        ("evidence", EVIDENCE),
+        ("points", POINTS),
+        ("labels", LABELS),
+        ("pointCount", POINT_COUNT),
+        ("stageMs", STAGE_MS),
+        ("modelFrames", MODEL_FRAMES),
+        ("depthSamples", DEPTH_SAMPLES),
+        ("length", LEN),
+    ];
 }
 
 /// A pose as WebXR gives it: position and orientation quaternion (x, y, z, w).
@@ -166,10 +181,8 @@ fn matrix(field: &str, m: &[f32; 16]) -> Result<Mat4, TrackError> {
     Ok(m)
 }
 
-/// One input frame after validation: joint poses (device offsets removed) and which
-/// controllers were tracked.
-#[derive(Clone, Copy, Debug)]
 /// A display frame between [`Tracker::begin`] and its model frames.
+#[derive(Clone, Copy, Debug)]
 pub struct DisplayFrame {
     previous: Sample,
     sample: Sample,
@@ -573,6 +586,7 @@ mod tests {
     use super::*;
     use std::path::PathBuf;
     use xrmbt_core::points::gl_projection;
+    use xrmbt_core::skeleton::Joint;
     use xrmbt_nn::model::load_networks_dir;
 
     fn tracker() -> Tracker {
@@ -629,7 +643,7 @@ mod tests {
             assert!(finite(o));
             model_frames += o[out::MODEL_FRAMES];
             // The head joint stays under the headset (9 cm behind, 8 cm below the eyes).
-            let head = Vec3::from_slice(&o[out::JOINTS + 15 * 3..]);
+            let head = Vec3::from_slice(&o[out::JOINTS + 3 * Joint::Head as usize..]);
             assert!((head - Vec3::new(0.0, 1.65, 0.0)).length() < 0.2, "{head}");
         }
         // 90 display frames at 90 Hz span 89/90 s: 60 model frames (the first at t = 0).

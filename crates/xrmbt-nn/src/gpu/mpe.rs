@@ -40,13 +40,7 @@ impl MpeProgram {
             .then(|| (g.storage(w * measured_dim), measured_dim));
         let pose = g.storage(MOTION_DIM);
         let mut commands = Vec::new();
-        let p = Params {
-            rows: w as u32,
-            inp: measured_dim as u32,
-            out: MOTION_DIM as u32,
-            ring_width: spc.ring_width as u32,
-            ..Default::default()
-        };
+        let p = Params::mpe_input(w, measured_dim, MOTION_DIM, spc.ring_width);
         let input_uniform = g.dispatch(
             &mut commands,
             Kernel::MpeInput,

@@ -76,6 +76,32 @@ uniform_struct! {
     }
 }
 
+impl Params {
+    /// `mpe_input`'s uniform: `frames` rows of [measured ‖ synthesis pose ‖ ring slot], each
+    /// part this many floats wide.
+    pub(super) fn mpe_input(frames: usize, measured: usize, pose: usize, ring: usize) -> Self {
+        Self {
+            rows: frames as u32,
+            inp: measured as u32,
+            out: pose as u32,
+            ring_width: ring as u32,
+            ..Default::default()
+        }
+    }
+
+    /// `ddim`'s uniform: `values` floats from noise level ᾱ to the next step's ᾱ'.
+    pub(super) fn ddim(values: usize, alpha_bar: f64, alpha_bar_next: f64) -> Self {
+        Self {
+            out: values as u32,
+            c0: alpha_bar_next.sqrt() as f32,
+            c1: (1.0 - alpha_bar_next).sqrt() as f32,
+            c2: alpha_bar.sqrt() as f32,
+            c3: (1.0 - alpha_bar).sqrt() as f32,
+            ..Default::default()
+        }
+    }
+}
+
 /// Byte offset of `ring_slot` in the uniform, for its per-frame rewrite.
 pub(super) const RING_SLOT_OFFSET: u64 = std::mem::offset_of!(Params, ring_slot) as u64;
 

@@ -68,15 +68,8 @@ impl SynthesisProgram {
             );
             if !last {
                 let t = s.steps[i];
-                let (ab, ab_prev) = (s.alphas_cumprod[t], s.alphas_cumprod[s.steps[i - 1]]);
-                let p = Params {
-                    out: (w * MOTION_DIM) as u32,
-                    c0: ab_prev.sqrt() as f32,
-                    c1: (1.0 - ab_prev).sqrt() as f32,
-                    c2: ab.sqrt() as f32,
-                    c3: (1.0 - ab).sqrt() as f32,
-                    ..Default::default()
-                };
+                let (ab, ab_next) = (s.alphas_cumprod[t], s.alphas_cumprod[s.steps[i - 1]]);
+                let p = Params::ddim(w * MOTION_DIM, ab, ab_next);
                 let e = &g.empty;
                 g.dispatch(
                     &mut commands,

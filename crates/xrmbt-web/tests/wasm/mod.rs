@@ -4,7 +4,9 @@
 
 use js_sys::Error;
 use wasm_bindgen::{JsError, JsValue};
-use xrmbt_web::{output_layout, ModelFiles, WasmTracker};
+use xrmbt_core::skeleton::NUM_JOINTS;
+use xrmbt_web::tracker::out;
+use xrmbt_web::{ModelFiles, WasmTracker};
 
 /// The bundled default model, file by file, as the JS wrapper fetches it.
 pub fn model_files() -> ModelFiles {
@@ -137,7 +139,7 @@ pub fn depth(width: u32, height: u32) -> Depth {
 
 /// A copy of the tracker's output record.
 pub fn output(tracker: &WasmTracker) -> Vec<f32> {
-    let len = output_layout()[9] as usize;
+    let len = out::LEN;
     let ptr = tracker.output_ptr().expect("output pointer");
     // SAFETY: the record is `len` floats owned by the tracker, which outlives this copy.
     unsafe { std::slice::from_raw_parts(ptr, len) }.to_vec()
@@ -145,9 +147,13 @@ pub fn output(tracker: &WasmTracker) -> Vec<f32> {
 
 /// (rotations, joints, evidence) of an output record.
 pub fn body(o: &[f32]) -> (&[f32], &[f32], &[f32]) {
-    let l = output_layout();
-    let at = |k: usize, n: usize| &o[l[k] as usize..l[k] as usize + n];
-    (at(0, 22 * 4), at(2, 22 * 3), at(3, 22))
+    let at = |offset: usize, n: usize| &o[offset..offset + n];
+    let j = NUM_JOINTS;
+    (
+        at(out::ROTATIONS, j * 4),
+        at(out::JOINTS, j * 3),
+        at(out::EVIDENCE, j),
+    )
 }
 
 fn joint(joints: &[f32], j: usize) -> [f32; 3] {
