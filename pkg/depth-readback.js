@@ -3,6 +3,17 @@
 // frame: a small WebGL2 pass converts depth to millimetres packed in RGBA8, `readPixels` goes
 // into a pixel-pack buffer behind a fence, and the result is picked up one frame later.
 // The app's GL state that the pass touches is saved and restored.
+//
+// Every texture a device gives is read with `texelFetch` (no filtering, so an integer texture
+// reads as well as a float one):
+// - `float32`: a float texture (R32F), metres × rawValueToMeters;
+// - `luminance-alpha`: the two bytes of a 16-bit value in L and A;
+// - `unsigned-short`: an R16UI integer texture (Quest Browser since v68), read with a
+//   `usampler`, or a normalised 16-bit one (a DEPTH_COMPONENT16 texture) read as float × 65535.
+//   WebGL cannot say which a texture is: the integer read is tried first and a texture that
+//   refuses it (GL_INVALID_OPERATION) is read as normalised from then on.
+// Where the depth information has `depthNear`/`depthFar` (Quest), the value is non-linear
+// (window-space) depth between those planes (an infinite or zero far plane too), not metres.
 
 const MAX_SIZE = 160;
 
@@ -12,29 +23,39 @@ void main() {
   gl_Position = vec4(p * 2.0 - 1.0, 0.0, 1.0);
 }`;
 
-function fragment(array) {
+/** The fragment shader for a 2D texture or an array layer, read as float or as integer. */
+function fragment(array, integer) {
+  const sampler = `${integer ? 'u' : ''}sampler2D${array ? 'Array' : ''}`;
+  const fetch = array ? 'texelFetch(u_depth, ivec3(p, u_layer), 0)' : 'texelFetch(u_depth, p, 0)';
+  const raw = integer
+    ? `float(${fetch}.r)`
+    : `u_format == 0 ? t.r : u_format == 1 ? t.r * 65535.0 : (t.r + t.a * 256.0) * 255.0`;
+  // A 16-bit value between near/far planes is window depth × 65535.
+  const sixteenBit = integer ? 'true' : 'u_format != 0';
   return `#version 300 es
 precision highp float;
 precision highp int;
-uniform highp ${array ? 'sampler2DArray' : 'sampler2D'} u_depth;
+uniform highp ${sampler} u_depth;
 uniform int u_layer;
 uniform vec2 u_size;
-uniform int u_format;      // 0 float, 1 16-bit normalised, 2 luminance-alpha bytes
+uniform int u_format;      // float textures: 0 float, 1 16-bit normalised, 2 luminance-alpha bytes
 uniform float u_scale;     // raw value → metres
-uniform vec2 u_nearFar;    // > 0: non-linear (NDC) depth between these planes (Quest)
+uniform vec2 u_nearFar;    // > 0: non-linear depth between these planes (Quest)
 out vec4 o;
 void main() {
-  vec2 uv = gl_FragCoord.xy / u_size;
-  vec4 t = ${array ? 'texture(u_depth, vec3(uv, float(u_layer)))' : 'texture(u_depth, uv)'};
-  float raw = u_format == 0 ? t.r : u_format == 1 ? t.r * 65535.0 : (t.r + t.a * 256.0) * 255.0;
+  ivec2 size = textureSize(u_depth, 0).xy;
+  ivec2 p = min(ivec2(gl_FragCoord.xy / u_size * vec2(size)), size - 1);
+  ${integer ? '' : `vec4 t = ${fetch};`}
+  float raw = ${raw};
   float m;
   if (u_nearFar.x > 0.0) {
+    if (${sixteenBit}) raw /= 65535.0;
     float n = u_nearFar.x, f = u_nearFar.y, z = raw * 2.0 - 1.0;
     m = isinf(f) || f <= 0.0 ? 2.0 * n / (1.0 - z) : 2.0 * n * f / (f + n - z * (f - n));
   } else {
     m = raw * u_scale;
   }
-  uint mm = uint(clamp(m * 1000.0, 0.0, 16777215.0));
+  uint mm = uint(clamp(m * 1000.0 + 0.5, 0.0, 16777215.0));
   o = vec4(float(mm & 255u), float((mm >> 8) & 255u), float((mm >> 16) & 255u), 255.0) / 255.0;
 }`;
 }
@@ -58,15 +79,30 @@ function compile(gl, vertex, fragment) {
   return program;
 }
 
+const FORMATS = { float32: 0, 'unsigned-short': 1, 'luminance-alpha': 2 };
+
+function glErrorName(gl, code) {
+  for (const name of ['INVALID_ENUM', 'INVALID_VALUE', 'INVALID_OPERATION', 'INVALID_FRAMEBUFFER_OPERATION', 'OUT_OF_MEMORY', 'CONTEXT_LOST_WEBGL']) {
+    if (gl[name] === code) return `GL_${name}`;
+  }
+  return `GL error 0x${code.toString(16)}`;
+}
+
 export class DepthReadback {
-  /** @param {WebGL2RenderingContext} gl @param {XRSession} [session] */
-  constructor(gl, session) {
+  /**
+   * @param {WebGL2RenderingContext} gl
+   * @param {XRSession} [session]
+   * @param {{ getDepthInformation(view: XRView): XRWebGLDepthInformation | null }} [binding]
+   *   where the depth information comes from (default: an XRWebGLBinding of the session)
+   */
+  constructor(gl, session, binding) {
     if (typeof WebGL2RenderingContext === 'undefined' || !(gl instanceof WebGL2RenderingContext)) {
       throw new Error('xr-mbt: gpu-optimized depth needs options.gl to be a WebGL2 context');
     }
     this.gl = gl;
-    this.binding = session && typeof XRWebGLBinding !== 'undefined' ? new XRWebGLBinding(session, gl) : null;
-    this.programs = { false: compile(gl, VERTEX, fragment(false)), true: compile(gl, VERTEX, fragment(true)) };
+    this.session = session ?? null;
+    this.binding = binding ?? (session && typeof XRWebGLBinding !== 'undefined' ? new XRWebGLBinding(session, gl) : null);
+    this.programs = new Map(); // `${array} ${integer}` → program, made when first needed
     this.vao = gl.createVertexArray();
     this.target = gl.createTexture();
     this.framebuffer = gl.createFramebuffer();
@@ -75,14 +111,48 @@ export class DepthReadback {
     this.pending = null; // { fence, width, height, meta }
     this.bytes = new Uint8Array(0);
     this.metres = new Float32Array(0);
+    /** Kinds of texture (layout and format) that have read back without a GL error. */
+    this.verified = new Set();
+    /** `unsigned-short` textures: null until the first draw says integer (true) or not. */
+    this.integerShort = null;
+    /** 'ok', 'waiting' (the first read-back is on its way), or why there is no depth. */
+    this.status = 'waiting';
+    this.statusDetail = 'the first read-back is on its way';
   }
 
   /** Depth of `view` as a float32 depth frame of the previous call (null on the first). */
   read(view, format) {
-    const info = this.binding?.getDepthInformation(view);
+    let info = null;
+    try {
+      info = this.binding?.getDepthInformation(view) ?? null;
+    } catch (e) {
+      this.#fail('no-depth-information', `getDepthInformation threw: ${e?.message ?? e}`);
+    }
     const result = this.#collect();
-    if (info?.texture) this.#submit(info, view, format);
+    if (!this.binding) {
+      this.#fail('no-depth-information', 'no XRWebGLBinding in this browser');
+    } else if (!info?.texture) {
+      if (info !== null || this.status !== 'no-depth-information') {
+        this.#fail('no-depth-information', 'the session gave no depth texture for this view');
+      }
+    } else if (!(format in FORMATS)) {
+      this.#fail('unsupported-format', `depth data format '${format}' is not one of ${Object.keys(FORMATS).join(', ')}`);
+    } else {
+      this.#submit(info, view, format);
+    }
+    if (result) this.status = 'ok';
     return result;
+  }
+
+  #fail(status, detail) {
+    this.status = status;
+    this.statusDetail = detail;
+  }
+
+  #program(array, integer) {
+    const key = `${array} ${integer}`;
+    if (!this.programs.has(key)) this.programs.set(key, compile(this.gl, VERTEX, fragment(array, integer)));
+    return this.programs.get(key);
   }
 
   #submit(info, view, format) {
@@ -90,6 +160,8 @@ export class DepthReadback {
     const scale = Math.min(1, MAX_SIZE / Math.max(info.width, info.height));
     const width = Math.max(1, Math.round(info.width * scale));
     const height = Math.max(1, Math.round(info.height * scale));
+    const array = info.textureType === 'texture-array';
+    const textureTarget = array ? gl.TEXTURE_2D_ARRAY : gl.TEXTURE_2D;
     const saved = {
       framebuffer: gl.getParameter(gl.FRAMEBUFFER_BINDING),
       viewport: gl.getParameter(gl.VIEWPORT),
@@ -103,6 +175,11 @@ export class DepthReadback {
     gl.activeTexture(gl.TEXTURE0);
     const saved2d = gl.getParameter(gl.TEXTURE_BINDING_2D);
     const savedArray = gl.getParameter(gl.TEXTURE_BINDING_2D_ARRAY);
+    // GL errors are asked for only until a kind of texture has read back once (getError
+    // waits for the GPU process); the first ask drops an error the app left pending.
+    const key = `${array} ${format}`;
+    const verify = !this.verified.has(key);
+    if (verify) gl.getError();
     try {
       if (this.size[0] !== width || this.size[1] !== height) {
         gl.bindTexture(gl.TEXTURE_2D, this.target);
@@ -115,23 +192,37 @@ export class DepthReadback {
         this.bytes = new Uint8Array(width * height * 4);
         this.metres = new Float32Array(width * height);
       }
-      const array = info.textureType === 'texture-array';
-      const program = this.programs[array];
       gl.bindFramebuffer(gl.FRAMEBUFFER, this.framebuffer);
       gl.viewport(0, 0, width, height);
       for (const c of [gl.SCISSOR_TEST, gl.BLEND, gl.DEPTH_TEST, gl.CULL_FACE, gl.STENCIL_TEST]) gl.disable(c);
       gl.colorMask(true, true, true, true);
-      gl.useProgram(program);
       gl.bindVertexArray(this.vao);
-      gl.bindTexture(array ? gl.TEXTURE_2D_ARRAY : gl.TEXTURE_2D, info.texture);
-      gl.uniform1i(gl.getUniformLocation(program, 'u_depth'), 0);
-      gl.uniform1i(gl.getUniformLocation(program, 'u_layer'), info.imageIndex ?? 0);
-      gl.uniform2f(gl.getUniformLocation(program, 'u_size'), width, height);
-      gl.uniform1i(gl.getUniformLocation(program, 'u_format'), format === 'float32' ? 0 : format === 'unsigned-short' ? 1 : 2);
-      gl.uniform1f(gl.getUniformLocation(program, 'u_scale'), info.rawValueToMeters ?? 1);
-      const quest = typeof info.depthNear === 'number' && info.depthNear > 0;
-      gl.uniform2f(gl.getUniformLocation(program, 'u_nearFar'), quest ? info.depthNear : 0, quest ? info.depthFar : 0);
-      gl.drawArrays(gl.TRIANGLES, 0, 3);
+      gl.bindTexture(textureTarget, info.texture);
+      // texelFetch still needs a complete texture: no mipmap filter (an integer or depth
+      // texture is complete only with NEAREST). The texture's own filters are put back.
+      const filters = [gl.TEXTURE_MIN_FILTER, gl.TEXTURE_MAG_FILTER].map((p) => [p, gl.getTexParameter(textureTarget, p)]);
+      for (const [p] of filters) gl.texParameteri(textureTarget, p, gl.NEAREST);
+      // An opaque texture may refuse new filters; it is then complete as it is.
+      if (verify) gl.getError();
+      const short = format === 'unsigned-short';
+      let integer = short && this.integerShort !== false;
+      this.#draw(array, integer, info, width, height, format);
+      let error = verify ? gl.getError() : gl.NO_ERROR;
+      if (short && this.integerShort === null) {
+        // The first unsigned-short texture says which it is.
+        this.integerShort = error !== gl.INVALID_OPERATION;
+        if (!this.integerShort) {
+          integer = false;
+          this.#draw(array, integer, info, width, height, format);
+          error = gl.getError();
+        }
+      }
+      for (const [p, v] of filters) if (typeof v === 'number') gl.texParameteri(textureTarget, p, v);
+      if (error !== gl.NO_ERROR) {
+        this.#fail('readback-failed', `${glErrorName(gl, error)} reading a ${format} ${array ? 'texture array' : '2D texture'}${integer ? ' as integer' : ''}`);
+        return;
+      }
+      this.verified.add(key);
       gl.bindBuffer(gl.PIXEL_PACK_BUFFER, this.pack);
       gl.readPixels(0, 0, width, height, gl.RGBA, gl.UNSIGNED_BYTE, 0);
       if (this.pending) gl.deleteSync(this.pending.fence);
@@ -156,6 +247,21 @@ export class DepthReadback {
       gl.colorMask(...saved.mask);
       for (const [c, on] of saved.enabled) (on ? gl.enable(c) : gl.disable(c));
     }
+  }
+
+  /** One conversion pass. */
+  #draw(array, integer, info, width, height, format) {
+    const gl = this.gl;
+    const program = this.#program(array, integer);
+    gl.useProgram(program);
+    gl.uniform1i(gl.getUniformLocation(program, 'u_depth'), 0);
+    gl.uniform1i(gl.getUniformLocation(program, 'u_layer'), info.imageIndex ?? 0);
+    gl.uniform2f(gl.getUniformLocation(program, 'u_size'), width, height);
+    gl.uniform1i(gl.getUniformLocation(program, 'u_format'), FORMATS[format]);
+    gl.uniform1f(gl.getUniformLocation(program, 'u_scale'), info.rawValueToMeters ?? 1);
+    const quest = typeof info.depthNear === 'number' && info.depthNear > 0;
+    gl.uniform2f(gl.getUniformLocation(program, 'u_nearFar'), quest ? info.depthNear : 0, quest ? info.depthFar : 0);
+    gl.drawArrays(gl.TRIANGLES, 0, 3);
   }
 
   /** The last queued read-back if the GPU has finished it (never waits). */
@@ -197,8 +303,7 @@ export class DepthReadback {
   dispose() {
     const gl = this.gl;
     if (this.pending) gl.deleteSync(this.pending.fence);
-    gl.deleteProgram(this.programs.false);
-    gl.deleteProgram(this.programs.true);
+    for (const program of this.programs.values()) gl.deleteProgram(program);
     gl.deleteVertexArray(this.vao);
     gl.deleteTexture(this.target);
     gl.deleteFramebuffer(this.framebuffer);

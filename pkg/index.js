@@ -19,7 +19,10 @@ export { applyToSkeleton, applyToVRM, MIXAMO_BONE_MAP, VRM_BONE_MAP } from './re
 export { BACKGROUND_LABEL, JOINT_NAMES, JOINT_PARENTS } from './joints.js';
 
 /** The fields of the wasm output record this file reads. */
-const OUTPUT_FIELDS = ['rotations', 'root', 'joints', 'evidence', 'points', 'labels', 'pointCount', 'stageMs', 'modelFrames', 'depthSamples', 'length'];
+const OUTPUT_FIELDS = ['rotations', 'root', 'joints', 'evidence', 'points', 'labels', 'pointCount', 'stageMs', 'modelFrames', 'depthSamples', 'sessionStart', 'length'];
+
+/** `body.sessionStart` by the record's code (tracker.rs `SessionStart`). */
+const SESSION_STARTS = [null, 'first-frame', 'time-gap', 'time-went-back'];
 
 /** The output record's offsets by name, from the module. */
 function namedOutputLayout() {
@@ -84,10 +87,10 @@ async function webgpuAdapter() {
 export async function createBodyTracker(options = {}) {
   const { backend = 'auto', model = DEFAULT_MODEL, seed = 1, depth = true } = options;
   if (!['auto', 'webgpu', 'cpu'].includes(backend)) {
-    throw new Error(`xr-mbt: options.backend is '${backend}', expected 'auto', 'webgpu' or 'cpu'`);
+    throw new Error(`xr-mbt: options.backend is '${show(backend)}', expected 'auto', 'webgpu' or 'cpu'`);
   }
   if (!Number.isInteger(seed) || seed < 0 || seed > 0xffffffff) {
-    throw new Error(`xr-mbt: options.seed is ${seed}, expected an integer in [0, 2^32)`);
+    throw new Error(`xr-mbt: options.seed is ${show(seed)}, expected an integer in [0, 2^32)`);
   }
   const wasm = await loadModule();
   const base = new URL(model, typeof location !== 'undefined' ? location.href : undefined);
@@ -147,6 +150,9 @@ function copyInput(input) {
 
 const FORMATS = ['float32', 'luminance-alpha', 'unsigned-short'];
 
+/** A caller's value in an error message (a Symbol or BigInt cannot be interpolated). */
+const show = (v) => (typeof v === 'string' ? v : typeof v === 'bigint' ? `${v}n` : String(v));
+
 function vector(value, length, field) {
   if (value == null || typeof value.length !== 'number') {
     throw new Error(`xr-mbt: ${field} must be an array of ${length} numbers, got ${value === null ? 'null' : typeof value}`);
@@ -164,14 +170,14 @@ function vector(value, length, field) {
 
 /** A DOMPointReadOnly (WebXR) or an array → array of numbers. */
 function xyz(p) {
-  return p && typeof p.length !== 'number' && 'x' in p ? [p.x, p.y, p.z] : p;
+  return p && typeof p === 'object' && typeof p.length !== 'number' && 'x' in p ? [p.x, p.y, p.z] : p;
 }
 function xyzw(q) {
-  return q && typeof q.length !== 'number' && 'w' in q ? [q.x, q.y, q.z, q.w] : q;
+  return q && typeof q === 'object' && typeof q.length !== 'number' && 'w' in q ? [q.x, q.y, q.z, q.w] : q;
 }
 /** An XRRigidTransform (`.matrix`) or a 16-element array. */
 function matrix16(m, field) {
-  return vector(m && typeof m.length !== 'number' && m.matrix ? m.matrix : m, 16, field);
+  return vector(m && typeof m === 'object' && typeof m.length !== 'number' && m.matrix ? m.matrix : m, 16, field);
 }
 
 function packPose(pose, field, out, offset) {
@@ -214,6 +220,13 @@ class BodyTracker {
   #inflight = null;
   #waiting = null;
   #resetRequested = false;
+  /** Why the last frame had no depth, or 'ok' (see xr-mbt.d.ts `DepthStatus`). */
+  #depthStatus = 'no-depth-given';
+  #depthStatusDetail = 'no frame tracked yet';
+  /** trackXRFrame: why it found no depth for the frame it is tracking. */
+  #xrNoDepth = null;
+  /** Whether the frame handed to the wasm tracker carried depth. */
+  #depthGiven = false;
 
   constructor(wasm, tracker, backend, fallbackReason) {
     this.#wasm = wasm;
@@ -233,6 +246,23 @@ class BodyTracker {
     this.macsPerFrame = { synthesis, spc, mpe };
     /** The model's frame rate; display frames are resampled to it. */
     this.modelRate = 60;
+    if (!this.usesDepth) this.#setDepthStatus('model-without-depth', 'the model is 3-point only (no SPC + MPE)');
+  }
+
+  /** 'ok' when depth reached the networks in the last frame, else why it did not. */
+  get depthStatus() {
+    return this.#depthStatus;
+  }
+
+  /** The reason behind `depthStatus`, in words a developer can act on. */
+  get depthStatusDetail() {
+    return this.#depthStatusDetail;
+  }
+
+  #setDepthStatus(status, detail) {
+    if (!this.usesDepth && status !== 'model-without-depth') return;
+    this.#depthStatus = status;
+    this.#depthStatusDetail = detail;
   }
 
   /**
@@ -297,6 +327,7 @@ class BodyTracker {
     if (left != null) { packPose(left, 'left', this.#poses, 7); mask |= 1; }
     if (right != null) { packPose(right, 'right', this.#poses, 14); mask |= 2; }
     const t = this.#tracker;
+    this.#depthGiven = depth != null;
     try {
       if (depth == null) {
         t.track(time, this.#poses, mask);
@@ -311,10 +342,10 @@ class BodyTracker {
       } else {
         const { data, width, height, format = 'float32', rawValueToMeters = 1 } = depth;
         if (!FORMATS.includes(format)) {
-          throw new Error(`xr-mbt: depth.format '${format}' is unknown, expected one of ${FORMATS.join(', ')}`);
+          throw new Error(`xr-mbt: depth.format '${show(format)}' is unknown, expected one of ${FORMATS.join(', ')}`);
         }
         for (const [name, v] of [['width', width], ['height', height]]) {
-          if (!Number.isInteger(v) || v < 0) throw new Error(`xr-mbt: depth.${name} is ${v}, expected a whole number`);
+          if (!Number.isInteger(v) || v < 0) throw new Error(`xr-mbt: depth.${name} is ${show(v)}, expected a whole number`);
         }
         if (typeof rawValueToMeters !== 'number') throw new Error('xr-mbt: depth.rawValueToMeters must be a number');
         this.#matrices.set(matrix16(depth.normDepthBufferFromNormView, 'depth.normDepthBufferFromNormView'), 0);
@@ -349,20 +380,37 @@ class BodyTracker {
       const grip = frame.getPose(source.gripSpace, referenceSpace);
       if (grip) input[source.handedness] = pose(grip.transform);
     }
+    this.#xrNoDepth = null;
     if (this.usesDepth && viewer.views.length > 0) {
       input.depth = this.#xrDepth(frame, viewer.views[0], options) ?? null;
     }
     return this.track(input);
   }
 
+  /** The depth of `view` for this frame, or null with the reason in #xrNoDepth. */
   #xrDepth(frame, view, options) {
     const session = frame.session;
     const usage = session.depthUsage;
     const format = session.depthDataFormat ?? 'float32';
-    if (usage === 'cpu-optimized' && typeof frame.getDepthInformation === 'function') {
+    const none = (status, detail) => {
+      this.#xrNoDepth = [status, detail];
+      return null;
+    };
+    if (usage == null) {
+      return none('not-granted', "the session has no depth sensing: request the 'depth-sensing' feature (the browser or the user may refuse it)");
+    }
+    if (!FORMATS.includes(format)) {
+      return none('unsupported-format', `the session's depth data format '${show(format)}' is not one of ${FORMATS.join(', ')}`);
+    }
+    if (usage === 'cpu-optimized') {
+      if (typeof frame.getDepthInformation !== 'function') return none('unsupported-usage', 'cpu-optimized depth, but this XRFrame has no getDepthInformation');
       let info;
-      try { info = frame.getDepthInformation(view); } catch { return null; }
-      if (!info) return null;
+      try {
+        info = frame.getDepthInformation(view);
+      } catch (e) {
+        return none('no-depth-information', `getDepthInformation threw: ${e?.message ?? show(e)}`);
+      }
+      if (!info) return none('no-depth-information', 'the session gave no depth for this view this frame');
       return {
         data: info.data, width: info.width, height: info.height, format,
         rawValueToMeters: info.rawValueToMeters,
@@ -371,11 +419,24 @@ class BodyTracker {
         transform: (info.transform ?? view.transform).matrix,
       };
     }
-    if (usage === 'gpu-optimized' && options.gl && typeof XRWebGLBinding !== 'undefined') {
-      this.#readback ??= new DepthReadback(options.gl, session);
-      return this.#readback.read(view, format);
+    if (usage === 'gpu-optimized') {
+      if (typeof XRWebGLBinding === 'undefined') return none('unsupported-usage', 'gpu-optimized depth, but this browser has no XRWebGLBinding');
+      if (!options.gl) {
+        return none('no-gl', 'gpu-optimized depth needs options.gl, the session\'s WebGL2 context (a WebGPU-rendered app cannot read it: today\'s WebXR spec has no XRGPUBinding depth)');
+      }
+      if (this.#readback?.session !== session || this.#readback?.gl !== options.gl) {
+        this.#readback?.dispose();
+        try {
+          this.#readback = new DepthReadback(options.gl, session);
+        } catch (e) {
+          this.#readback = null;
+          return none('no-gl', e.message);
+        }
+      }
+      const depth = this.#readback.read(view, format);
+      return depth ?? none(this.#readback.status, this.#readback.statusDetail);
     }
-    return null;
+    return none('unsupported-usage', `depth usage '${show(usage)}' is neither cpu-optimized nor gpu-optimized`);
   }
 
   #read(time) {
@@ -396,8 +457,25 @@ class BodyTracker {
       labels: Int8Array.from(all.subarray(L.labels, L.labels + n)),
       modelFrames: all[L.modelFrames],
       depthSamples: all[L.depthSamples],
+      sessionStart: SESSION_STARTS[all[L.sessionStart]] ?? null,
+      depthStatus: this.#updateDepthStatus(all[L.depthSamples], n),
       milliseconds: ms,
     };
+  }
+
+  /** The depth status of the frame just read (its input had depth or not). */
+  #updateDepthStatus(samples, points) {
+    if (!this.#depthGiven) {
+      const [status, detail] = this.#xrNoDepth ?? ['no-depth-given', 'track() got no depth with this frame'];
+      this.#setDepthStatus(status, detail);
+    } else if (samples === 0) {
+      this.#setDepthStatus('no-depth-samples', 'no depth reading in this frame was within 0.1–4 m of the sensor');
+    } else if (points === 0) {
+      this.#setDepthStatus('no-body-points', `${samples} depth readings, but none left after filtering for the body (is the user in the sensor's view?)`);
+    } else {
+      this.#setDepthStatus('ok', `${points} body points from ${samples} depth readings`);
+    }
+    return this.#depthStatus;
   }
 
   /** Forget the session: the next frame starts a new one (on WebGPU, once the frame on the

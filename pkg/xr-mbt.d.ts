@@ -74,8 +74,35 @@ export interface Body {
   modelFrames: number;
   /** Depth readings back-projected this call (0 without depth): is depth reaching the tracker? */
   depthSamples: number;
+  /** Whether this call started a new session, and why: the first frame (or the first after
+   * `reset()`), a pause of more than 0.5 s, or a time more than 0.5 s before the previous
+   * frame's (a new clock); null while the session goes on. */
+  sessionStart: null | 'first-frame' | 'time-gap' | 'time-went-back';
+  /** 'ok' when depth reached the networks in this frame, else why not (`depthStatusDetail`). */
+  depthStatus: DepthStatus;
   milliseconds: StageMilliseconds;
 }
+
+/**
+ * Why a frame had no depth, or 'ok':
+ * - 'model-without-depth': the model is 3-point only (or `depth: false`);
+ * - 'no-depth-given': `track()` got no depth;
+ * - 'not-granted': the XR session has no depth sensing (not requested, or refused);
+ * - 'unsupported-usage': the session's depth usage cannot be read here (no
+ *   `getDepthInformation` / `XRWebGLBinding`);
+ * - 'unsupported-format': the session's depth data format is unknown;
+ * - 'no-gl': gpu-optimized depth without `options.gl` (a WebGPU-rendered app cannot read it:
+ *   today's WebXR spec has no XRGPUBinding depth);
+ * - 'no-depth-information': the session gave no depth for the view this frame;
+ * - 'waiting': the first gpu-optimized read-back is on its way (one frame);
+ * - 'readback-failed': the WebGL2 read-back raised a GL error (named in the detail);
+ * - 'no-depth-samples': no reading within 0.1–4 m of the sensor;
+ * - 'no-body-points': readings, but none of the user's body after filtering.
+ */
+export type DepthStatus =
+  | 'ok' | 'model-without-depth' | 'no-depth-given' | 'not-granted' | 'unsupported-usage'
+  | 'unsupported-format' | 'no-gl' | 'no-depth-information' | 'waiting' | 'readback-failed'
+  | 'no-depth-samples' | 'no-body-points';
 
 export interface TrackerOptions {
   /** 'auto' (default): WebGPU where the browser gives an adapter and the kernels build, else
@@ -101,6 +128,9 @@ export interface BodyTracker {
   /** The GPU adapter the networks run on; null on the CPU. */
   readonly adapter: string | null;
   readonly usesDepth: boolean;
+  /** The last frame's depth status ('ok' or why there was no depth) and its reason in words. */
+  readonly depthStatus: DepthStatus;
+  readonly depthStatusDetail: string;
   readonly modelRate: number;
   readonly restOffsets: number[];
   readonly macsPerFrame: { synthesis: number; spc: number; mpe: number };

@@ -13,8 +13,10 @@ const browserPath = process.env.CHROMIUM ?? '/usr/bin/chromium';
 const ready = existsSync(browserPath) && existsSync(resolve(root, 'tests/node_modules/iwer')) && existsSync(resolve(root, 'pkg/wasm'));
 const flags = ['--headless', '--no-sandbox', '--disable-quic', '--no-first-run', '--disable-background-networking', '--disable-component-update', '--disable-sync', '--use-gl=angle', '--use-angle=swiftshader'];
 
-for (const usage of (process.env.XRMBT_IWER_USAGE ?? 'cpu-optimized,gpu-optimized').split(',')) {
-  test(`trackXRFrame under IWER (${usage})`, { skip: !ready && 'needs /usr/bin/chromium, tests/node_modules and pkg/wasm', timeout: 300_000 }, async () => {
+// gpu-optimized/unsigned-short: IWER's depth re-encoded as Quest Browser gives it (an R16UI
+// texture array), see iwer.html.
+for (const [usage, format] of (process.env.XRMBT_IWER_USAGE ?? 'cpu-optimized/float32,gpu-optimized/float32,gpu-optimized/unsigned-short').split(',').map((c) => c.split('/'))) {
+  test(`trackXRFrame under IWER (${usage}, ${format})`, { skip: !ready && 'needs /usr/bin/chromium, tests/node_modules and pkg/wasm', timeout: 300_000 }, async () => {
     const port = 9000 + Math.floor(Math.random() * 900);
     const server = spawn('node', [resolve(root, 'scripts/serve.mjs'), '--port', String(port)], { stdio: 'pipe' });
     await new Promise((ok) => server.stdout.once('data', ok));
@@ -24,11 +26,12 @@ for (const usage of (process.env.XRMBT_IWER_USAGE ?? 'cpu-optimized,gpu-optimize
       const problems = [];
       page.on('pageerror', (e) => problems.push(String(e)));
       page.on('console', (m) => { if (m.type() === 'error') problems.push(m.text()); });
-      await page.goto(`http://127.0.0.1:${port}/tests/e2e/iwer.html?usage=${usage}`);
+      await page.goto(`http://127.0.0.1:${port}/tests/e2e/iwer.html?usage=${usage}&format=${format}`);
       await page.waitForFunction(() => window.__iwer?.state.frames >= 60, null, { timeout: 240_000 });
       const before = await page.evaluate(() => window.__iwer.state);
       assert.equal(before.error, null);
       assert.equal(before.usage, usage);
+      assert.equal(before.format, format);
       assert.ok(before.body.finite);
       assert.ok(before.depthFrames > 0, `no depth frame reached the tracker (${before.frames} frames, usage ${before.usage}, last depth ${JSON.stringify(before.lastDepth)})`);
       // Move both controllers 20 cm (left up, right sideways) and let the tracker follow.
@@ -45,7 +48,12 @@ for (const usage of (process.env.XRMBT_IWER_USAGE ?? 'cpu-optimized,gpu-optimize
       const wrist = (s, j) => s.body.joints.slice(3 * j, 3 * j + 3);
       const moved = (j) => wrist(after, j).map((v, k) => v - wrist(before, j)[k]);
       const miss = (d, expected) => Math.hypot(...d.map((v, k) => v - expected[k]));
-      console.log(`${usage}: ${after.depthFrames}/${after.frames} frames with depth; left wrist moved ${moved(20).map((v) => v.toFixed(3))}, right ${moved(21).map((v) => v.toFixed(3))}`);
+      // Every frame has depth but the gpu-optimized read-back's first (it arrives a frame late).
+      assert.ok(after.depthFrames >= after.frames - 1, `${after.depthFrames}/${after.frames} frames with depth (last status ${after.depthStatus})`);
+      // IWER's room has no user in its depth: the body filter may keep nothing, which the
+      // status says (rather than a failed read-back).
+      assert.ok(['ok', 'no-body-points'].includes(after.depthStatus), after.depthStatus);
+      console.log(`${usage}, ${format}: ${after.depthFrames}/${after.frames} frames with depth; left wrist moved ${moved(20).map((v) => v.toFixed(3))}, right ${moved(21).map((v) => v.toFixed(3))}`);
       assert.ok(miss(moved(20), [0, 0.2, 0]) < 0.03, `left wrist moved ${moved(20)}`);
       assert.ok(miss(moved(21), [0.2, 0, 0]) < 0.03, `right wrist moved ${moved(21)}`);
     } finally {

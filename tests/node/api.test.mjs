@@ -98,3 +98,74 @@ test('malformed input throws an Error naming the field; the tracker goes on', as
   await assert.rejects(createBodyTracker({ backend: 'webgpu' }), /WebGPU/);
   await assert.rejects(createBodyTracker({ model: new URL('file:///nonexistent/') }), /synthesis/);
 });
+
+test('a wild time is rejected or starts a new session, and the body says which', async () => {
+  const tracker = await createBodyTracker({ backend: 'cpu' });
+  assert.equal(tracker.track(frame(1)).sessionStart, 'first-frame');
+  assert.equal(tracker.track(frame(1 + 1 / 60)).sessionStart, null);
+  // No clock gives 1e12 s: rejected, and the session goes on (it once rejected every later frame).
+  assert.throws(() => tracker.track(frame(1e12)), /time is 1000000000000 s, beyond/);
+  assert.equal(tracker.track(frame(1 + 2 / 60)).sessionStart, null);
+  assert.equal(tracker.track(frame(1e6)).sessionStart, 'time-gap');
+  assert.equal(tracker.track(frame(2)).sessionStart, 'time-went-back');
+  assert.ok(finite(tracker.track(frame(2 + 1 / 60))));
+});
+
+// Stand-ins for the WebXR objects trackXRFrame reads: a viewer pose, no controllers, and the
+// session's depth settings.
+function xrFrame(session, extra = {}) {
+  const view = { projectionMatrix: projection, transform: { matrix: down } };
+  return {
+    session: { inputSources: [], ...session },
+    predictedDisplayTime: (xrFrame.time += 1000 / 72),
+    getViewerPose: () => ({ transform: { position: { x: 0, y: 1.65, z: 0 }, orientation: { x: 0, y: 0, z: 0, w: 1 } }, views: [view] }),
+    ...extra,
+  };
+}
+xrFrame.time = 10_000; // ms, after the plain frames below
+
+test('tracker.depthStatus says why a frame had no depth, for every reason', async () => {
+  const tracker = await createBodyTracker({ backend: 'cpu' });
+  const status = (body) => [body.depthStatus, tracker.depthStatus, tracker.depthStatusDetail];
+  let t = 0;
+  const track = (extra) => tracker.track(frame((t += 1 / 72), extra));
+  assert.equal(track({}).depthStatus, 'no-depth-given');
+  // A floor 1.6 m below a downward view: readings, but no body in them.
+  const floor = new Float32Array(64 * 64).fill(1.6);
+  const [code, same, detail] = status(track({ depth: image(64, 64, floor) }));
+  assert.equal(code, 'no-body-points');
+  assert.equal(same, code);
+  assert.match(detail, /depth readings, but none left after filtering/);
+  assert.equal(track({ depth: image(64, 64, new Float32Array(64 * 64).fill(9)) }).depthStatus, 'no-depth-samples');
+  // Points around the user's legs reach the networks.
+  const legs = new Float32Array(3 * 400);
+  for (let i = 0; i < 400; i++) legs.set([0.1 * Math.sin(i), 0.2 + (0.8 * i) / 400, -0.05 + 0.1 * Math.cos(i)], 3 * i);
+  const seen = track({ depth: { points: legs } });
+  assert.equal(seen.depthStatus, 'ok', tracker.depthStatusDetail);
+
+  const reasons = [
+    [{ depthUsage: undefined }, {}, 'not-granted', /request the 'depth-sensing' feature/],
+    [{ depthUsage: 'cpu-optimized', depthDataFormat: 'rgba' }, {}, 'unsupported-format', /'rgba' is not one of/],
+    [{ depthUsage: 'cpu-optimized' }, {}, 'unsupported-usage', /no getDepthInformation/],
+    [{ depthUsage: 'cpu-optimized' }, { getDepthInformation: () => null }, 'no-depth-information', /no depth for this view/],
+    [{ depthUsage: 'cpu-optimized' }, { getDepthInformation: () => { throw new Error('not active'); } }, 'no-depth-information', /threw: not active/],
+    [{ depthUsage: 'gpu-optimized' }, {}, 'unsupported-usage', /no XRWebGLBinding/],
+    [{ depthUsage: 'cpu-optimized' }, { getDepthInformation: () => ({ data: floor.buffer, width: 64, height: 64, rawValueToMeters: 1, normDepthBufferFromNormView: { matrix: identity } }) }, 'no-body-points', /none left after filtering/],
+  ];
+  for (const [session, extra, code, detail] of reasons) {
+    const body = tracker.trackXRFrame(xrFrame(session, extra), {});
+    assert.equal(body.depthStatus, code, JSON.stringify(session));
+    assert.match(tracker.depthStatusDetail, detail);
+  }
+  // gpu-optimized without options.gl (a WebGPU-rendered app): said, not silent.
+  globalThis.XRWebGLBinding = class {};
+  try {
+    tracker.trackXRFrame(xrFrame({ depthUsage: 'gpu-optimized' }), {});
+    assert.equal(tracker.depthStatus, 'no-gl');
+    assert.match(tracker.depthStatusDetail, /needs options\.gl.*XRGPUBinding/);
+  } finally {
+    delete globalThis.XRWebGLBinding;
+  }
+  const threePoint = await createBodyTracker({ backend: 'cpu', depth: false });
+  assert.equal(threePoint.track(frame(0, { depth: image(64, 64, floor) })).depthStatus, 'model-without-depth');
+});

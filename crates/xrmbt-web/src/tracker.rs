@@ -15,8 +15,13 @@ use xrmbt_nn::Networks;
 
 /// The networks' frame rate: display frames (72–120 Hz on Quest) are resampled to it.
 pub const MODEL_RATE_HZ: f64 = 60.0;
-/// A longer pause between frames (hidden tab, lost tracking) starts a new session.
+/// A longer pause between frames (hidden tab, lost tracking) starts a new session, and so does
+/// a time this much before the previous frame's (a new clock: a new XR session, or a bad
+/// frame's time far ahead); a frame less far back is out of order and rejected.
 pub const MAX_GAP_S: f64 = 0.5;
+/// Times beyond ±this many seconds (31 years) are rejected: past about 1e17 s a model frame's
+/// 1/60 s no longer changes an f64, and WebXR's times are milliseconds since the page loaded.
+pub const MAX_TIME_S: f64 = 1e9;
 /// Depth pixels back-projected per frame at most (a regular grid over bigger buffers).
 pub const MAX_DEPTH_SAMPLES: usize = 40_000;
 /// Depth readings used, metres: the sensor's useful range.
@@ -37,10 +42,11 @@ pub mod out {
     pub const STAGE_MS: usize = POINT_COUNT + 1; // depth, features, synthesis, spc, mpe, gpu
     pub const MODEL_FRAMES: usize = STAGE_MS + 6; // model frames run by the last call
     pub const DEPTH_SAMPLES: usize = MODEL_FRAMES + 1; // depth readings back-projected this call
-    pub const LEN: usize = DEPTH_SAMPLES + 1;
+    pub const SESSION_START: usize = DEPTH_SAMPLES + 1; // a `SessionStart` code, 0: the session goes on
+    pub const LEN: usize = SESSION_START + 1;
 
     /// Every offset by the name the JS side reads it by (`outputLayout()`).
-    pub const FIELDS: [(&str, usize); 11] = [
+    pub const FIELDS: [(&str, usize); 12] = [
         ("rotations", ROTATIONS),
         ("root", ROOT),
         ("joints", JOINTS),
@@ -51,8 +57,20 @@ pub mod out {
         ("stageMs", STAGE_MS),
         ("modelFrames", MODEL_FRAMES),
         ("depthSamples", DEPTH_SAMPLES),
+        ("sessionStart", SESSION_START),
         ("length", LEN),
     ];
+}
+
+/// Why a frame started a new session (its code in the output record's `SESSION_START`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SessionStart {
+    /// The first frame, or the first after `reset()`.
+    FirstFrame = 1,
+    /// More than [`MAX_GAP_S`] after the previous frame.
+    TimeGap = 2,
+    /// More than [`MAX_GAP_S`] before the previous frame.
+    TimeWentBack = 3,
 }
 
 /// A pose as WebXR gives it: position and orientation quaternion (x, y, z, w).
@@ -188,6 +206,7 @@ pub struct DisplayFrame {
     sample: Sample,
     depth_ms: f64,
     had_sensor: bool,
+    session_start: Option<SessionStart>,
     frames: usize,
     /// Summed over its model frames: features, synthesis, SPC, MPE, GPU.
     times: [f64; 5],
@@ -328,6 +347,12 @@ impl Tracker {
         if !input.time.is_finite() {
             return fail(format!("time is {}, expected finite seconds", input.time));
         }
+        if input.time.abs() > MAX_TIME_S {
+            return fail(format!(
+                "time is {} s, beyond ±{MAX_TIME_S} s: expected the frame's time in seconds",
+                input.time
+            ));
+        }
         let head = rigid_pose("head", &input.head)?;
         let left = input
             .left
@@ -339,14 +364,19 @@ impl Tracker {
             .as_ref()
             .map(|p| rigid_pose("right", p))
             .transpose()?;
-        if let Some(p) = &self.previous {
-            if input.time < p.time {
+        let session_start = match &self.previous {
+            None => Some(SessionStart::FirstFrame),
+            Some(p) if input.time - p.time > MAX_GAP_S => Some(SessionStart::TimeGap),
+            Some(p) if p.time - input.time > MAX_GAP_S => Some(SessionStart::TimeWentBack),
+            Some(p) if input.time < p.time => {
                 return fail(format!(
-                    "time {} is before the previous frame's {}: time must increase",
+                    "time {} is before the previous frame's {}: time must increase (or go back \
+                     more than {MAX_GAP_S} s, which starts a new session)",
                     input.time, p.time
                 ));
             }
-        }
+            Some(_) => None,
+        };
         let view = match &input.depth {
             DepthInput::Image(img) => Some(self.check_image(img)?),
             DepthInput::Points(p) if p.len() % 3 != 0 => {
@@ -408,8 +438,8 @@ impl Tracker {
             time: input.time,
             three_point,
         };
-        let previous = match self.previous {
-            Some(p) if input.time - p.time <= MAX_GAP_S => p,
+        let previous = match (self.previous, session_start) {
+            (Some(p), None) => p,
             _ => {
                 // A new session: start the model clock at this frame.
                 if self.previous.is_some() {
@@ -424,6 +454,7 @@ impl Tracker {
             sample,
             depth_ms,
             had_sensor: sensor.is_some(),
+            session_start,
             frames: 0,
             times: [0.0; 5],
         })
@@ -474,6 +505,7 @@ impl Tracker {
             o[out::STAGE_MS + 1 + k] = *v as f32;
         }
         o[out::MODEL_FRAMES] = frame.frames as f32;
+        o[out::SESSION_START] = frame.session_start.map_or(0.0, |s| s as u8 as f32);
         o[out::DEPTH_SAMPLES] = if frame.had_sensor {
             self.world_points.len() as f32
         } else {
@@ -650,6 +682,30 @@ mod tests {
         assert_eq!(model_frames, 60.0);
         let left = Vec3::from_slice(&t.output()[out::JOINTS + 20 * 3..]);
         assert!(left.x < -0.1, "left wrist on the left: {left}");
+    }
+
+    #[test]
+    fn a_time_far_off_restarts_the_session_and_says_why() {
+        let mut t = tracker();
+        let start = |t: &mut Tracker, time: f64| t.track(&frame(time)).unwrap()[out::SESSION_START];
+        assert_eq!(start(&mut t, 0.0), SessionStart::FirstFrame as u8 as f32);
+        assert_eq!(start(&mut t, 1.0 / 60.0), 0.0);
+        // A time no clock gives is rejected (it once ended the session: every later frame was
+        // "before the previous frame's 1e12").
+        let e = t.track(&frame(1e12)).unwrap_err();
+        assert!(e.0.contains("time is 1000000000000 s, beyond"), "{e}");
+        assert_eq!(start(&mut t, 2.0 / 60.0), 0.0);
+        // A wild but possible one: a new session, and the next ordinary frame another one.
+        assert_eq!(start(&mut t, 1e8), SessionStart::TimeGap as u8 as f32);
+        let back = start(&mut t, 2.5 / 60.0);
+        assert_eq!(back, SessionStart::TimeWentBack as u8 as f32);
+        for k in 4..10 {
+            let o = t.track(&frame(k as f64 / 60.0)).unwrap();
+            assert!(finite(o));
+            assert_eq!(o[out::SESSION_START], 0.0);
+        }
+        t.reset();
+        assert_eq!(start(&mut t, 0.0), SessionStart::FirstFrame as u8 as f32);
     }
 
     #[test]
