@@ -112,6 +112,7 @@ const followed = new THREE.Vector3(0, 1, 0);
 let xrAvatar = null; // the WebXR mode's avatar
 let mirror = null; // the WebXR mode's mirror group, while a session runs
 let xrSpace = null;
+let shownDepthStatus = null; // the depth status the XR status line shows
 const recorder = new Recorder();
 // The animation loop's clock and the model frames it owes.
 let last = performance.now();
@@ -276,7 +277,7 @@ async function stepClip() {
     (full.backend === 'webgpu'
       ? `networks (GPU) ${ms.gpu.toFixed(2)}\n`
       : `SPC            ${ms.spc.toFixed(2)}\nMPE            ${ms.mpe.toFixed(2)}\n`) +
-    `total          ${ms.total.toFixed(2)}`;
+    `total          ${ms.total.toFixed(2)}\ndepth          ${body.depthStatus}`;
   $('frame').textContent = String(frame);
   $('scrub').value = String(frame);
   window.__xrmbtDemo = {
@@ -413,6 +414,11 @@ async function xrFrame(frameXR) {
     mirror.scale.set(1, 1, -1);
     mirror.userData.placed = true;
   }
+  if (full.depthStatus !== shownDepthStatus) {
+    // Why the legs are (not) tracked from depth, in words a developer can act on.
+    shownDepthStatus = full.depthStatus;
+    $('xr-status').textContent = `depth: ${shownDepthStatus === 'ok' ? 'ok' : `${shownDepthStatus} — ${full.depthStatusDetail}`}`;
+  }
   xrAvatar.setPose(body.rotations, body.root);
   xrAvatar.setEvidence(body.evidence);
   updatePoints(body);
@@ -421,6 +427,7 @@ async function xrFrame(frameXR) {
   window.__xrmbtXR = {
     frames: xr.frames + 1,
     depthFrames: xr.depthFrames + (body.depthSamples > 0 ? 1 : 0),
+    depthStatus: body.depthStatus,
     depthUsage: frameXR.session.depthUsage ?? null,
     joints: Array.from(body.joints),
     recorded: recorder.frames,

@@ -67,6 +67,8 @@ test('the demo page in WebXR mode under IWER', { skip: !ready && 'needs /usr/bin
     const miss = (d, expected) => Math.hypot(...d.map((v, k) => v - expected[k]));
     console.log(`demo under IWER: ${status}; ${after.depthFrames}/${after.frames} frames with depth; left wrist moved ${moved(20).map((v) => v.toFixed(3))}, right ${moved(21).map((v) => v.toFixed(3))}; ${after.recorded} frames recorded`);
     assert.ok(after.depthFrames > 0, `no depth frame reached the tracker (usage ${after.depthUsage})`);
+    // The page says what became of the depth (IWER's room holds no user: no body points is fine).
+    assert.match(status, /^depth: (ok|no-body-points — )/);
     assert.ok(miss(moved(20), [0, 0.2, 0]) < 0.03, `left wrist moved ${moved(20)}`);
     assert.ok(miss(moved(21), [0.2, 0, 0]) < 0.03, `right wrist moved ${moved(21)}`);
     assert.ok(after.recorded >= 20, `the recorder kept ${after.recorded} frames`);
