@@ -39,6 +39,9 @@ cargo build --release -p xrmbt-train
 ./target/release/xrmbt track .cache/sequences/kick --out .cache/sequences/kick/reference.json 2> /dev/null
 (cd tests && npm install --silent --no-audit --no-fund)
 XRMBT_SEQUENCE=.cache/sequences/kick node --test tests/node/
+# Two simulated minutes of a session at 90 Hz with depth every frame: memory flat within 1 MB,
+# no NaN (the hour-long run and its figures: docs/PERF.md).
+node --expose-gc scripts/soak.mjs .cache/sequences/kick --minutes 2 > /dev/null
 # End to end: the demo page in headless Chromium (skips with a message without /usr/bin/chromium).
 scripts/demo.sh --build-only > /dev/null
 node --test tests/e2e/

@@ -34,6 +34,7 @@ test('gpu-optimized depth reads back within 1 mm in every format, layout and enc
     for (const r of results) {
       assert.ok(r.worstMm <= 1, `${r.name}, ${r.layout}: worst ${r.worstMm} mm (${r.status}: ${r.detail})`);
       assert.equal(r.status, 'ok', `${r.name}, ${r.layout}`);
+      assert.deepEqual(r.first, { depth: false, status: 'waiting' }, `${r.name}, ${r.layout}: the first read`);
     }
     // A texture that cannot be read says so with the GL error, instead of giving zeros.
     console.log(`R16UI read as float32: ${mislabelled.status}: ${mislabelled.detail}`);
