@@ -5,27 +5,14 @@
 // near/far planes, infinite far too) must read back within 1 mm.
 import { test } from 'node:test';
 import assert from 'node:assert/strict';
-import { spawn } from 'node:child_process';
 import { existsSync } from 'node:fs';
 import { resolve } from 'node:path';
-import { chromium } from 'playwright-core';
+import { browserPath, root, SWIFTSHADER_GL, withPage } from './browser.mjs';
 
-const root = resolve(import.meta.dirname, '../..');
-const browserPath = process.env.CHROMIUM ?? '/usr/bin/chromium';
 const ready = existsSync(browserPath) && existsSync(resolve(root, 'tests/node_modules/playwright-core'));
-const flags = ['--headless', '--no-sandbox', '--disable-quic', '--no-first-run', '--disable-background-networking', '--disable-component-update', '--disable-sync', '--use-gl=angle', '--use-angle=swiftshader'];
 
 test('gpu-optimized depth reads back within 1 mm in every format, layout and encoding', { skip: !ready && 'needs /usr/bin/chromium and tests/node_modules', timeout: 180_000 }, async () => {
-  const port = 9000 + Math.floor(Math.random() * 900);
-  const server = spawn('node', [resolve(root, 'scripts/serve.mjs'), '--port', String(port)], { stdio: 'pipe' });
-  await new Promise((ok) => server.stdout.once('data', ok));
-  const browser = await chromium.launch({ executablePath: browserPath, args: flags });
-  try {
-    const page = await browser.newPage();
-    const problems = [];
-    page.on('pageerror', (e) => problems.push(String(e)));
-    page.on('console', (m) => { if (m.type() === 'error') problems.push(m.text()); });
-    await page.goto(`http://127.0.0.1:${port}/tests/e2e/depth-readback.html`);
+  await withPage('tests/e2e/depth-readback.html', SWIFTSHADER_GL, async (page, problems) => {
     await page.waitForFunction(() => window.__readback?.done, null, { timeout: 150_000 });
     const { results, error, mislabelled } = await page.evaluate(() => window.__readback);
     assert.equal(error, null);
@@ -43,8 +30,5 @@ test('gpu-optimized depth reads back within 1 mm in every format, layout and enc
     assert.match(mislabelled.detail, /GL_INVALID_OPERATION reading a float32 2D texture/);
     // WebGL reports the failed draws as console warnings; errors would fail here.
     assert.deepEqual(problems, []);
-  } finally {
-    await browser.close();
-    server.kill();
-  }
+  });
 });

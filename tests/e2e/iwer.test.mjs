@@ -3,30 +3,17 @@
 // (a texture array read back by the SDK's WebGL2 pass); the wrists follow the controllers.
 import { test } from 'node:test';
 import assert from 'node:assert/strict';
-import { spawn } from 'node:child_process';
 import { existsSync } from 'node:fs';
 import { resolve } from 'node:path';
-import { chromium } from 'playwright-core';
+import { browserPath, root, SWIFTSHADER_GL, withPage } from './browser.mjs';
 
-const root = resolve(import.meta.dirname, '../..');
-const browserPath = process.env.CHROMIUM ?? '/usr/bin/chromium';
 const ready = existsSync(browserPath) && existsSync(resolve(root, 'tests/node_modules/iwer')) && existsSync(resolve(root, 'pkg/wasm'));
-const flags = ['--headless', '--no-sandbox', '--disable-quic', '--no-first-run', '--disable-background-networking', '--disable-component-update', '--disable-sync', '--use-gl=angle', '--use-angle=swiftshader'];
 
 // gpu-optimized/unsigned-short: IWER's depth re-encoded as Quest Browser gives it (an R16UI
 // texture array), see iwer.html.
 for (const [usage, format] of (process.env.XRMBT_IWER_USAGE ?? 'cpu-optimized/float32,gpu-optimized/float32,gpu-optimized/unsigned-short').split(',').map((c) => c.split('/'))) {
   test(`trackXRFrame under IWER (${usage}, ${format})`, { skip: !ready && 'needs /usr/bin/chromium, tests/node_modules and pkg/wasm', timeout: 300_000 }, async () => {
-    const port = 9000 + Math.floor(Math.random() * 900);
-    const server = spawn('node', [resolve(root, 'scripts/serve.mjs'), '--port', String(port)], { stdio: 'pipe' });
-    await new Promise((ok) => server.stdout.once('data', ok));
-    const browser = await chromium.launch({ executablePath: browserPath, args: flags });
-    try {
-      const page = await browser.newPage();
-      const problems = [];
-      page.on('pageerror', (e) => problems.push(String(e)));
-      page.on('console', (m) => { if (m.type() === 'error') problems.push(m.text()); });
-      await page.goto(`http://127.0.0.1:${port}/tests/e2e/iwer.html?usage=${usage}&format=${format}`);
+    await withPage(`tests/e2e/iwer.html?usage=${usage}&format=${format}`, SWIFTSHADER_GL, async (page, problems) => {
       await page.waitForFunction(() => window.__iwer?.state.frames >= 60, null, { timeout: 240_000 });
       const before = await page.evaluate(() => window.__iwer.state);
       assert.equal(before.error, null);
@@ -56,9 +43,6 @@ for (const [usage, format] of (process.env.XRMBT_IWER_USAGE ?? 'cpu-optimized/fl
       console.log(`${usage}, ${format}: ${after.depthFrames}/${after.frames} frames with depth; left wrist moved ${moved(20).map((v) => v.toFixed(3))}, right ${moved(21).map((v) => v.toFixed(3))}`);
       assert.ok(miss(moved(20), [0, 0.2, 0]) < 0.03, `left wrist moved ${moved(20)}`);
       assert.ok(miss(moved(21), [0.2, 0, 0]) < 0.03, `right wrist moved ${moved(21)}`);
-    } finally {
-      await browser.close();
-      server.kill();
-    }
+    });
   });
 }

@@ -4,37 +4,15 @@
 // to the CPU and 'webgpu' fails clearly. Needs `scripts/demo.sh --build-only` first.
 import { test } from 'node:test';
 import assert from 'node:assert/strict';
-import { spawn } from 'node:child_process';
 import { existsSync } from 'node:fs';
 import { resolve } from 'node:path';
-import { chromium } from 'playwright-core';
+import { browserPath, root, withPage } from './browser.mjs';
 
-const root = resolve(import.meta.dirname, '../..');
-const browserPath = process.env.CHROMIUM ?? '/usr/bin/chromium';
 const ready = existsSync(browserPath) && existsSync(resolve(root, 'web/assets/sequences/kick/sequence.json')) && existsSync(resolve(root, 'pkg/wasm'));
-const flags = ['--headless', '--no-sandbox', '--disable-gpu', '--disable-quic', '--no-first-run', '--disable-background-networking', '--disable-component-update', '--disable-sync'];
 const skip = !ready && 'needs /usr/bin/chromium and scripts/demo.sh --build-only';
 
-async function withPage(extraFlags, body) {
-  const port = 9000 + Math.floor(Math.random() * 900);
-  const server = spawn('node', [resolve(root, 'scripts/serve.mjs'), '--port', String(port)], { stdio: 'pipe' });
-  await new Promise((ok) => server.stdout.once('data', ok));
-  const browser = await chromium.launch({ executablePath: browserPath, args: [...flags, ...extraFlags] });
-  try {
-    const page = await browser.newPage();
-    const problems = [];
-    page.on('pageerror', (e) => problems.push(String(e)));
-    page.on('console', (m) => { if (m.type() === 'error') problems.push(m.text()); });
-    await body(page, port, problems);
-  } finally {
-    await browser.close();
-    server.kill();
-  }
-}
-
 test('WebGPU matches the CPU through the public API (SwiftShader)', { skip, timeout: 600_000 }, async () => {
-  await withPage(['--enable-unsafe-webgpu'], async (page, port, problems) => {
-    await page.goto(`http://127.0.0.1:${port}/tests/e2e/webgpu.html?frames=60`);
+  await withPage('tests/e2e/webgpu.html?frames=60', ['--disable-gpu', '--enable-unsafe-webgpu'], async (page, problems) => {
     await page.waitForFunction(() => window.__webgpu?.done, null, { timeout: 540_000, polling: 1000 });
     const r = await page.evaluate(() => window.__webgpu);
     assert.equal(r.error, null);
@@ -51,8 +29,7 @@ test('WebGPU matches the CPU through the public API (SwiftShader)', { skip, time
 });
 
 test('without a WebGPU adapter, auto falls back to the CPU and webgpu fails clearly', { skip, timeout: 120_000 }, async () => {
-  await withPage([], async (page, port, problems) => {
-    await page.goto(`http://127.0.0.1:${port}/tests/e2e/blank.html`);
+  await withPage('tests/e2e/blank.html', ['--disable-gpu'], async (page, problems) => {
     const r = await page.evaluate(async () => {
       const { createBodyTracker } = await import('/pkg/index.js');
       const auto = await createBodyTracker({ backend: 'auto' });

@@ -1,0 +1,30 @@
+// Headless Debian Chromium on a page of this repository, served by scripts/serve.mjs on a
+// random port: `body(page, problems)` runs with the page open; `problems` collects page errors
+// and console errors. For the e2e tests and the WebGPU soak.
+import { spawn } from 'node:child_process';
+import { resolve } from 'node:path';
+import { chromium } from 'playwright-core';
+
+export const root = resolve(import.meta.dirname, '../..');
+export const browserPath = process.env.CHROMIUM ?? '/usr/bin/chromium';
+export const FLAGS = ['--headless', '--no-sandbox', '--disable-quic', '--no-first-run', '--disable-background-networking', '--disable-component-update', '--disable-sync'];
+/** WebGL2 on SwiftShader through ANGLE (the XR and read-back pages). */
+export const SWIFTSHADER_GL = ['--use-gl=angle', '--use-angle=swiftshader'];
+
+export async function withPage(path, flags, body) {
+  const port = 9000 + Math.floor(Math.random() * 900);
+  const server = spawn('node', [resolve(root, 'scripts/serve.mjs'), '--port', String(port)], { stdio: 'pipe' });
+  await new Promise((ok) => server.stdout.once('data', ok));
+  const browser = await chromium.launch({ executablePath: browserPath, args: [...FLAGS, ...flags] });
+  try {
+    const page = await browser.newPage();
+    const problems = [];
+    page.on('pageerror', (e) => problems.push(String(e)));
+    page.on('console', (m) => { if (m.type() === 'error') problems.push(m.text()); });
+    await page.goto(`http://127.0.0.1:${port}/${path}`);
+    return await body(page, problems);
+  } finally {
+    await browser.close();
+    server.kill();
+  }
+}
