@@ -289,9 +289,16 @@ pub fn check_bad_inputs(tracker: &mut WasmTracker) {
             "time is NaN",
         ),
         (
+            // Less than 0.5 s before the previous frame (about 0.6 s): out of order. Further
+            // back would start a new session.
             "time going backwards",
-            Box::new(|tr| tr.track(0.0, &poses(0.0), 3)),
+            Box::new(|tr| tr.track(0.3, &poses(0.3), 3)),
             "before the previous frame",
+        ),
+        (
+            "a time no clock gives",
+            Box::new(|tr| tr.track(1e12, &poses(1.0), 3)),
+            "time is 1000000000000 s, beyond",
         ),
         (
             "points not a multiple of 3",
