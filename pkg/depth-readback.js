@@ -123,24 +123,25 @@ export class DepthReadback {
   /** Depth of `view` as a float32 depth frame of the previous call (null on the first). */
   read(view, format) {
     let info = null;
+    let threw = null;
     try {
       info = this.binding?.getDepthInformation(view) ?? null;
     } catch (e) {
-      this.#fail('no-depth-information', `getDepthInformation threw: ${e?.message ?? e}`);
+      threw = e;
     }
     const result = this.#collect();
     if (!this.binding) {
       this.#fail('no-depth-information', 'no XRWebGLBinding in this browser');
+    } else if (threw) {
+      this.#fail('no-depth-information', `getDepthInformation threw: ${threw?.message ?? String(threw)}`);
     } else if (!info?.texture) {
-      if (info !== null || this.status !== 'no-depth-information') {
-        this.#fail('no-depth-information', 'the session gave no depth texture for this view');
-      }
+      this.#fail('no-depth-information', 'the session gave no depth texture for this view');
     } else if (!(format in FORMATS)) {
-      this.#fail('unsupported-format', `depth data format '${format}' is not one of ${Object.keys(FORMATS).join(', ')}`);
-    } else {
-      this.#submit(info, view, format);
+      this.#fail('unsupported-format', `depth data format '${String(format)}' is not one of ${Object.keys(FORMATS).join(', ')}`);
+    } else if (this.#submit(info, view, format) && !result) {
+      this.#fail('waiting', 'the read-back is one frame behind: this one is on its way');
     }
-    if (result) this.status = 'ok';
+    if (result) this.#fail('ok', `read back ${result.width} × ${result.height}`);
     return result;
   }
 
@@ -155,6 +156,7 @@ export class DepthReadback {
     return this.programs.get(key);
   }
 
+  /** Queue the read-back of `info`; false when the GL refused it (the status says why). */
   #submit(info, view, format) {
     const gl = this.gl;
     const scale = Math.min(1, MAX_SIZE / Math.max(info.width, info.height));
@@ -220,7 +222,7 @@ export class DepthReadback {
       for (const [p, v] of filters) if (typeof v === 'number') gl.texParameteri(textureTarget, p, v);
       if (error !== gl.NO_ERROR) {
         this.#fail('readback-failed', `${glErrorName(gl, error)} reading a ${format} ${array ? 'texture array' : '2D texture'}${integer ? ' as integer' : ''}`);
-        return;
+        return false;
       }
       this.verified.add(key);
       gl.bindBuffer(gl.PIXEL_PACK_BUFFER, this.pack);
@@ -235,6 +237,7 @@ export class DepthReadback {
         transform: Float32Array.from((info.transform ?? view.transform).matrix),
       };
       gl.flush();
+      return true;
     } finally {
       gl.bindTexture(gl.TEXTURE_2D_ARRAY, savedArray);
       gl.bindTexture(gl.TEXTURE_2D, saved2d);

@@ -223,10 +223,10 @@ class BodyTracker {
   /** Why the last frame had no depth, or 'ok' (see xr-mbt.d.ts `DepthStatus`). */
   #depthStatus = 'no-depth-given';
   #depthStatusDetail = 'no frame tracked yet';
-  /** trackXRFrame: why it found no depth for the frame it is tracking. */
+  /** trackXRFrame: why it found no depth for the frame it hands to track(). */
   #xrNoDepth = null;
-  /** Whether the frame handed to the wasm tracker carried depth. */
-  #depthGiven = false;
+  /** Why the frame handed to the wasm tracker had no depth; null when it had some. */
+  #noDepth = null;
 
   constructor(wasm, tracker, backend, fallbackReason) {
     this.#wasm = wasm;
@@ -319,6 +319,9 @@ class BodyTracker {
 
   /** Validate and hand one frame to the wasm tracker (on WebGPU: up to the GPU work). */
   #submit(input) {
+    // trackXRFrame's reason for a frame without depth holds for this call only.
+    const xrNoDepth = this.#xrNoDepth;
+    this.#xrNoDepth = null;
     if (input == null || typeof input !== 'object') throw new Error('xr-mbt: track() needs an input object');
     const { time, head, left = null, right = null, depth = null } = input;
     if (typeof time !== 'number') throw new Error(`xr-mbt: time is ${typeof time}, expected seconds`);
@@ -327,7 +330,7 @@ class BodyTracker {
     if (left != null) { packPose(left, 'left', this.#poses, 7); mask |= 1; }
     if (right != null) { packPose(right, 'right', this.#poses, 14); mask |= 2; }
     const t = this.#tracker;
-    this.#depthGiven = depth != null;
+    this.#noDepth = depth == null ? (xrNoDepth ?? ['no-depth-given', 'track() got no depth with this frame']) : null;
     try {
       if (depth == null) {
         t.track(time, this.#poses, mask);
@@ -465,9 +468,8 @@ class BodyTracker {
 
   /** The depth status of the frame just read (its input had depth or not). */
   #updateDepthStatus(samples, points) {
-    if (!this.#depthGiven) {
-      const [status, detail] = this.#xrNoDepth ?? ['no-depth-given', 'track() got no depth with this frame'];
-      this.#setDepthStatus(status, detail);
+    if (this.#noDepth) {
+      this.#setDepthStatus(...this.#noDepth);
     } else if (samples === 0) {
       this.#setDepthStatus('no-depth-samples', 'no depth reading in this frame was within 0.1–4 m of the sensor');
     } else if (points === 0) {

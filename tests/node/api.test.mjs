@@ -166,6 +166,10 @@ test('tracker.depthStatus says why a frame had no depth, for every reason', asyn
   } finally {
     delete globalThis.XRWebGLBinding;
   }
+  // trackXRFrame's reason holds for its own frame only.
+  tracker.trackXRFrame(xrFrame({ depthUsage: undefined }), {});
+  assert.equal(tracker.depthStatus, 'not-granted');
+  assert.equal(tracker.track(frame(xrFrame.time / 1000 + 0.01)).depthStatus, 'no-depth-given');
   const threePoint = await createBodyTracker({ backend: 'cpu', depth: false });
   assert.equal(threePoint.track(frame(0, { depth: image(64, 64, floor) })).depthStatus, 'model-without-depth');
 });
