@@ -8,6 +8,7 @@
 // frames); the run goes as fast as the CPU allows. Exits 1 when a check fails.
 import { readFileSync, writeFileSync } from 'node:fs';
 import { createBodyTracker } from '../pkg/index.js';
+import { sequenceInputs } from '../tests/e2e/kick.js';
 
 const args = process.argv.slice(2);
 const dir = args[0];
@@ -21,26 +22,8 @@ const RATE_HZ = 90;
 const frames = Math.round(minutes * 60 * RATE_HZ);
 const WARM_UP = Math.min(5000, Math.floor(frames / 10));
 const seq = JSON.parse(readFileSync(`${dir}/sequence.json`, 'utf8'));
-const depth = readFileSync(`${dir}/depth.f32`);
-const pixels = seq.width * seq.height;
-const input = (k) => {
-  const i = k % seq.frames.length;
-  const f = seq.frames[i];
-  // Each controller drops out for a second every 40 s (the two 20 s apart).
-  const second = Math.floor(k / RATE_HZ);
-  return {
-    time: k / RATE_HZ,
-    head: f.head,
-    left: second % 40 === 7 ? null : f.left,
-    right: second % 40 === 27 ? null : f.right,
-    depth: {
-      data: new Float32Array(depth.buffer, depth.byteOffset + i * pixels * 4, pixels),
-      width: seq.width, height: seq.height, format: 'float32', rawValueToMeters: 1,
-      normDepthBufferFromNormView: seq.normDepthBufferFromNormView,
-      projectionMatrix: seq.projectionMatrix, transform: f.transform,
-    },
-  };
-};
+const file = readFileSync(`${dir}/depth.f32`);
+const input = sequenceInputs(seq, new Float32Array(file.buffer, file.byteOffset, file.byteLength / 4), { rateHz: RATE_HZ, loseControllers: true });
 
 const tracker = await createBodyTracker({ backend: 'cpu' });
 const glue = await import(new URL('../pkg/wasm/xrmbt_web.js', import.meta.url));

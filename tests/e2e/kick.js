@@ -1,10 +1,8 @@
-// The demo's simulated kick (web/assets/sequences/kick: headset-rendered u16 depth) as
-// track() inputs, for the browser test pages: frame k at `rateHz`, the clip looping; with
-// `loseControllers`, each controller drops out for a second every 40 s (the two 20 s apart).
-export async function loadKick({ rateHz = 60, loseControllers = false } = {}) {
-  const dir = '/assets/sequences/kick';
-  const seq = await (await fetch(`${dir}/sequence.json`)).json();
-  const depth = new Uint16Array(await (await fetch(`${dir}/depth.u16`)).arrayBuffer());
+// A simulated sequence (from `xrmbt data sequence`) as track() inputs: frame k at `rateHz`,
+// the clip looping; with `loseControllers`, each controller drops out for a second every 40 s
+// (the two 20 s apart). `depth` holds every frame's depth (Float32Array or Uint16Array, in the
+// sequence's `depthFormat`). For the browser test pages and scripts/soak.mjs.
+export function sequenceInputs(seq, depth, { rateHz = 60, loseControllers = false } = {}) {
   const pixels = seq.width * seq.height;
   return (k) => {
     const i = k % seq.frames.length;
@@ -23,4 +21,12 @@ export async function loadKick({ rateHz = 60, loseControllers = false } = {}) {
       },
     };
   };
+}
+
+/** The demo's kick (web/assets/sequences/kick: headset-rendered u16 depth), in a page. */
+export async function loadKick(options) {
+  const dir = '/assets/sequences/kick';
+  const seq = await (await fetch(`${dir}/sequence.json`)).json();
+  const depth = new Uint16Array(await (await fetch(`${dir}/depth.u16`)).arrayBuffer());
+  return sequenceInputs(seq, depth, options);
 }
