@@ -63,26 +63,40 @@ pub fn reach_arms(
     right: &RigidPose,
     pole: Option<Vec3>,
 ) {
-    for (shoulder, elbow, wrist, target) in [
-        (Joint::LShoulder, Joint::LElbow, Joint::LWrist, left),
-        (Joint::RShoulder, Joint::RElbow, Joint::RWrist, right),
+    for (chain, target) in [
+        ([Joint::LShoulder, Joint::LElbow, Joint::LWrist], left),
+        ([Joint::RShoulder, Joint::RElbow, Joint::RWrist], right),
     ] {
-        let pose = skeleton.forward(root, local);
-        let (sh, el, wr) = (shoulder.index(), elbow.index(), wrist.index());
-        let collar = PARENTS[sh].expect("shoulders have a parent");
-        let (a, b) = (skeleton.offsets[el].length(), skeleton.offsets[wr].length());
-        let hint = pole.unwrap_or(pose.positions[el] - pose.positions[sh]);
-        let e = two_bone(pose.positions[sh], target.position, a, b, hint);
-        let g_sh = rotation_between(
-            pose.rotations[sh] * skeleton.offsets[el],
-            e - pose.positions[sh],
-        ) * pose.rotations[sh];
-        let g_el0 = g_sh * local[el];
-        let g_el = rotation_between(g_el0 * skeleton.offsets[wr], target.position - e) * g_el0;
-        local[sh] = (pose.rotations[collar].inverse() * g_sh).normalize();
-        local[el] = (g_sh.inverse() * g_el).normalize();
-        local[wr] = (g_el.inverse() * target.rotation).normalize();
+        reach(skeleton, local, root, chain, target, pole);
     }
+}
+
+/// Two-bone IK on one limb `[upper, middle, end]` (shoulder, elbow, wrist or hip, knee,
+/// ankle): the end joint onto `target.position` with global rotation `target.rotation`,
+/// the middle joint bending towards `pole` (world), or keeping its swivel when `None`.
+pub fn reach(
+    skeleton: &Skeleton,
+    local: &mut [Quat; NUM_JOINTS],
+    root: Vec3,
+    [upper, middle, end]: [Joint; 3],
+    target: &RigidPose,
+    pole: Option<Vec3>,
+) {
+    let pose = skeleton.forward(root, local);
+    let (sh, el, wr) = (upper.index(), middle.index(), end.index());
+    let parent = PARENTS[sh].expect("a limb's first joint has a parent");
+    let (a, b) = (skeleton.offsets[el].length(), skeleton.offsets[wr].length());
+    let hint = pole.unwrap_or(pose.positions[el] - pose.positions[sh]);
+    let e = two_bone(pose.positions[sh], target.position, a, b, hint);
+    let g_sh = rotation_between(
+        pose.rotations[sh] * skeleton.offsets[el],
+        e - pose.positions[sh],
+    ) * pose.rotations[sh];
+    let g_el0 = g_sh * local[el];
+    let g_el = rotation_between(g_el0 * skeleton.offsets[wr], target.position - e) * g_el0;
+    local[sh] = (pose.rotations[parent].inverse() * g_sh).normalize();
+    local[el] = (g_sh.inverse() * g_el).normalize();
+    local[wr] = (g_el.inverse() * target.rotation).normalize();
 }
 
 impl IkBaseline {

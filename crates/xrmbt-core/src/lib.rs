@@ -8,10 +8,12 @@
 
 pub mod devices;
 pub mod features;
+pub mod feet;
 pub mod heading;
 pub mod ik;
 pub mod metrics;
 pub mod points;
+pub mod proportions;
 pub mod rng;
 pub mod rotation;
 pub mod skeleton;

@@ -2,7 +2,7 @@
 //! averaged over the frames of a sequence; `SequenceMetrics::mean` averages over sequences.
 
 use crate::rotation::quat_to_axis_angle;
-use crate::skeleton::{HANDS, LOWER_BODY, NUM_JOINTS, ROOT, UPPER_BODY};
+use crate::skeleton::{Joint, FOOT_CLEARANCE, HANDS, LOWER_BODY, NUM_JOINTS, ROOT, UPPER_BODY};
 use glam::{Quat, Vec3};
 use std::f32::consts::PI;
 
@@ -21,6 +21,15 @@ pub struct SequenceMetrics {
     /// Mean norm of the third derivative of positions (m/s³), predicted and ground truth.
     pub jitter_pred: f32,
     pub jitter_gt: f32,
+    /// How far the toe-ball joints go below their standing clearance, mean over frames and
+    /// feet, cm.
+    pub floor_penetration_cm: f32,
+    /// Mean horizontal speed of a foot while the ground truth's is planted, cm/s.
+    pub foot_skating_cms: f32,
+    /// Median height of the lower foot (toe-ball joint) over the frames, cm, and its mean
+    /// absolute error per frame.
+    pub lowest_foot_cm: f32,
+    pub lowest_foot_error_cm: f32,
 }
 
 impl SequenceMetrics {
@@ -47,6 +56,10 @@ impl SequenceMetrics {
             mpjve_cms: sum(|m| m.mpjve_cms),
             jitter_pred: sum(|m| m.jitter_pred),
             jitter_gt: sum(|m| m.jitter_gt),
+            floor_penetration_cm: sum(|m| m.floor_penetration_cm),
+            foot_skating_cms: sum(|m| m.foot_skating_cms),
+            lowest_foot_cm: sum(|m| m.lowest_foot_cm),
+            lowest_foot_error_cm: sum(|m| m.lowest_foot_error_cm),
         }
     }
 }
@@ -157,7 +170,12 @@ pub fn evaluate_sequence(
         0.0
     };
 
+    let feet = foot_metrics(pred_positions, gt_positions, fps);
     Ok(SequenceMetrics {
+        floor_penetration_cm: feet.floor_penetration_cm,
+        foot_skating_cms: feet.foot_skating_cms,
+        lowest_foot_cm: feet.lowest_foot_cm,
+        lowest_foot_error_cm: feet.lowest_foot_error_cm,
         mpjre_deg: mpjre.to_degrees() as f32,
         mpjpe_cm: 100.0 * position_error(pred_positions, gt_positions, &all),
         upper_pe_cm: 100.0 * position_error(pred_positions, gt_positions, &UPPER_BODY),
@@ -168,6 +186,69 @@ pub fn evaluate_sequence(
         jitter_pred: jitter(pred_positions, fps),
         jitter_gt: jitter(gt_positions, fps),
     })
+}
+
+/// A ground-truth foot is planted when its toe-ball joint is within this of its lowest height
+/// in the sequence…
+pub const PLANTED_HEIGHT_M: f32 = 0.05;
+/// …and moves slower than this (horizontally).
+pub const PLANTED_SPEED_MS: f32 = 0.2;
+
+/// The foot metrics of a sequence (the other fields zero): what a user sees of the feet —
+/// in the floor, skating while the real foot stands, hovering or sunk.
+pub fn foot_metrics(
+    pred_positions: &[[Vec3; NUM_JOINTS]],
+    gt_positions: &[[Vec3; NUM_JOINTS]],
+    fps: f32,
+) -> SequenceMetrics {
+    let n = gt_positions.len().min(pred_positions.len());
+    if n == 0 {
+        return SequenceMetrics::default();
+    }
+    let feet = [Joint::LFoot.index(), Joint::RFoot.index()];
+    let lowest = |p: &[Vec3; NUM_JOINTS]| p[feet[0]].y.min(p[feet[1]].y);
+    let gt_floor = gt_positions[..n]
+        .iter()
+        .map(lowest)
+        .fold(f32::MAX, f32::min);
+    let horizontal_speed = |seq: &[[Vec3; NUM_JOINTS]], t: usize, j: usize| {
+        let d = seq[t][j] - seq[t - 1][j];
+        fps * Vec3::new(d.x, 0.0, d.z).length()
+    };
+    let (mut skate, mut planted) = (0.0f64, 0usize);
+    for t in 1..n {
+        for &j in &feet {
+            let low = gt_positions[t][j].y < gt_floor + PLANTED_HEIGHT_M;
+            if low && horizontal_speed(gt_positions, t, j) < PLANTED_SPEED_MS {
+                skate += horizontal_speed(pred_positions, t, j) as f64;
+                planted += 1;
+            }
+        }
+    }
+    let penetration: f32 = pred_positions[..n]
+        .iter()
+        .flat_map(|p| feet.map(|j| (FOOT_CLEARANCE - p[j].y).max(0.0)))
+        .sum::<f32>()
+        / (2 * n) as f32;
+    let mut heights: Vec<f32> = pred_positions[..n].iter().map(lowest).collect();
+    heights.sort_by(f32::total_cmp);
+    let error: f32 = pred_positions[..n]
+        .iter()
+        .zip(gt_positions)
+        .map(|(p, g)| (lowest(p) - lowest(g)).abs())
+        .sum::<f32>()
+        / n as f32;
+    SequenceMetrics {
+        floor_penetration_cm: 100.0 * penetration,
+        foot_skating_cms: if planted > 0 {
+            100.0 * (skate / planted as f64) as f32
+        } else {
+            0.0
+        },
+        lowest_foot_cm: 100.0 * heights[n / 2],
+        lowest_foot_error_cm: 100.0 * error,
+        ..Default::default()
+    }
 }
 
 #[cfg(test)]
@@ -247,6 +328,51 @@ mod tests {
             evaluate_sequence(&[], &[], &[], &[], 60.0),
             Err(MetricsError::Empty)
         );
+    }
+
+    #[test]
+    fn foot_metrics_hand_computed() {
+        // Ground truth: both feet planted at the clearance for 60 frames. Prediction: the left
+        // foot slides at 30 cm/s, 1 cm into the floor; the right hovers 4 cm up, still.
+        let fps = 60.0;
+        let mut gt = vec![[Vec3::ZERO; NUM_JOINTS]; 60];
+        let mut pred = gt.clone();
+        for t in 0..60 {
+            for j in [Joint::LFoot.index(), Joint::RFoot.index()] {
+                gt[t][j] = Vec3::new(0.0, FOOT_CLEARANCE, 0.0);
+            }
+            pred[t][Joint::LFoot.index()] =
+                Vec3::new(0.3 * t as f32 / fps, FOOT_CLEARANCE - 0.01, 0.0);
+            pred[t][Joint::RFoot.index()] = Vec3::new(0.5, FOOT_CLEARANCE + 0.04, 0.0);
+        }
+        let m = foot_metrics(&pred, &gt, fps);
+        assert!((m.floor_penetration_cm - 0.5).abs() < 1e-3, "{m:?}");
+        assert!((m.foot_skating_cms - 15.0).abs() < 1e-2, "{m:?}");
+        assert!((m.lowest_foot_cm - 100.0 * (FOOT_CLEARANCE - 0.01)).abs() < 1e-3);
+        assert!((m.lowest_foot_error_cm - 1.0).abs() < 1e-3);
+        // A ground-truth foot in the air is not planted: nothing counts as skating.
+        for g in &mut gt {
+            g[Joint::LFoot.index()].y = 0.5;
+            g[Joint::RFoot.index()].y = 0.5;
+        }
+        let lifted: Vec<_> = (0..60)
+            .map(|t| {
+                let mut g = gt[t];
+                g[Joint::LFoot.index()].x = t as f32;
+                g[Joint::RFoot.index()].x = t as f32;
+                g
+            })
+            .collect();
+        assert_eq!(foot_metrics(&pred, &lifted, fps).foot_skating_cms, 0.0);
+        let full = evaluate_sequence(
+            &pred,
+            &gt,
+            &vec![[Quat::IDENTITY; NUM_JOINTS]; 60],
+            &vec![[Quat::IDENTITY; NUM_JOINTS]; 60],
+            fps,
+        )
+        .unwrap();
+        assert_eq!(full.floor_penetration_cm, m.floor_penetration_cm);
     }
 
     #[test]

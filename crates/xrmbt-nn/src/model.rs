@@ -1,27 +1,109 @@
 //! A model directory's networks, from its files' bytes (so the same loader serves the file
 //! system natively and `fetch` in the browser): `synthesis.{json,safetensors}` and, for
 //! XR-MBT, `spc.*` and `mpe.*`. Without SPC + MPE the model is AGRoL (3-point only).
+//! `proportions.json` maps the user's height and arm span to the skeleton.
 
 use crate::mpe::Mpe;
 use crate::spc::Spc;
 use crate::synthesis::Synthesis;
 use crate::{MpeConfig, SpcConfig, SynthesisConfig, Weights};
+use xrmbt_core::glam::Vec3;
+use xrmbt_core::proportions::{BodySize, ProportionMap};
+use xrmbt_core::NUM_JOINTS;
 
 /// The networks of a model. Without SPC + MPE the pipeline is AGRoL (3-point only).
 pub struct Networks {
     pub synthesis: Synthesis,
     pub spc: Option<Spc>,
     pub mpe: Option<Mpe>,
+    /// Height and arm span → bone offsets (the canonical skeleton scaled uniformly where the
+    /// model has no `proportions.json`).
+    pub proportions: ProportionMap,
+}
+
+fn one() -> f32 {
+    1.0
+}
+
+/// `proportions.json`: [`ProportionMap`] as `xrmbt data proportions` fits it.
+#[derive(serde::Serialize, serde::Deserialize)]
+pub struct ProportionsFile {
+    pub reference_height: f32,
+    pub reference_arm_span: f32,
+    /// 22 × (x, y, z) each.
+    pub offsets: Vec<f32>,
+    pub per_height: Vec<f32>,
+    pub per_arm_span: Vec<f32>,
+    pub arm_span_per_height: f32,
+    #[serde(default = "one")]
+    pub observed_head_ratio: f32,
+    /// How it was made (free text: the command, the bodies, the fit's residual).
+    #[serde(default)]
+    pub note: String,
+}
+
+impl ProportionsFile {
+    pub fn from_map(m: &ProportionMap, note: String) -> Self {
+        let flat = |v: &[Vec3; NUM_JOINTS]| v.iter().flat_map(|o| o.to_array()).collect();
+        Self {
+            reference_height: m.reference.height,
+            reference_arm_span: m.reference.arm_span,
+            offsets: flat(&m.offsets),
+            per_height: flat(&m.per_height),
+            per_arm_span: flat(&m.per_arm_span),
+            arm_span_per_height: m.arm_span_per_height,
+            observed_head_ratio: m.observed_head_ratio,
+            note,
+        }
+    }
+
+    pub fn to_map(&self) -> Result<ProportionMap, String> {
+        let vectors = |name: &str, v: &[f32]| -> Result<[Vec3; NUM_JOINTS], String> {
+            if v.len() != NUM_JOINTS * 3 || !v.iter().all(|x| x.is_finite()) {
+                return Err(format!(
+                    "{name} must be {} finite numbers, got {}",
+                    NUM_JOINTS * 3,
+                    v.len()
+                ));
+            }
+            Ok(std::array::from_fn(|j| {
+                Vec3::from_slice(&v[3 * j..3 * j + 3])
+            }))
+        };
+        let reference = BodySize {
+            height: self.reference_height,
+            arm_span: self.reference_arm_span,
+        };
+        if !reference.is_valid()
+            || !self.arm_span_per_height.is_finite()
+            || !(0.5..=1.5).contains(&self.observed_head_ratio)
+        {
+            return Err(format!(
+                "reference size {reference:?}, arm_span_per_height {} or observed_head_ratio \
+                 {} is out of range",
+                self.arm_span_per_height, self.observed_head_ratio
+            ));
+        }
+        Ok(ProportionMap {
+            reference,
+            offsets: vectors("offsets", &self.offsets)?,
+            per_height: vectors("per_height", &self.per_height)?,
+            per_arm_span: vectors("per_arm_span", &self.per_arm_span)?,
+            arm_span_per_height: self.arm_span_per_height,
+            observed_head_ratio: self.observed_head_ratio,
+        })
+    }
 }
 
 /// The files a model may have, in the order a loader should fetch them.
-pub const MODEL_FILES: [&str; 6] = [
+pub const MODEL_FILES: [&str; 7] = [
     "synthesis.json",
     "synthesis.safetensors",
     "spc.json",
     "spc.safetensors",
     "mpe.json",
     "mpe.safetensors",
+    "proportions.json",
 ];
 
 /// Files by name; `file(name)` returns `None` where the model has no such file.
@@ -75,10 +157,17 @@ pub fn load_networks<'a>(
             }
         }
     }
+    let proportions = match file("proportions.json") {
+        Some(json) => config::<ProportionsFile>("proportions", json)?
+            .to_map()
+            .map_err(|e| format!("proportions.json: {e}"))?,
+        None => ProportionMap::uniform(),
+    };
     Ok(Networks {
         synthesis,
         spc,
         mpe,
+        proportions,
     })
 }
 

@@ -10,10 +10,12 @@ use crate::spc::{softmax_rows, SpcScratch};
 use crate::synthesis::SynthesisScratch;
 use std::collections::VecDeque;
 use xrmbt_core::features::{three_point_features, ThreePoint, FEATURE_DIM};
+use xrmbt_core::feet::FootLock;
 use xrmbt_core::glam::{Quat, Vec3};
 use xrmbt_core::heading::HeadingFrame;
 use xrmbt_core::ik::{leg_features, IkBaseline, LEG_FEATURE_DIM};
 use xrmbt_core::points::NUM_POINTS;
+use xrmbt_core::proportions::{BodySize, SizeEstimate, SizeEstimator};
 use xrmbt_core::rotation::quat_from_6d;
 use xrmbt_core::skeleton::{Skeleton, NUM_JOINTS};
 use xrmbt_core::Rng;
@@ -71,6 +73,10 @@ fn one_euro_alpha(cutoff_hz: f32) -> f32 {
     1.0 / (1.0 + tau * MODEL_RATE_HZ)
 }
 
+/// α per model frame of the skeleton's approach to a new size estimate (about 1 s), so the
+/// avatar grows and shrinks smoothly as the estimate settles.
+const SIZE_SMOOTHING: f32 = 1.0 / 60.0;
+
 /// α of the output pose's exponential smoothing at 60 Hz (1 = none).
 pub const DEFAULT_OUTPUT_SMOOTHING: f32 = 1.0;
 
@@ -103,8 +109,18 @@ pub struct Pipeline {
     /// `performance.now` in the browser); `None` measures nothing.
     pub clock: Option<fn() -> f64>,
     pub timings: StageTimes,
-    /// The skeleton the output is posed on.
+    /// The skeleton the output is posed on: the user's, from `size` through the model's
+    /// proportion map while `estimate_size` is on, or as the caller set it.
     pub skeleton: Skeleton,
+    /// Pose on the user's estimated (or app-set) size; off: on `skeleton` as given. On by
+    /// default.
+    pub estimate_size: bool,
+    size: SizeEstimator,
+    /// The size the skeleton is made for, smoothed over frames (`None` before the first).
+    posed_size: Option<BodySize>,
+    /// Lock planted feet and keep feet out of the floor after the networks. On by default.
+    pub plant_feet: bool,
+    feet: FootLock,
     /// Pin the wrists to the controllers by two-bone arm IK after the networks (the controllers
     /// are measured, the networks' hands are not exact). On by default.
     pub align_hands: bool,
@@ -198,6 +214,11 @@ impl Pipeline {
             seed,
             nets,
             skeleton,
+            estimate_size: true,
+            size: SizeEstimator::default(),
+            posed_size: None,
+            plant_feet: true,
+            feet: FootLock::default(),
             align_hands: true,
             residual_smoothing: DEFAULT_RESIDUAL_SMOOTHING,
             residual: vec![0.0; MOTION_DIM],
@@ -258,7 +279,71 @@ impl Pipeline {
         self.smoothed_valid = false;
         self.placed = None;
         self.labels_valid = false;
+        self.feet.reset();
         self.noise = Self::draw_noise(self.window(), self.seed);
+    }
+
+    /// Forget the user's estimated size (a new user); a size set by `set_body_size` or
+    /// `calibrate` stays until `set_body_size(None)`.
+    pub fn forget_size(&mut self) {
+        self.size.reset();
+        self.posed_size = None;
+        self.pose_on_estimate();
+    }
+
+    /// Until the next frame, the skeleton of the size estimated (or set) so far.
+    fn pose_on_estimate(&mut self) {
+        if self.estimate_size {
+            let size = self.size_estimate().size;
+            self.skeleton = self.nets.proportions.skeleton(size);
+        }
+    }
+
+    /// Pose on this size from the next frame (`None`: estimate it from the 3 points again).
+    pub fn set_body_size(&mut self, size: Option<BodySize>) {
+        self.size.set_size(size);
+        self.posed_size = None;
+        self.estimate_size = true;
+        self.pose_on_estimate();
+    }
+
+    /// Take the next `seconds` as the user standing straight (arms out for the arm span) and
+    /// fix the size from them.
+    pub fn calibrate(&mut self, seconds: f32) {
+        self.size
+            .calibrate((seconds.max(0.0) * MODEL_RATE_HZ).round() as u32);
+        self.estimate_size = true;
+    }
+
+    /// The user's size as estimated (or set) so far, and how far to trust it.
+    pub fn size_estimate(&self) -> SizeEstimate {
+        self.size.estimate(&self.nets.proportions)
+    }
+
+    /// The size the current skeleton is made for (`None` while the skeleton is the caller's).
+    pub fn posed_size(&self) -> Option<BodySize> {
+        self.posed_size.filter(|_| self.estimate_size)
+    }
+
+    /// Whether each foot (left, right) was locked in the last frame.
+    pub fn planted_feet(&self) -> [bool; 2] {
+        self.feet.planted()
+    }
+
+    /// One frame of the size estimate, and the skeleton moved a little towards it.
+    fn update_size(&mut self, tp: &ThreePoint) {
+        let map = &self.nets.proportions;
+        self.size.observe(tp, map);
+        let target = self.size.estimate(map).size;
+        let size = match self.posed_size {
+            None => target,
+            Some(s) => BodySize {
+                height: s.height + SIZE_SMOOTHING * (target.height - s.height),
+                arm_span: s.arm_span + SIZE_SMOOTHING * (target.arm_span - s.arm_span),
+            },
+        };
+        self.posed_size = Some(size);
+        self.skeleton = map.skeleton(size);
     }
 
     /// One model frame on the CPU backend.
@@ -322,6 +407,9 @@ impl Pipeline {
     /// in that frame, and the SPC ring slot it takes.
     fn prepare(&mut self, input: &FrameInput) -> PreparedFrame {
         let w = self.window();
+        if self.estimate_size {
+            self.update_size(&input.three_point);
+        }
         let session_start = self.history.is_empty();
         if session_start {
             // A new session: the window starts filled with the first frame.
@@ -553,6 +641,9 @@ impl Pipeline {
                 None,
             );
         }
+        if self.plant_feet {
+            self.feet.apply(&self.skeleton, &mut local, root);
+        }
         let rel = self.skeleton.forward(Vec3::ZERO, &local);
         let joints = rel.positions.map(|p| p + root);
         FrameOutput {
@@ -595,6 +686,7 @@ mod tests {
                 synthesis,
                 spc: None,
                 mpe: None,
+                proportions: xrmbt_core::proportions::ProportionMap::uniform(),
             };
         }
         let spc_c = SpcConfig {
@@ -627,6 +719,7 @@ mod tests {
                 )
                 .unwrap(),
             ),
+            proportions: xrmbt_core::proportions::ProportionMap::uniform(),
         }
     }
 
@@ -678,12 +771,53 @@ mod tests {
         assert!(one_euro_alpha(1.0) < one_euro_alpha(5.0) && one_euro_alpha(1e9) <= 1.0);
     }
 
+    /// The skeleton grows to the user's standing head height from the first frame, smoothly
+    /// after it; a set size wins; `forget_size` starts over.
+    #[test]
+    fn the_skeleton_follows_the_users_size() {
+        use xrmbt_core::proportions::standing_head_height;
+        let mut p = Pipeline::new(nets(false), Skeleton::default(), 7);
+        let standing_at = |y: f32| {
+            let mut f = frame(0);
+            let lift = y - f.head.position.y;
+            for pose in [&mut f.head, &mut f.left, &mut f.right] {
+                pose.position.y += lift;
+                pose.rotation = Quat::IDENTITY;
+            }
+            f
+        };
+        let input = |f| FrameInput {
+            three_point: f,
+            depth: None,
+        };
+        p.step(&input(standing_at(1.80)));
+        assert!((standing_head_height(&p.skeleton) - 1.80).abs() < 0.01);
+        for _ in 0..600 {
+            p.step(&input(standing_at(1.80)));
+        }
+        let tall = p.posed_size().unwrap();
+        assert!(tall.height > 1.9, "{tall:?}");
+        p.set_body_size(Some(BodySize {
+            height: 1.5,
+            arm_span: 1.5,
+        }));
+        let out = p.step(&input(standing_at(1.80)));
+        assert_eq!(p.posed_size().unwrap().height, 1.5);
+        assert!(out.joints.iter().all(|j| j.is_finite()));
+        p.set_body_size(None);
+        p.forget_size();
+        p.step(&input(standing_at(1.40)));
+        assert!((standing_head_height(&p.skeleton) - 1.40).abs() < 0.01);
+        assert!(p.size_estimate().confidence < 0.1);
+    }
+
     /// An MPE that reads the IK legs gets, for every frame of its window, the legs of the IK
     /// baseline run over the session from its first frame (as training runs it over each
     /// sequence), after that frame's 3-point features.
     #[test]
     fn mpe_reads_the_ik_legs_of_the_session() {
         let mut p = Pipeline::new(nets_with(true, true), Skeleton::default(), 7);
+        p.estimate_size = false; // the IK below runs on the default skeleton
         let mut ik = IkBaseline::new(Skeleton::default());
         let (w, d) = (10, FEATURE_DIM + LEG_FEATURE_DIM);
         for session in 0..2 {

@@ -37,6 +37,7 @@ fn random_networks(seed: u64, depth: bool, diffusion: bool) -> Networks {
             synthesis,
             spc: None,
             mpe: None,
+            proportions: xrmbt_core::proportions::ProportionMap::uniform(),
         };
     }
     let spc_c = SpcConfig {
@@ -69,6 +70,7 @@ fn random_networks(seed: u64, depth: bool, diffusion: bool) -> Networks {
             )
             .unwrap(),
         ),
+        proportions: xrmbt_core::proportions::ProportionMap::uniform(),
     }
 }
 

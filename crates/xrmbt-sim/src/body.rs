@@ -274,6 +274,47 @@ impl BodyModel {
     }
 }
 
+impl BodyModel {
+    /// The body of `shape` with its height parameter chosen (by bisection) to stand
+    /// `height` metres tall, within a millimetre where the model reaches it; an error where
+    /// this build cannot come within a centimetre.
+    pub fn body_of_height(&mut self, shape: &BodyShape, height: f32) -> Result<Body> {
+        if !height.is_finite() {
+            return Err(Error::Invalid(format!(
+                "body height {height} is not a number"
+            )));
+        }
+        let (mut lo, mut hi) = (0.0f32, 1.0f32);
+        let mut best = None;
+        for _ in 0..14 {
+            let mid = 0.5 * (lo + hi);
+            let body = self.body(&BodyShape {
+                height: mid,
+                ..*shape
+            })?;
+            if body.height < height {
+                lo = mid;
+            } else {
+                hi = mid;
+            }
+            let done = (body.height - height).abs() < 1e-3;
+            best = Some(body);
+            if done {
+                break;
+            }
+        }
+        let body = best.expect("bisection ran");
+        if (body.height - height).abs() > 0.01 {
+            return Err(Error::Invalid(format!(
+                "the body model does not reach {height:.3} m with this build \
+                 (closest {:.3} m)",
+                body.height
+            )));
+        }
+        Ok(body)
+    }
+}
+
 fn top_influences(it: impl Iterator<Item = (u8, f32)>) -> [(u8, f32); INFLUENCES] {
     let mut all: Vec<(u8, f32)> = it.filter(|(_, w)| *w > 0.0).collect();
     all.sort_by(|a, b| b.1.total_cmp(&a.1));
@@ -305,6 +346,19 @@ impl Body {
                 .map(|&(j, x)| (m[j as usize].0 * *v + m[j as usize].1) * x)
                 .sum::<Vec3>()
         }));
+    }
+
+    /// Fingertip to fingertip with the arms out in the canonical T-pose (metres).
+    pub fn arm_span(&self) -> f32 {
+        let pose = self
+            .skeleton
+            .forward(Vec3::ZERO, &[Quat::IDENTITY; NUM_JOINTS]);
+        let mut skinned = Vec::new();
+        self.skin(&pose, &mut skinned);
+        let (lo, hi) = skinned.iter().fold((f32::MAX, f32::MIN), |(lo, hi), v| {
+            (lo.min(v.x), hi.max(v.x))
+        });
+        hi - lo
     }
 
     /// Dominant joint of each vertex (its part label).

@@ -4,7 +4,7 @@ use crate::error::{self, Result};
 use crate::render::{depth_panel, third_person, Image, ViewCamera};
 use std::path::Path;
 use xrmbt_core::glam::Vec3;
-use xrmbt_core::skeleton::LOWER_BODY;
+use xrmbt_core::skeleton::{Skeleton, LOWER_BODY};
 use xrmbt_core::Rng;
 use xrmbt_sim::anny::find_wheel;
 use xrmbt_sim::body::{Body, BodyModel, BodyShape};
@@ -89,7 +89,9 @@ pub struct Scene {
 }
 
 impl Scene {
-    pub fn new(clip_path: &Path, body_seed: Option<u64>) -> Result<Scene> {
+    /// The clip on the average adult, or the random adult of `body_seed`; `height` (metres)
+    /// resizes that body's build to stand so tall.
+    pub fn new(clip_path: &Path, body_seed: Option<u64>, height: Option<f32>) -> Result<Scene> {
         let clip = load_clip(clip_path)?;
         let wheel = find_wheel()
             .ok_or("no Anny wheel: run scripts/fetch-anny.sh (or set XRMBT_ANNY_WHEEL)")?;
@@ -98,7 +100,11 @@ impl Scene {
             Some(seed) => BodyShape::random_adult(&mut Rng::new(seed)),
             None => BodyShape::AVERAGE,
         };
-        let body = model.body(&shape)?.decimated(0.015);
+        let body = match height {
+            Some(h) => model.body_of_height(&shape, h)?,
+            None => model.body(&shape)?,
+        }
+        .decimated(0.015);
         let clip = clip.on_skeleton(&body.skeleton);
         let parts = body.vertex_joint();
         let room = Room::around(&clip);
@@ -193,7 +199,7 @@ pub fn render(args: &[&str]) -> Result<()> {
                 .map_err(|_| format!("--body-seed: `{s}` is not a number"))
         })
         .transpose()?;
-    let scene = Scene::new(Path::new(file), seed)?;
+    let scene = Scene::new(Path::new(file), seed, None)?;
     let frame = match flag(args, "--frame") {
         None | Some("down") => scene.most_downward_frame(),
         Some("legs") => scene.most_legs_frame(),
@@ -343,7 +349,7 @@ pub fn build(args: &[&str]) -> Result<()> {
     Ok(())
 }
 
-/// `xrmbt data sequence CLIP --out DIR [--frames N] [--body-seed S] [--depth-u16]`: what a
+/// `xrmbt data sequence CLIP --out DIR [--frames N] [--body-seed S] [--height M] [--depth-u16]`: what a
 /// WebXR page would see while the clip plays, for the SDK's own tests and benchmarks — `DIR/sequence.json`
 /// (per frame: time, viewer and grip poses, the depth view's transform, ground-truth joints)
 /// and `DIR/depth.f32` (per frame the sensor's width × height view depths, little-endian f32,
@@ -357,7 +363,13 @@ pub fn sequence(args: &[&str]) -> Result<()> {
     let out = Path::new(flag(args, "--out").ok_or("data sequence needs --out DIR")?);
     let seed: u64 = crate::train::number(args, "--body-seed", 1)?;
     let u16_depth = args.contains(&"--depth-u16");
-    let scene = Scene::new(Path::new(file), Some(seed))?;
+    let height = flag(args, "--height")
+        .map(|h| {
+            h.parse::<f32>()
+                .map_err(|_| format!("--height: `{h}` is not a number (metres)"))
+        })
+        .transpose()?;
+    let scene = Scene::new(Path::new(file), Some(seed), height)?;
     let frames = crate::train::number(args, "--frames", usize::MAX)?.min(scene.clip.frames());
     error::create_dir_all(out)?;
     let mut sensor = DepthSensor::new(scene.sensor);
@@ -406,6 +418,8 @@ pub fn sequence(args: &[&str]) -> Result<()> {
         "action": scene.clip.action,
         "fps": scene.clip.fps,
         "offsets": scene.body.skeleton.offsets.iter().flat_map(|o| o.to_array()).collect::<Vec<f32>>(),
+        "bodyHeight": scene.body.height,
+        "bodyArmSpan": scene.body.arm_span(),
         "width": c.width,
         "height": c.height,
         "projectionMatrix": projection,
@@ -456,4 +470,149 @@ pub fn avatar(args: &[&str]) -> Result<()> {
         glb.len()
     );
     Ok(())
+}
+
+/// `xrmbt data proportions --out FILE.json [--bodies N] [--seed S]`: fits the map from height
+/// and arm span to the skeleton's 21 bone offsets over N random adults of the body model
+/// (every height it reaches), checks it on as many other bodies, and writes
+/// `proportions.json` for a model directory.
+pub fn proportions(args: &[&str]) -> Result<()> {
+    use xrmbt_core::proportions::{standing_head_height, BodySize, ProportionMap};
+    let out = Path::new(flag(args, "--out").ok_or("data proportions needs --out FILE.json")?);
+    let n: usize = crate::train::number(args, "--bodies", 200)?;
+    let seed: u64 = crate::train::number(args, "--seed", 1)?;
+    let wheel =
+        find_wheel().ok_or("no Anny wheel: run scripts/fetch-anny.sh (or set XRMBT_ANNY_WHEEL)")?;
+    let mut model = BodyModel::load(&wheel)?;
+    let mut rng = Rng::new(seed);
+    let mut draw = |count: usize| -> Result<Vec<(BodySize, Skeleton)>> {
+        let mut bodies = Vec::with_capacity(count);
+        for _ in 0..count {
+            let shape = BodyShape {
+                height: rng.uniform(),
+                ..BodyShape::random_adult(&mut rng)
+            };
+            let body = model.body(&shape)?;
+            let size = BodySize {
+                height: body.height,
+                arm_span: body.arm_span(),
+            };
+            bodies.push((size, body.skeleton));
+        }
+        Ok(bodies)
+    };
+    let fit_bodies = draw(n)?;
+    let check_bodies = draw(n)?;
+    let map = ProportionMap::fit(&fit_bodies)?;
+    // On bodies the fit did not see: offset error, and the standing head height the runtime
+    // places the body by.
+    let m = check_bodies.len() as f64;
+    let errors = |map: &ProportionMap| {
+        let (mut offset_sq, mut head_abs, mut worst) = (0.0f64, 0.0f64, 0.0f32);
+        for (size, truth) in &check_bodies {
+            let k = map.skeleton(*size);
+            for (a, b) in k.offsets.iter().zip(&truth.offsets).skip(1) {
+                offset_sq += a.distance_squared(*b) as f64;
+                worst = worst.max(a.distance(*b));
+            }
+            head_abs += (standing_head_height(&k) - standing_head_height(truth)).abs() as f64;
+        }
+        (
+            100.0 * (offset_sq / (m * 21.0)).sqrt(),
+            100.0 * worst,
+            100.0 * head_abs / m,
+        )
+    };
+    let mut map = map;
+    let mut posture = String::new();
+    if let Some(mocap) = flag(args, "--mocap") {
+        let (ratio, check) = fit_observed_head_ratio(&mut model, &map, Path::new(mocap))?;
+        map.observed_head_ratio = ratio;
+        posture = format!(
+            "; the estimator sees {ratio:.4} of the standing head height (median over the \
+             training subjects' clips of {mocap}), which on the validation subjects' clips \
+             puts the estimated height {check}"
+        );
+    }
+    let (rms, worst, head) = errors(&map);
+    let (u_rms, u_worst, u_head) = errors(&ProportionMap::uniform());
+    let heights: Vec<f32> = fit_bodies.iter().map(|(s, _)| s.height).collect();
+    let (lo, hi) = heights
+        .iter()
+        .fold((f32::MAX, f32::MIN), |(a, b), h| (a.min(*h), b.max(*h)));
+    let note = format!(
+        "xrmbt data proportions --bodies {n} --seed {seed}: {n} random adults of heights \
+         {lo:.2}-{hi:.2} m; on {n} other bodies the offsets are off by {rms:.2} cm RMS \
+         ({worst:.2} cm at worst) and the standing head height by {head:.2} cm on average \
+         (the canonical skeleton scaled by height: {u_rms:.2} cm RMS, {u_worst:.2} cm, \
+         {u_head:.2} cm){posture}"
+    );
+    eprintln!("{note}");
+    eprintln!(
+        "reference {:.3} m tall, arm span {:.3} m; arm span per metre of height {:.3}",
+        map.reference.height, map.reference.arm_span, map.arm_span_per_height
+    );
+    if let Some(dir) = out.parent() {
+        error::create_dir_all(dir)?;
+    }
+    error::write_json(out, &xrmbt_nn::model::ProportionsFile::from_map(&map, note))?;
+    Ok(())
+}
+
+/// The size estimator's head-height quantile over each clip as a fraction of the body's
+/// standing head height (the clip through the simulated headset and controllers): the
+/// median over the training subjects' clips, and on the validation subjects' clips what the
+/// estimated height is then off by.
+fn fit_observed_head_ratio(
+    model: &mut BodyModel,
+    map: &xrmbt_core::proportions::ProportionMap,
+    mocap: &Path,
+) -> Result<(f32, String)> {
+    use xrmbt_core::proportions::{standing_head_height, SizeEstimator};
+    let split = SubjectSplit::standard();
+    let devices = DeviceConfig::default();
+    // Per clip: the head height the estimator saw, the standing head height, the height.
+    let (mut train, mut validation) = (Vec::new(), Vec::new());
+    for path in find_clips(mocap)? {
+        let subject = label_for(&path).subject;
+        let part = if split.contains(Part::Train, &subject) {
+            &mut train
+        } else if split.contains(Part::Validation, &subject) {
+            &mut validation
+        } else {
+            continue;
+        };
+        let clip = load_clip(&path)?;
+        let mut rng = Rng::new(part.len() as u64 + 1);
+        let body = model.body(&BodyShape::random_adult(&mut rng))?;
+        let clip = clip.on_skeleton(&body.skeleton);
+        let mut estimator = SizeEstimator::default();
+        for t in 0..clip.frames() {
+            let d = devices.devices(&clip.pose(t), Some(&mut rng));
+            estimator.observe(&devices.three_point(&d), map);
+        }
+        if let Some(seen) = estimator.observed_head_height() {
+            part.push((seen, standing_head_height(&body.skeleton), body.height));
+        }
+    }
+    if train.is_empty() || validation.is_empty() {
+        return Err(format!("{}: no training or no validation clips", mocap.display()).into());
+    }
+    let mut ratios: Vec<f32> = train.iter().map(|(seen, head, _)| seen / head).collect();
+    ratios.sort_by(f32::total_cmp);
+    let ratio = ratios[ratios.len() / 2];
+    let mut errors: Vec<f32> = validation
+        .iter()
+        .map(|(seen, _, height)| 100.0 * (map.size_for(seen / ratio, None).height - height).abs())
+        .collect();
+    errors.sort_by(f32::total_cmp);
+    let check = format!(
+        "{:.1} cm off on average (median {:.1}, worst {:.1}; {} clips; {} training clips)",
+        errors.iter().sum::<f32>() / errors.len() as f32,
+        errors[errors.len() / 2],
+        errors[errors.len() - 1],
+        errors.len(),
+        train.len()
+    );
+    Ok((ratio, check))
 }

@@ -8,10 +8,11 @@ use crate::render::Image;
 use crate::train::number;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
+use xrmbt_core::feet::FootLock;
 use xrmbt_core::glam::{Quat, Vec3};
 use xrmbt_core::ik::IkBaseline;
-use xrmbt_core::metrics::{evaluate_sequence, SequenceMetrics};
-use xrmbt_core::skeleton::NUM_JOINTS;
+use xrmbt_core::metrics::{evaluate_sequence, foot_metrics, SequenceMetrics};
+use xrmbt_core::skeleton::{Skeleton, NUM_JOINTS};
 use xrmbt_core::Rng;
 use xrmbt_nn::model::load_networks_dir;
 use xrmbt_nn::pipeline::{FrameInput, Pipeline};
@@ -41,6 +42,10 @@ pub struct MethodMetrics {
     pub mpjve_cms: f32,
     pub jitter_ratio: f32,
     pub pc_loss_cm: f32,
+    pub floor_penetration_cm: f32,
+    pub foot_skating_cms: f32,
+    pub lowest_foot_cm: f32,
+    pub lowest_foot_error_cm: f32,
     #[serde(skip_serializing_if = "BTreeMap::is_empty")]
     pub by_action: BTreeMap<String, MethodMetrics>,
 }
@@ -71,6 +76,10 @@ fn summarise(results: &[&ClipResult]) -> MethodMetrics {
         } else {
             pcs.iter().sum::<f32>() / pcs.len() as f32
         },
+        floor_penetration_cm: m.floor_penetration_cm,
+        foot_skating_cms: m.foot_skating_cms,
+        lowest_foot_cm: m.lowest_foot_cm,
+        lowest_foot_error_cm: m.lowest_foot_error_cm,
         by_action: BTreeMap::new(),
     }
 }
@@ -94,6 +103,28 @@ pub fn eval(args: &[&str]) -> Result<()> {
     let mocap = PathBuf::from(flag(args, "--mocap").ok_or("eval needs --mocap DIR")?);
     let out = PathBuf::from(flag(args, "--out").ok_or("eval needs --out results.json")?);
     let seed: u64 = number(args, "--seed", 1)?;
+    let skeleton_mode = match flag(args, "--skeleton").unwrap_or("estimated") {
+        "true" => SkeletonMode::True,
+        "estimated" => SkeletonMode::Estimated,
+        "canonical" => SkeletonMode::Canonical,
+        other => {
+            return Err(
+                format!("--skeleton: `{other}`, expected true, estimated or canonical").into(),
+            )
+        }
+    };
+    // `--heights LO,HI`: each clip's body is drawn this tall (metres, uniformly).
+    let heights: Vec<f32> = flag(args, "--heights")
+        .unwrap_or("1.45,2.0")
+        .split(',')
+        .map(|v| {
+            v.parse()
+                .map_err(|_| format!("--heights: `{v}` is not a number"))
+        })
+        .collect::<std::result::Result<_, _>>()?;
+    let [min_height, max_height] = heights[..] else {
+        return Err("--heights expects LO,HI (metres)".into());
+    };
     let max_frames: usize = number(args, "--max-frames", usize::MAX)?;
     // `--split train|validation|test` (split.json) and/or `--subjects a,b`: the clips scored.
     let part = flag(args, "--split")
@@ -116,6 +147,7 @@ pub fn eval(args: &[&str]) -> Result<()> {
         seed,
     );
     synth_only.align_hands = false;
+    synth_only.plant_feet = false;
     let full_nets = load_networks_dir(&weights, true)?;
     let mut full = full_nets
         .spc
@@ -152,6 +184,7 @@ pub fn eval(args: &[&str]) -> Result<()> {
     // evaluation's filters.
     let configure = |p: &mut Pipeline| {
         p.align_hands = false;
+        p.plant_feet = false;
         p.residual_smoothing = smoothing;
         p.output_smoothing = output_smoothing;
         p.one_euro = one_euro;
@@ -192,6 +225,7 @@ pub fn eval(args: &[&str]) -> Result<()> {
     let mut paths = find_clips(&mocap)?;
     let mut results: BTreeMap<&str, Vec<ClipResult>> = BTreeMap::new();
     let mut frames_total = 0;
+    let (mut ground_truth_feet, mut height_errors) = (Vec::new(), Vec::new());
     let mut clips_done = 0;
     let started = std::time::Instant::now();
     paths.retain(|p| p.exists() && scored(&label_for(p).subject));
@@ -200,17 +234,36 @@ pub fn eval(args: &[&str]) -> Result<()> {
         // The body is drawn from the clip's name, so adding clips to the folder changes no
         // other clip's body.
         let mut rng = Rng::new(seed ^ name_hash(&clip.name).wrapping_mul(0x9E37_79B9_7F4A_7C15));
-        let shape = BodyShape::random_adult(&mut rng);
-        let body = model.body(&shape)?.decimated(0.02);
+        let height = rng.range(min_height, max_height);
+        // A build that cannot be this tall (a short, slight one at 2 m) is drawn again.
+        let mut body = None;
+        for _ in 0..20 {
+            if let Ok(b) = model.body_of_height(&BodyShape::random_adult(&mut rng), height) {
+                body = Some(b.decimated(0.02));
+                break;
+            }
+        }
+        let body = body.ok_or(format!("no build of the body model is {height:.2} m tall"))?;
         let clip = clip.on_skeleton(&body.skeleton);
         let parts = body.vertex_joint();
         let room = Room::around(&clip);
         let n = clip.frames().min(max_frames);
-        let mut ik = IkBaseline::new(body.skeleton.clone());
-        synth_only.skeleton = body.skeleton.clone();
-        synth_only.reset();
-        for p in full.iter_mut().chain(extras.iter_mut()) {
-            p.skeleton = body.skeleton.clone();
+        let given = match skeleton_mode {
+            SkeletonMode::True => Some(body.skeleton.clone()),
+            SkeletonMode::Canonical => Some(Skeleton::default()),
+            SkeletonMode::Estimated => None,
+        };
+        let mut ik = IkBaseline::new(given.clone().unwrap_or_default());
+        let mut feet = FootLock::default();
+        for p in std::iter::once(&mut synth_only)
+            .chain(full.iter_mut())
+            .chain(extras.iter_mut())
+        {
+            p.estimate_size = given.is_none();
+            if let Some(s) = &given {
+                p.skeleton = s.clone();
+            }
+            p.forget_size();
             p.reset();
         }
         let mut methods: Vec<&str> = if full.is_some() {
@@ -239,12 +292,16 @@ pub fn eval(args: &[&str]) -> Result<()> {
                     sensed.sensor.map_or(Vec3::ZERO, |s| s.position),
                 )
             });
-            let (ik_local, ik_root) = ik.solve(&tp);
-            let mut outs: Vec<([Quat; NUM_JOINTS], Vec3)> = vec![(ik_local, ik_root)];
             let s = synth_only.step(&FrameInput {
                 three_point: tp,
                 depth: None,
             });
+            // Every method poses on the same skeleton: the body's, the canonical or the one
+            // estimated from the 3 points so far (the synthesis pipeline's).
+            let skeleton = synth_only.skeleton.clone();
+            ik.skeleton.clone_from(&skeleton);
+            let (ik_local, ik_root) = ik.solve(&tp);
+            let mut outs: Vec<([Quat; NUM_JOINTS], Vec3)> = vec![(ik_local, ik_root)];
             outs.push((s.local, s.root));
             if let Some(p) = &mut full {
                 let x = p.step(&FrameInput {
@@ -252,15 +309,17 @@ pub fn eval(args: &[&str]) -> Result<()> {
                     depth,
                 });
                 outs.push((x.local, x.root));
+                // The product's output: hands on the controllers, planted feet.
                 let mut aligned = x.local;
                 xrmbt_core::ik::reach_arms(
-                    &body.skeleton,
+                    &skeleton,
                     &mut aligned,
                     x.root,
                     &tp.left,
                     &tp.right,
                     None,
                 );
+                feet.apply(&skeleton, &mut aligned, x.root);
                 outs.push((aligned, x.root));
                 if !extras.is_empty() {
                     // Sum the members' joint rotations (signs aligned), normalise, and hang the
@@ -276,21 +335,16 @@ pub fn eval(args: &[&str]) -> Result<()> {
                         }
                     }
                     let mut local = sum.map(|q| q.normalize());
-                    let head = body.skeleton.forward(x.root, &x.local).positions[15];
-                    let root = head - body.skeleton.forward(Vec3::ZERO, &local).positions[15];
+                    let head = skeleton.forward(x.root, &x.local).positions[15];
+                    let root = head - skeleton.forward(Vec3::ZERO, &local).positions[15];
                     xrmbt_core::ik::reach_arms(
-                        &body.skeleton,
-                        &mut local,
-                        root,
-                        &tp.left,
-                        &tp.right,
-                        None,
+                        &skeleton, &mut local, root, &tp.left, &tp.right, None,
                     );
                     outs.push((local, root));
                 }
             }
             for (m, (local, root)) in outs.into_iter().enumerate() {
-                let predicted = body.skeleton.forward(root, &local);
+                let predicted = skeleton.forward(root, &local);
                 if let (Some((pts, _)), true) = (depth, t % 10 == 0) {
                     body.skin(&predicted, &mut pred_skin);
                     pcs[m].push(100.0 * pc_loss(pts, &pred_skin));
@@ -301,6 +355,9 @@ pub fn eval(args: &[&str]) -> Result<()> {
             gt_pos.push(pose.positions);
             gt_rot.push(clip.local[t]);
         }
+        ground_truth_feet.push(foot_metrics(&gt_pos, &gt_pos, clip.fps));
+        let estimated = synth_only.size_estimate().size.height;
+        height_errors.push(100.0 * (estimated - body.height).abs());
         for (m, name) in methods.iter().enumerate() {
             let metrics = evaluate_sequence(&pred_pos[m], &gt_pos, &pred_rot[m], &gt_rot, clip.fps)
                 .map_err(|e| Error::content(path, format!("{name}: {e}")))?;
@@ -350,9 +407,37 @@ pub fn eval(args: &[&str]) -> Result<()> {
         }
         methods.insert(name.to_string(), m);
     }
-    let json = serde_json::json!({ "split": part.map_or("all", Part::name), "subjects": subjects, "clips": clips_done, "frames": frames_total, "methods": methods });
+    let gt = SequenceMetrics::mean(&ground_truth_feet);
+    let mean_height_error = height_errors.iter().sum::<f32>() / height_errors.len() as f32;
+    let json = serde_json::json!({
+        "split": part.map_or("all", Part::name),
+        "subjects": subjects,
+        "clips": clips_done,
+        "frames": frames_total,
+        "skeleton": flag(args, "--skeleton").unwrap_or("estimated"),
+        "heights_m": [min_height, max_height],
+        // The size estimate at each clip's end against the body's height (`estimated` only).
+        "height_error_cm": if given_skeleton(skeleton_mode) { f32::NAN } else { mean_height_error },
+        "ground_truth": {
+            "floor_penetration_cm": gt.floor_penetration_cm,
+            "foot_skating_cms": gt.foot_skating_cms,
+            "lowest_foot_cm": gt.lowest_foot_cm,
+        },
+        "methods": methods,
+    });
     error::write_json(&out, &json)?;
     print_tables(&methods, args.contains(&"--action-table"));
+    println!(
+        "\nground truth: floor penetration {:.2} cm, foot skating {:.1} cm/s, lowest foot {:.2} cm{}",
+        gt.floor_penetration_cm,
+        gt.foot_skating_cms,
+        gt.lowest_foot_cm,
+        if given_skeleton(skeleton_mode) {
+            String::new()
+        } else {
+            format!("; estimated height off by {mean_height_error:.2} cm")
+        }
+    );
     let plot = out.with_extension("png");
     box_plot(&results, &plot)?;
     eprintln!(
@@ -363,12 +448,27 @@ pub fn eval(args: &[&str]) -> Result<()> {
     Ok(())
 }
 
+/// The skeleton every method poses on (`--skeleton`).
+#[derive(Clone, Copy, PartialEq)]
+enum SkeletonMode {
+    /// The evaluated body's own: what the networks alone can do.
+    True,
+    /// Estimated online from the 3 points, as the runtime does: what a user gets.
+    Estimated,
+    /// The one fixed skeleton for everyone (before the size estimate).
+    Canonical,
+}
+
+fn given_skeleton(mode: SkeletonMode) -> bool {
+    mode != SkeletonMode::Estimated
+}
+
 fn print_tables(methods: &BTreeMap<String, MethodMetrics>, by_action: bool) {
-    println!("| method | MPJRE ° | MPJPE cm | MPJVE cm/s | jitter × GT | upper PE cm | lower PE cm | hand PE cm | PC-loss cm |");
-    println!("|---|---|---|---|---|---|---|---|---|");
+    println!("| method | MPJRE ° | MPJPE cm | MPJVE cm/s | jitter × GT | upper PE cm | lower PE cm | hand PE cm | PC-loss cm | in floor cm | skating cm/s | lowest foot cm | lowest foot err cm |");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|");
     for (name, m) in methods {
         println!(
-            "| {name} | {:.2} | {:.2} | {:.1} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} |",
+            "| {name} | {:.2} | {:.2} | {:.1} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {:.1} | {:.2} | {:.2} |",
             m.mpjre_deg,
             m.mpjpe_cm,
             m.mpjve_cms,
@@ -376,7 +476,11 @@ fn print_tables(methods: &BTreeMap<String, MethodMetrics>, by_action: bool) {
             m.mpjpe_upper_cm,
             m.mpjpe_lower_cm,
             m.hand_pe_cm,
-            m.pc_loss_cm
+            m.pc_loss_cm,
+            m.floor_penetration_cm,
+            m.foot_skating_cms,
+            m.lowest_foot_cm,
+            m.lowest_foot_error_cm
         );
     }
     if by_action {

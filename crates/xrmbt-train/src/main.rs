@@ -39,6 +39,7 @@ fn main() -> ExitCode {
         ["data", "build", rest @ ..] => cli_data::build(rest),
         ["data", "sequence", rest @ ..] => cli_data::sequence(rest),
         ["data", "avatar", rest @ ..] => cli_data::avatar(rest),
+        ["data", "proportions", rest @ ..] => cli_data::proportions(rest),
         ["data", "recording", rest @ ..] => recording::inspect(rest),
         ["train", "synthesis", rest @ ..] => train::synthesis(rest),
         ["train", "spc-mpe", rest @ ..] => spc_mpe::train(rest),

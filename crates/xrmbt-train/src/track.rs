@@ -7,6 +7,9 @@ use crate::cli_data::flag;
 use crate::error::{self, Result};
 use serde_json::Value;
 use std::path::Path;
+use xrmbt_core::glam::Vec3;
+use xrmbt_core::metrics::foot_metrics;
+use xrmbt_core::NUM_JOINTS;
 use xrmbt_nn::model::load_networks_dir;
 use xrmbt_web::tracker::{out, DepthData, DepthImage, DepthInput, PoseInput, TrackInput, Tracker};
 
@@ -64,7 +67,7 @@ pub fn track(args: &[&str]) -> Result<()> {
     }
     let nets = load_networks_dir(Path::new(weights), with_depth)?;
     let mut tracker = Tracker::new(nets, 1, xrmbt_web::clock_ms);
-    let (mut joints, mut stage_ms) = (Vec::new(), Vec::new());
+    let (mut joints, mut stage_ms, mut planted) = (Vec::new(), Vec::new(), Vec::new());
     for (t, f) in frames.iter().enumerate() {
         let input = TrackInput {
             time: f["time"].as_f64().ok_or("frame without time")?,
@@ -83,6 +86,7 @@ pub fn track(args: &[&str]) -> Result<()> {
         };
         let o = tracker.track(&input).map_err(|e| e.0)?;
         joints.push(o[out::JOINTS..out::JOINTS + 66].to_vec());
+        planted.push(o[out::PLANTED..out::PLANTED + 2].to_vec());
         stage_ms.push(o[out::STAGE_MS..out::STAGE_MS + 5].to_vec());
     }
     let median = |k: usize| {
@@ -100,7 +104,53 @@ pub fn track(args: &[&str]) -> Result<()> {
         "median ms per stage (native, one thread): {}",
         Value::Object(medians.clone())
     );
-    let json = serde_json::json!({ "joints": joints, "median_ms": medians });
+    // Against the sequence's ground truth: the feet as the user sees them, and the size.
+    let as_joints = |v: &[f32]| -> [Vec3; NUM_JOINTS] {
+        std::array::from_fn(|j| Vec3::new(v[3 * j], v[3 * j + 1], v[3 * j + 2]))
+    };
+    let predicted: Vec<[Vec3; NUM_JOINTS]> = joints.iter().map(|j| as_joints(j)).collect();
+    let truth: Vec<[Vec3; NUM_JOINTS]> = frames
+        .iter()
+        .map(|f| floats::<{ NUM_JOINTS * 3 }>(&f["joints"], "joints").map(|j| as_joints(&j)))
+        .collect::<Result<_>>()?;
+    let fps = seq["fps"].as_f64().unwrap_or(60.0) as f32;
+    let feet = foot_metrics(&predicted, &truth, fps);
+    let truth_feet = foot_metrics(&truth, &truth, fps);
+    let estimate = tracker.size_estimate();
+    let body_height = seq["bodyHeight"].as_f64().map(|h| h as f32);
+    eprintln!(
+        "estimated height {:.3} m (body {}), arm span {:.3} m, confidence {:.2}; lowest foot \
+         median {:.1} cm (ground truth {:.1}), in the floor {:.2} cm, skating while planted \
+         {:.1} cm/s (ground truth {:.1})",
+        estimate.size.height,
+        body_height.map_or("unknown".into(), |h| format!("{h:.3} m")),
+        estimate.size.arm_span,
+        estimate.confidence,
+        feet.lowest_foot_cm,
+        truth_feet.lowest_foot_cm,
+        feet.floor_penetration_cm,
+        feet.foot_skating_cms,
+        truth_feet.foot_skating_cms
+    );
+    let json = serde_json::json!({
+        "joints": joints,
+        "planted": planted,
+        "median_ms": medians,
+        "size": {
+            "height": estimate.size.height,
+            "arm_span": estimate.size.arm_span,
+            "confidence": estimate.confidence,
+            "body_height": body_height,
+        },
+        "feet": {
+            "lowest_foot_cm": feet.lowest_foot_cm,
+            "ground_truth_lowest_foot_cm": truth_feet.lowest_foot_cm,
+            "lowest_foot_error_cm": feet.lowest_foot_error_cm,
+            "floor_penetration_cm": feet.floor_penetration_cm,
+            "foot_skating_cms": feet.foot_skating_cms,
+            "ground_truth_foot_skating_cms": truth_feet.foot_skating_cms,
+        },
+    });
     error::write(Path::new(out_path), json.to_string())?;
     Ok(())
 }

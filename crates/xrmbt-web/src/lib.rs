@@ -262,6 +262,30 @@ impl WasmTracker {
         Ok(())
     }
 
+    /// Pose the avatar on this height and arm span (metres) from the next frame.
+    #[wasm_bindgen(js_name = setBodySize)]
+    pub fn set_body_size(&mut self, height: f32, arm_span: f32) -> Result<(), JsError> {
+        let mut s = self.state.try_borrow_mut().map_err(|_| busy())?;
+        s.tracker
+            .set_body_size(Some(xrmbt_core::proportions::BodySize { height, arm_span }))
+            .map_err(|e| JsError::new(&e.0))
+    }
+
+    /// Estimate the size from the headset and controllers again (the default).
+    #[wasm_bindgen(js_name = estimateBodySize)]
+    pub fn estimate_body_size(&mut self) -> Result<(), JsError> {
+        let mut s = self.state.try_borrow_mut().map_err(|_| busy())?;
+        s.tracker
+            .set_body_size(None)
+            .map_err(|e| JsError::new(&e.0))
+    }
+
+    /// Take the next `seconds` as the user standing straight (arms out for the arm span).
+    pub fn calibrate(&mut self, seconds: f64) -> Result<(), JsError> {
+        let mut s = self.state.try_borrow_mut().map_err(|_| busy())?;
+        s.tracker.calibrate(seconds).map_err(|e| JsError::new(&e.0))
+    }
+
     /// Multiply-adds per model frame: synthesis, SPC, MPE.
     #[wasm_bindgen(js_name = macsPerFrame)]
     pub fn macs_per_frame(&self) -> Result<Vec<f64>, JsError> {

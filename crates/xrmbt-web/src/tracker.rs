@@ -7,6 +7,7 @@ use xrmbt_core::features::{RigidPose, ThreePoint};
 use xrmbt_core::glam::{Mat4, Quat, Vec3};
 use xrmbt_core::heading::HeadingFrame;
 use xrmbt_core::points::{BodyPoints, DepthRays, DepthView, NUM_POINTS};
+use xrmbt_core::proportions::{BodySize, SizeEstimate};
 use xrmbt_core::skeleton::NUM_JOINTS;
 use xrmbt_core::Rng;
 use xrmbt_nn::config::NUM_CLASSES;
@@ -43,10 +44,13 @@ pub mod out {
     pub const MODEL_FRAMES: usize = STAGE_MS + 6; // model frames run by the last call
     pub const DEPTH_SAMPLES: usize = MODEL_FRAMES + 1; // depth readings back-projected this call
     pub const SESSION_START: usize = DEPTH_SAMPLES + 1; // a `SessionStart` code, 0: the session goes on
-    pub const LEN: usize = SESSION_START + 1;
+    pub const OFFSETS: usize = SESSION_START + 1; // NUM_JOINTS × (x, y, z): the skeleton posed on
+    pub const SIZE: usize = OFFSETS + NUM_JOINTS * 3; // height, arm span (m), confidence, arm span seen (0/1)
+    pub const PLANTED: usize = SIZE + 4; // left, right foot locked (0/1)
+    pub const LEN: usize = PLANTED + 2;
 
     /// Every offset by the name the JS side reads it by (`outputLayout()`).
-    pub const FIELDS: [(&str, usize); 12] = [
+    pub const FIELDS: [(&str, usize); 15] = [
         ("rotations", ROTATIONS),
         ("root", ROOT),
         ("joints", JOINTS),
@@ -58,6 +62,9 @@ pub mod out {
         ("modelFrames", MODEL_FRAMES),
         ("depthSamples", DEPTH_SAMPLES),
         ("sessionStart", SESSION_START),
+        ("offsets", OFFSETS),
+        ("size", SIZE),
+        ("planted", PLANTED),
         ("length", LEN),
     ];
 }
@@ -281,9 +288,11 @@ impl Tracker {
         self.pipeline.macs_per_frame()
     }
 
-    /// Forget the session (a new user, a teleport): the next frame starts afresh.
+    /// Forget the session and the estimated size (a new user): the next frame starts afresh.
+    /// A size set by [`set_body_size`] or [`calibrate`] stays.
     pub fn reset(&mut self) {
         self.pipeline.reset();
+        self.pipeline.forget_size();
         self.rng = Rng::new(self.seed ^ 0xD1B5_4A32_D192_ED03);
         self.previous = None;
         self.pending.clear();
@@ -293,6 +302,63 @@ impl Tracker {
         for j in 0..NUM_JOINTS {
             self.output[out::ROTATIONS + 4 * j + 3] = 1.0;
         }
+        self.write_size();
+    }
+
+    /// Pose the avatar on this size (height and arm span in metres, checked against
+    /// [`BodySize::HEIGHT_RANGE`] and [`BodySize::ARM_SPAN_RANGE`]); `None` estimates it
+    /// from the headset and controllers again.
+    pub fn set_body_size(&mut self, size: Option<BodySize>) -> Result<(), TrackError> {
+        if let Some(s) = size {
+            if !s.is_valid() {
+                let (h, a) = (BodySize::HEIGHT_RANGE, BodySize::ARM_SPAN_RANGE);
+                return fail(format!(
+                    "body size height {} m, arm span {} m: expected a height in {}–{} m and an \
+                     arm span in {}–{} m",
+                    s.height, s.arm_span, h.0, h.1, a.0, a.1
+                ));
+            }
+        }
+        self.pipeline.set_body_size(size);
+        self.write_size();
+        Ok(())
+    }
+
+    /// Take the next `seconds` (0.2–10) as the user standing straight, arms out for the arm
+    /// span, and fix the size from them.
+    pub fn calibrate(&mut self, seconds: f64) -> Result<(), TrackError> {
+        if !(0.2..=10.0).contains(&seconds) {
+            return fail(format!(
+                "calibrate: {seconds} s, expected 0.2 to 10 seconds"
+            ));
+        }
+        self.pipeline.calibrate(seconds as f32);
+        Ok(())
+    }
+
+    /// The size estimate (or the size set) so far.
+    pub fn size_estimate(&self) -> SizeEstimate {
+        self.pipeline.size_estimate()
+    }
+
+    /// The skeleton the output is posed on.
+    pub fn skeleton(&self) -> &xrmbt_core::Skeleton {
+        &self.pipeline.skeleton
+    }
+
+    fn write_size(&mut self) {
+        let o = &mut self.output;
+        for (j, offset) in self.pipeline.skeleton.offsets.iter().enumerate() {
+            o[out::OFFSETS + 3 * j..out::OFFSETS + 3 * j + 3].copy_from_slice(&offset.to_array());
+        }
+        let e = self.pipeline.size_estimate();
+        let posed = self.pipeline.posed_size().unwrap_or(e.size);
+        o[out::SIZE..out::SIZE + 4].copy_from_slice(&[
+            posed.height,
+            posed.arm_span,
+            e.confidence,
+            if e.arm_span_seen { 1.0 } else { 0.0 },
+        ]);
     }
 
     /// The output record of the last `track`.
@@ -610,6 +676,10 @@ impl Tracker {
             });
         }
         o[out::POINT_COUNT] = n as f32;
+        let planted = self.pipeline.planted_feet();
+        o[out::PLANTED] = planted[0] as u8 as f32;
+        o[out::PLANTED + 1] = planted[1] as u8 as f32;
+        self.write_size();
     }
 }
 
