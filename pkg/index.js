@@ -19,7 +19,7 @@ export { applyToSkeleton, applyToVRM, MIXAMO_BONE_MAP, VRM_BONE_MAP } from './re
 export { BACKGROUND_LABEL, JOINT_NAMES, JOINT_PARENTS } from './joints.js';
 
 /** The fields of the wasm output record this file reads. */
-const OUTPUT_FIELDS = ['rotations', 'root', 'joints', 'evidence', 'points', 'labels', 'pointCount', 'stageMs', 'modelFrames', 'depthSamples', 'sessionStart', 'length'];
+const OUTPUT_FIELDS = ['rotations', 'root', 'joints', 'evidence', 'points', 'labels', 'pointCount', 'stageMs', 'modelFrames', 'depthSamples', 'sessionStart', 'offsets', 'size', 'planted', 'length'];
 
 /** `body.sessionStart` by the record's code (tracker.rs `SessionStart`). */
 const SESSION_STARTS = [null, 'first-frame', 'time-gap', 'time-went-back'];
@@ -80,12 +80,31 @@ async function webgpuAdapter() {
   }
 }
 
+/** The record's size field as an object. */
+function sizeOf(all, at) {
+  return { height: all[at], armSpan: all[at + 1], confidence: all[at + 2], armSpanSeen: all[at + 3] === 1 };
+}
+
+/** `options.height` / `options.armSpan` (metres) as a size, or null to estimate it. */
+function bodySizeOption(options) {
+  const { height, armSpan } = options;
+  if (height === undefined && armSpan === undefined) return null;
+  if (height === undefined) throw new Error('xr-mbt: options.armSpan needs options.height too');
+  return { height, armSpan: armSpan ?? height };
+}
+
+function withSize(tracker, size) {
+  if (size) tracker.setBodySize(size);
+  return tracker;
+}
+
 /**
  * Create a tracker with the bundled default model (or `options.model`, a directory URL).
  * @param {import('./xr-mbt').TrackerOptions} [options]
  */
 export async function createBodyTracker(options = {}) {
   const { backend = 'auto', model = DEFAULT_MODEL, seed = 1, depth = true } = options;
+  const size = bodySizeOption(options);
   if (!['auto', 'webgpu', 'cpu'].includes(backend)) {
     throw new Error(`xr-mbt: options.backend is '${show(backend)}', expected 'auto', 'webgpu' or 'cpu'`);
   }
@@ -115,7 +134,7 @@ export async function createBodyTracker(options = {}) {
       try {
         // Takes ownership of the files.
         const tracker = await createWebGpuTracker(await load(), depth, seed);
-        return new BodyTracker(wasm, tracker, 'webgpu', null);
+        return withSize(new BodyTracker(wasm, tracker, 'webgpu', null), size);
       } catch (e) {
         const message = `xr-mbt: the WebGPU backend could not start: ${e.message ?? e}`;
         if (backend === 'webgpu') throw new Error(message);
@@ -129,7 +148,7 @@ export async function createBodyTracker(options = {}) {
   }
   const files = await load();
   try {
-    return new BodyTracker(wasm, new WasmTracker(files, depth, seed), 'cpu', fallbackReason);
+    return withSize(new BodyTracker(wasm, new WasmTracker(files, depth, seed), 'cpu', fallbackReason), size);
   } catch (e) {
     throw new Error(`xr-mbt: could not load the model from ${dir}: ${e.message ?? e}`);
   } finally {
@@ -220,6 +239,8 @@ class BodyTracker {
   #inflight = null;
   #waiting = null;
   #resetRequested = false;
+  /** A setBodySize/calibrate call waiting for the frame on the GPU. */
+  #pendingSize = null;
   /** Why the last frame had no depth, or 'ok' (see xr-mbt.d.ts `DepthStatus`). */
   #depthStatus = 'no-depth-given';
   #depthStatusDetail = 'no frame tracked yet';
@@ -308,6 +329,8 @@ class BodyTracker {
         this.#inflight = null;
         if (this.#resetRequested && !this.#disposed) this.#tracker.reset();
         this.#resetRequested = false;
+        if (this.#pendingSize && !this.#disposed) this.#pendingSize();
+        this.#pendingSize = null;
         const next = this.#waiting;
         this.#waiting = null;
         if (next && !this.#disposed) this.#trackGpu(next.input).then(next.resolve, next.reject);
@@ -461,6 +484,9 @@ class BodyTracker {
       modelFrames: all[L.modelFrames],
       depthSamples: all[L.depthSamples],
       sessionStart: SESSION_STARTS[all[L.sessionStart]] ?? null,
+      offsets: field(L.offsets, 3 * JOINT_COUNT),
+      size: sizeOf(all, L.size),
+      planted: [all[L.planted] === 1, all[L.planted + 1] === 1],
       depthStatus: this.#updateDepthStatus(all[L.depthSamples], n),
       milliseconds: ms,
     };
@@ -478,6 +504,72 @@ class BodyTracker {
       this.#setDepthStatus('ok', `${points} body points from ${samples} depth readings`);
     }
     return this.#depthStatus;
+  }
+
+  /**
+   * Pose the avatar on this size from the next frame: `{ height, armSpan }` in metres (arm
+   * span fingertip to fingertip, about the height for most adults; it defaults to it), or
+   * null to estimate the size from the headset and controllers again (the default).
+   */
+  setBodySize(size) {
+    if (this.#disposed) throw new Error('xr-mbt: the tracker was disposed');
+    if (size === null) {
+      this.#whenIdle(() => this.#tracker.estimateBodySize());
+      return;
+    }
+    const { height, armSpan = size?.height } = size ?? {};
+    if (typeof height !== 'number' || typeof armSpan !== 'number') {
+      throw new Error(`xr-mbt: setBodySize expects { height, armSpan } in metres or null, got ${show(size)}`);
+    }
+    this.#whenIdle(() => this.#tracker.setBodySize(height, armSpan), () => {
+      // Check now even when the call waits for the GPU: the same rule the wasm applies.
+      if (!(height >= 1 && height <= 2.4 && armSpan >= 0.9 && armSpan <= 2.6)) {
+        throw new Error(`xr-mbt: body size height ${height} m, arm span ${armSpan} m: expected a height in 1–2.4 m and an arm span in 0.9–2.6 m`);
+      }
+    });
+  }
+
+  /**
+   * Take the next `seconds` (default 1.5) as the user standing straight — arms out to the
+   * sides for the arm span — and fix the size from them (`bodySize.confidence` becomes 1).
+   */
+  calibrate(seconds = 1.5) {
+    if (this.#disposed) throw new Error('xr-mbt: the tracker was disposed');
+    if (typeof seconds !== 'number' || !(seconds >= 0.2 && seconds <= 10)) {
+      throw new Error(`xr-mbt: calibrate: ${show(seconds)} s, expected 0.2 to 10 seconds`);
+    }
+    this.#whenIdle(() => this.#tracker.calibrate(seconds));
+  }
+
+  /** The user's size as the last frame was posed on it: `{ height, armSpan, confidence,
+   * armSpanSeen }` (confidence 0: a first guess, 1: settled, calibrated or set). */
+  get bodySize() {
+    if (this.#inflight) return this.#body?.size ?? null; // the record is the GPU frame's
+    return sizeOf(this.#record(), this.#layout.size);
+  }
+
+  /** The skeleton the last frame was posed on: rest offsets of each joint from its parent
+   * (metres, T-pose facing −Z), 22 × (x, y, z). */
+  get skeleton() {
+    if (this.#inflight) return this.#body?.offsets ?? null;
+    const at = this.#layout.offsets;
+    return this.#record().slice(at, at + 3 * JOINT_COUNT);
+  }
+
+  #record() {
+    if (this.#disposed) throw new Error('xr-mbt: the tracker was disposed');
+    return new Float32Array(this.#wasm.memory.buffer, this.#tracker.outputPtr(), this.#layout.length);
+  }
+
+  /** Run `apply` now, or after the frame on the GPU when one is in flight (`check` first,
+   * so a bad argument throws at the call either way). */
+  #whenIdle(apply, check = () => {}) {
+    check();
+    if (this.#inflight) {
+      this.#pendingSize = apply;
+    } else {
+      apply();
+    }
   }
 
   /** Forget the session: the next frame starts a new one (on WebGPU, once the frame on the

@@ -13,6 +13,20 @@ import { JOINT_COUNT, JOINT_INDEX, JOINT_PARENTS } from './joints.js';
 
 /** Rest height of the canonical pelvis (metres), to scale the root to the rig. */
 const CANONICAL_PELVIS_HEIGHT = 0.97;
+/** The toe-ball joints' height above the floor when standing flat (skeleton.rs). */
+const FOOT_CLEARANCE = 0.02;
+const LEFT_LEG = ['l_hip', 'l_knee', 'l_ankle', 'l_foot'].map((name) => JOINT_INDEX[name]);
+
+/** The standing pelvis height of the skeleton the body is posed on (`body.offsets`, the
+ * user's size), or the canonical one for bodies without offsets. */
+function pelvisHeight(body) {
+  const o = body.offsets;
+  if (!o || o.length !== 3 * JOINT_COUNT) return CANONICAL_PELVIS_HEIGHT;
+  let y = 0;
+  for (const j of LEFT_LEG) y += o[3 * j + 1];
+  const height = FOOT_CLEARANCE - y;
+  return height > 0.3 ? height : CANONICAL_PELVIS_HEIGHT;
+}
 
 /** Canonical joint → Mixamo bone name (without the `mixamorig:` prefix). */
 export const MIXAMO_BONE_MAP = Object.freeze({
@@ -166,7 +180,7 @@ function apply(body, rig, options) {
     // Scale the tracked root to the rig's leg length so its feet stay on the floor.
     // body.root, in metres, relative to the container's origin and turned with it; the
     // container's scale (e.g. a 0.01 FBX armature) is undone by worldToLocal.
-    const s = rig.hipsHeight / CANONICAL_PELVIS_HEIGHT;
+    const s = rig.hipsHeight / pelvisHeight(body);
     const target = rig.scratch.position.set(body.root[0], body.root[1] * s, body.root[2]);
     if (rig.container) {
       const turn = rig.scratch.quaternion.set(C[0], C[1], C[2], C[3]);
@@ -182,7 +196,7 @@ function apply(body, rig, options) {
  * canonical joint names to bone names (default: Mixamo; a `mixamorig:` prefix is matched too).
  * Call it the first time while the rig is in its bind pose.
  * Options: `facing` ('+z' default, the rig's forward at rest), `moveRoot` (true: put the hips
- * at body.root, scaled to the rig's hip height).
+ * at body.root, scaled by the rig's hip height over the user's, `body.offsets`).
  */
 export function applyToSkeleton(skeleton, body, boneMap = MIXAMO_BONE_MAP, options = NO_OPTIONS) {
   if (!skeleton?.bones?.length) throw new Error('xr-mbt: applyToSkeleton needs a THREE.Skeleton');

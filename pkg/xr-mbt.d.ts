@@ -80,7 +80,27 @@ export interface Body {
   sessionStart: null | 'first-frame' | 'time-gap' | 'time-went-back';
   /** 'ok' when depth reached the networks in this frame, else why not (`depthStatusDetail`). */
   depthStatus: DepthStatus;
+  /** 22 × (x, y, z): the skeleton this frame is posed on (rest offsets of each joint from its
+   * parent, metres, T-pose facing −Z): the user's size, estimated or set. */
+  offsets: Float32Array;
+  size: BodySize;
+  /** Whether each foot (left, right) is locked on the floor in this frame. A locked foot is
+   * held, not seen: `evidence` says what the depth saw. */
+  planted: [boolean, boolean];
   milliseconds: StageMilliseconds;
+}
+
+/** The user's size the avatar is posed on. */
+export interface BodySize {
+  /** Floor to the top of the head, metres. */
+  height: number;
+  /** Fingertip to fingertip, arms out, metres. */
+  armSpan: number;
+  /** 0: a first guess from the first frames … 1: settled (3 s of standing seen), calibrated
+   * or set by the app. */
+  confidence: number;
+  /** The arm span was seen (a T-pose or a wide reach), not inferred from the height. */
+  armSpanSeen: boolean;
 }
 
 /**
@@ -114,6 +134,11 @@ export interface TrackerOptions {
   seed?: number;
   /** false: the 3-point synthesis only, ignoring depth (default true). */
   depth?: boolean;
+  /** The user's height in metres (1–2.4): the avatar is posed on it instead of the estimate
+   * from the headset. */
+  height?: number;
+  /** The user's arm span in metres (0.9–2.6; default: the height). Needs `height`. */
+  armSpan?: number;
 }
 
 export interface XRFrameOptions {
@@ -146,7 +171,19 @@ export interface BodyTracker {
     referenceSpace: XRReferenceSpace,
     options?: XRFrameOptions,
   ): Body | null | Promise<Body | null>;
+  /** Forget the session and the estimated size (a new user); a size set or calibrated stays. */
   reset(): void;
+  /** Pose on this size from the next frame (`armSpan` defaults to `height`); null: estimate
+   * it from the headset and controllers again (the default). Throws outside 1–2.4 m height,
+   * 0.9–2.6 m arm span. */
+  setBodySize(size: { height: number; armSpan?: number } | null): void;
+  /** Take the next `seconds` (0.2–10, default 1.5) as the user standing straight, arms out
+   * to the sides for the arm span, and fix the size from them. */
+  calibrate(seconds?: number): void;
+  /** The size the last frame was posed on (null on WebGPU before the first frame is back). */
+  readonly bodySize: BodySize | null;
+  /** The skeleton the last frame was posed on: 22 × (x, y, z) rest offsets. */
+  readonly skeleton: Float32Array | null;
   dispose(): void;
 }
 
@@ -159,7 +196,8 @@ export const BACKGROUND_LABEL: number;
 export interface RetargetOptions {
   /** The rig's forward at rest: '+z' (default: glTF, VRM 1.0, Mixamo) or '-z'. */
   facing?: '+z' | '-z';
-  /** Put the hips at body.root, scaled to the rig's hip height (default true). */
+  /** true (default): put the hips at body.root, scaled by the rig's hip height over the
+   * user's (from `body.offsets`), so the rig's feet land where the user's are. */
   moveRoot?: boolean;
 }
 

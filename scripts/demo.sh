@@ -14,7 +14,7 @@ out=web/assets/sequences
 mkdir -p "$out"
 entries=()
 for name in kick walk dance_a punch spinkick jump; do
-  if [ ! -f "$out/$name/depth.u16" ]; then
+  if [ ! -f "$out/$name/depth.u16" ] || ! grep -q bodyHeight "$out/$name/sequence.json"; then
     ./target/release/xrmbt data sequence "$clips/humanoid3d_$name.txt" --out "$out/$name" --depth-u16 --body-seed 3
   fi
   action=$(./target/release/xrmbt data inspect "$clips/humanoid3d_$name.txt" | python3 -c 'import json,sys; print(json.load(sys.stdin)["action"])')

@@ -7,10 +7,13 @@ import { JOINT_NAMES, JOINT_PARENTS } from 'xr-mbt';
 
 const HEAD = JOINT_NAMES.indexOf('head');
 
-/** Canonical bones (rest = identity frames) from body.rotations (22 × xyzw) and the root. */
-function poseBones(bones, rotations, root) {
+/** Canonical bones (rest = identity frames) from body.rotations (22 × xyzw) and the root;
+ * with `offsets` (body.offsets, the user's skeleton) the bones take its lengths, so the feet
+ * land where the tracker put them. */
+function poseBones(bones, rotations, root, offsets) {
   for (let j = 0; j < JOINT_NAMES.length; j++) {
     bones[j].quaternion.set(rotations[4 * j], rotations[4 * j + 1], rotations[4 * j + 2], rotations[4 * j + 3]);
+    if (offsets && j > 0) bones[j].position.set(offsets[3 * j], offsets[3 * j + 1], offsets[3 * j + 2]);
   }
   bones[0].position.set(root[0], root[1], root[2]);
 }
@@ -54,8 +57,8 @@ export class Avatar {
   }
 
   /** Local rotations (22 × xyzw, the pelvis's in world) and the pelvis world position. */
-  setPose(rotations, root) {
-    poseBones(this.bones, rotations, root);
+  setPose(rotations, root, offsets) {
+    poseBones(this.bones, rotations, root, offsets);
   }
 
   /** Colour each joint by its evidence: 0 = the avatar's colour … 1 = green (seen in depth). */
@@ -105,8 +108,8 @@ export class MeshAvatar {
     this.setEvidence(new Float32Array(JOINT_NAMES.length));
   }
 
-  setPose(rotations, root) {
-    poseBones(this.bones, rotations, root);
+  setPose(rotations, root, offsets) {
+    poseBones(this.bones, rotations, root, offsets);
   }
 
   /** Tint each body part by its joint's evidence: the avatar's colour … green (seen in depth). */

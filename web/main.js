@@ -250,12 +250,13 @@ async function stepClip() {
   };
   // Bodies on the CPU, promises of them on WebGPU.
   const [body, body3] = await Promise.all([full.track(input), threePoint.track({ ...input, depth: null })]);
-  avatars.gt.setPose(f.rotations, f.joints.slice(0, 3));
-  avatars.gt3.setPose(f.rotations, f.joints.slice(0, 3));
+  avatars.gt.setPose(f.rotations, f.joints.slice(0, 3), clip.offsets);
+  avatars.gt3.setPose(f.rotations, f.joints.slice(0, 3), clip.offsets);
   followed.set(f.joints[0], 1, f.joints[2]);
-  avatars.xrmbt.setPose(body.rotations, body.root);
+  avatars.xrmbt.setPose(body.rotations, body.root, body.offsets);
   avatars.xrmbt.setEvidence(body.evidence);
-  avatars.threePoint.setPose(body3.rotations, body3.root);
+  avatars.threePoint.setPose(body3.rotations, body3.root, body3.offsets);
+  showBodySize(body.size, clip.bodyHeight);
   updatePoints(body);
   updateFrustum(clip.projectionMatrix, f.transform);
   setDevice(headset, f.head);
@@ -365,6 +366,7 @@ async function setUpXR() {
     mirror.add(xrAvatar.group);
     scene.add(mirror);
     $('record').disabled = false;
+    $('calibrate').disabled = false;
     session.addEventListener('end', () => {
       xrSpace = null;
       mirror.removeFromParent();
@@ -374,8 +376,11 @@ async function setUpXR() {
       headset.visible = true;
       grips.forEach((g) => { g.visible = true; });
       $('record').disabled = true;
+      $('calibrate').disabled = true;
     });
   }
+  // Stand straight with the arms out: the next 1.5 s fix the avatar's height and arm span.
+  $('calibrate').addEventListener('click', () => full.calibrate(1.5));
   $('record').addEventListener('click', () => {
     if (recorder.recording) {
       recorder.download();
@@ -419,8 +424,9 @@ async function xrFrame(frameXR) {
     shownDepthStatus = full.depthStatus;
     $('xr-status').textContent = `depth: ${shownDepthStatus === 'ok' ? 'ok' : `${shownDepthStatus} — ${full.depthStatusDetail}`}`;
   }
-  xrAvatar.setPose(body.rotations, body.root);
+  xrAvatar.setPose(body.rotations, body.root, body.offsets);
   xrAvatar.setEvidence(body.evidence);
+  showBodySize(body.size);
   updatePoints(body);
   recorder.addCaptured(captured, body);
   const xr = window.__xrmbtXR ?? { frames: 0, depthFrames: 0 };
@@ -433,6 +439,14 @@ async function xrFrame(frameXR) {
     recorded: recorder.frames,
     grips: grips.map((g) => (g.visible ? g.position.toArray() : null)),
   };
+}
+
+/** The user's size as the tracker estimates it (or was told), beside the truth if known. */
+function showBodySize(size, truth) {
+  const text = `height ${(100 * size.height).toFixed(0)} cm` +
+    (size.confidence < 1 ? ` (estimating, ${(100 * size.confidence).toFixed(0)} %)` : '') +
+    (truth ? `; the clip's body ${(100 * truth).toFixed(0)} cm` : '');
+  if ($('body-size').textContent !== text) $('body-size').textContent = text;
 }
 
 // --- loop ------------------------------------------------------------------------------------

@@ -173,3 +173,61 @@ test('tracker.depthStatus says why a frame had no depth, for every reason', asyn
   const threePoint = await createBodyTracker({ backend: 'cpu', depth: false });
   assert.equal(threePoint.track(frame(0, { depth: image(64, 64, floor) })).depthStatus, 'model-without-depth');
 });
+
+test("the avatar takes the user's size: estimated from the headset, set, or calibrated", async () => {
+  const tracker = await createBodyTracker({ backend: 'cpu' });
+  const standing = (time, y) => frame(time, {
+    head: pose([0, y, 0]),
+    left: pose([-0.25, y - 0.6, -0.2]),
+    right: pose([0.25, y - 0.6, -0.2]),
+  });
+  const legLength = (offsets) => -[1, 4, 7, 10].reduce((sum, j) => sum + offsets[3 * j + 1], 0);
+  const heights = {};
+  for (const y of [1.45, 1.85]) {
+    tracker.reset();
+    let body;
+    for (let k = 0; k < 120; k++) body = tracker.track(standing(k / 60, y));
+    heights[y] = body.size.height;
+    assert.equal(body.offsets.length, 66);
+    assert.deepEqual(Array.from(tracker.skeleton), Array.from(body.offsets));
+    assert.ok(body.size.confidence > 0.5 && body.size.confidence <= 1, `confidence ${body.size.confidence}`);
+    assert.equal(body.planted.length, 2);
+  }
+  assert.ok(heights[1.85] - heights[1.45] > 0.3, `estimated ${JSON.stringify(heights)}`);
+
+  tracker.setBodySize({ height: 1.6 });
+  assert.equal(tracker.bodySize.confidence, 1);
+  assert.ok(Math.abs(tracker.bodySize.height - 1.6) < 1e-6 && Math.abs(tracker.bodySize.armSpan - 1.6) < 1e-6);
+  const short = legLength(tracker.skeleton);
+  tracker.setBodySize({ height: 2.0, armSpan: 2.1 });
+  assert.ok(legLength(tracker.skeleton) > short + 0.1, 'a taller user has longer legs');
+  const near = (a, b) => Math.abs(a - b) < 1e-6;
+  assert.ok(near(tracker.track(standing(10, 1.5)).size.height, 2.0), 'a set size wins over the headset');
+  tracker.reset();
+  assert.ok(near(tracker.bodySize.height, 2.0), 'reset() keeps a size the app set');
+  for (const bad of [{ height: 0.3 }, { height: 1.7, armSpan: 9 }, { height: NaN }, { height: '1.7' }, {}, 1.7]) {
+    assert.throws(() => tracker.setBodySize(bad), /xr-mbt: .*(body size|setBodySize)/, JSON.stringify(bad));
+  }
+  assert.ok(near(tracker.bodySize.height, 2.0), 'a rejected size changes nothing');
+
+  tracker.setBodySize(null);
+  for (const bad of [0, -1, 11, NaN, '1']) assert.throws(() => tracker.calibrate(bad), /calibrate/);
+  tracker.calibrate(0.5);
+  let body;
+  // Half a second standing straight at 1.75 m with the arms out to the sides.
+  for (let k = 0; k <= 40; k++) {
+    body = tracker.track(frame(20 + k / 60, {
+      head: pose([0, 1.62, 0]), left: pose([-0.72, 1.38, 0]), right: pose([0.72, 1.38, 0]),
+    }));
+  }
+  assert.equal(body.size.confidence, 1);
+  assert.ok(body.size.armSpanSeen);
+  assert.ok(body.size.height > 1.6 && body.size.height < 1.9, `calibrated ${body.size.height}`);
+  tracker.dispose();
+
+  const set = await createBodyTracker({ backend: 'cpu', height: 1.7 });
+  assert.ok(Math.abs(set.bodySize.height - 1.7) < 1e-6);
+  set.dispose();
+  await assert.rejects(createBodyTracker({ backend: 'cpu', armSpan: 1.7 }), /armSpan needs options.height/);
+  await assert.rejects(createBodyTracker({ backend: 'cpu', height: 3 }), /body size height 3/);
+});

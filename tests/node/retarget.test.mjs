@@ -37,8 +37,9 @@ function rig(restOffsets) {
 }
 
 test('applyToSkeleton poses a +Z-facing rig with arbitrary bone frames like the body', async () => {
-  const tracker = await createBodyTracker({ backend: 'cpu' });
-  const { armature, skeleton } = rig(tracker.restOffsets);
+  // A set size: the rig is built on the skeleton the body is posed on.
+  const tracker = await createBodyTracker({ backend: 'cpu', height: 1.75 });
+  const { armature, skeleton } = rig(tracker.skeleton);
   applyToSkeleton(skeleton, tracker.track({ time: 0, head: { position: [0, 1.6, 0], orientation: [0, 0, 0, 1] } }));
   let body;
   for (let i = 1; i < 40; i++) {

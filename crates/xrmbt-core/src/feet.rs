@@ -11,8 +11,14 @@ use glam::{Quat, Vec3};
 pub const CONTACT_HEIGHT_M: f32 = 0.05;
 /// …and its ankle moves slower than this (horizontally; the networks' planted feet drift).
 pub const CONTACT_SPEED_MS: f32 = 1.0;
-/// A locked foot lifts when its sole is predicted this high…
+/// A foot that stands still (slower than this) is in contact up to this high: the networks
+/// leave a standing user's feet hovering a few centimetres when the posture is unusual.
+pub const STILL_SPEED_MS: f32 = 0.15;
+pub const STILL_CONTACT_HEIGHT_M: f32 = 0.15;
+/// A locked foot lifts when its sole is predicted this high, or this much higher than when
+/// it was locked…
 pub const RELEASE_HEIGHT_M: f32 = 0.08;
+pub const RELEASE_RISE_M: f32 = 0.04;
 /// …or the predicted ankle is this far (horizontally) from where the foot is locked.
 pub const RELEASE_DISTANCE_M: f32 = 0.2;
 /// After a foot lifts, its offset from the prediction fades over this many model frames.
@@ -26,8 +32,9 @@ const LEGS: [[Joint; 4]; 2] = [
 
 #[derive(Clone, Copy, Debug, Default)]
 struct Foot {
-    /// Where the ankle is locked while the foot is planted.
-    planted: Option<Vec3>,
+    /// Where the ankle is locked while the foot is planted, and the predicted sole height
+    /// when it was locked.
+    planted: Option<(Vec3, f32)>,
     /// The predicted ankle of the previous frame (for its speed).
     last: Option<Vec3>,
     /// Output minus prediction when the foot lifted, and how much of it is left (1 → 0).
@@ -70,13 +77,16 @@ impl FootLock {
                 MODEL_RATE_HZ * Vec3::new(predicted.x - l.x, 0.0, predicted.z - l.z).length()
             });
             foot.last = Some(predicted);
-            if let Some(p) = foot.planted {
+            let leg =
+                skeleton.offsets[knee.index()].length() + skeleton.offsets[ankle.index()].length();
+            // A little past full stretch the ankle misses its lock by a centimetre or two.
+            let reachable = |p: Vec3| pose.positions[hip.index()].distance(p) <= 1.03 * leg;
+            let landing = predicted - Vec3::Y * sole;
+            if let Some((p, landed)) = foot.planted {
                 let away = Vec3::new(predicted.x - p.x, 0.0, predicted.z - p.z).length();
-                let leg = skeleton.offsets[knee.index()].length()
-                    + skeleton.offsets[ankle.index()].length();
-                // A little past full stretch the ankle misses its lock by a centimetre or two.
-                let out_of_reach = pose.positions[hip.index()].distance(p) > 1.03 * leg;
-                if sole > RELEASE_HEIGHT_M || away > RELEASE_DISTANCE_M || out_of_reach {
+                let out_of_reach = !reachable(p);
+                let lifted = sole > RELEASE_HEIGHT_M.max(landed + RELEASE_RISE_M);
+                if lifted || away > RELEASE_DISTANCE_M || out_of_reach {
                     foot.planted = None;
                     foot.release = Some((p - predicted, 1.0));
                 }
@@ -84,10 +94,10 @@ impl FootLock {
             {
                 // (A foot still blending back to the prediction lands once it is there.)
                 // Land it on the floor: the sole exactly at its standing clearance.
-                foot.planted = Some(predicted - Vec3::Y * sole);
+                foot.planted = Some((landing, sole));
             }
             let mut target = match (foot.planted, &mut foot.release) {
-                (Some(p), _) => p,
+                (Some((p, _)), _) => p,
                 (None, Some((offset, left))) => {
                     let t = predicted + *offset * *left;
                     *left -= 1.0 / RELEASE_BLEND_FRAMES;
