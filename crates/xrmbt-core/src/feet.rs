@@ -7,22 +7,49 @@ use crate::ik::reach;
 use crate::skeleton::{Joint, Skeleton, FOOT_CLEARANCE, NUM_JOINTS};
 use glam::{Quat, Vec3};
 
-/// A foot is in contact when its sole is within this of the floor…
-pub const CONTACT_HEIGHT_M: f32 = 0.05;
-/// …and its ankle moves slower than this (horizontally; the networks' planted feet drift).
-pub const CONTACT_SPEED_MS: f32 = 1.0;
-/// A foot that stands still (slower than this) is in contact up to this high: the networks
-/// leave a standing user's feet hovering a few centimetres when the posture is unusual.
-pub const STILL_SPEED_MS: f32 = 0.15;
-pub const STILL_CONTACT_HEIGHT_M: f32 = 0.15;
-/// A locked foot lifts when its sole is predicted this high, or this much higher than when
-/// it was locked…
-pub const RELEASE_HEIGHT_M: f32 = 0.08;
-pub const RELEASE_RISE_M: f32 = 0.04;
-/// …or the predicted ankle is this far (horizontally) from where the foot is locked.
-pub const RELEASE_DISTANCE_M: f32 = 0.2;
-/// After a foot lifts, its offset from the prediction fades over this many model frames.
-const RELEASE_BLEND_FRAMES: f32 = 8.0;
+/// When a foot is in contact, when it lifts and how it steps (metres, m/s, model frames).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FootLockConfig {
+    /// A foot is in contact when its sole is within this of the floor…
+    pub contact_height: f32,
+    /// …and its ankle moves slower than this (horizontally; the networks' planted feet drift).
+    pub contact_speed: f32,
+    /// A foot that stands still (slower than `still_speed`) is in contact up to
+    /// `still_contact_height`: the networks leave a standing user's feet hovering a few
+    /// centimetres when the posture is unusual.
+    pub still_speed: f32,
+    pub still_contact_height: f32,
+    /// A locked foot lifts when its sole is predicted `release_height` high, or `release_rise`
+    /// higher than when it was locked…
+    pub release_height: f32,
+    pub release_rise: f32,
+    /// …or the predicted ankle is this far (horizontally) from where the foot is locked, or
+    /// the hip this many leg lengths from the locked ankle (the leg stretched: toe-off).
+    pub release_distance: f32,
+    pub release_reach: f32,
+    /// After a foot lifts, it goes to the prediction over this many model frames, on an arc
+    /// this high (a step, not a slide along the floor).
+    pub step_frames: f32,
+    pub step_height: f32,
+}
+
+impl Default for FootLockConfig {
+    fn default() -> Self {
+        Self {
+            contact_height: 0.05,
+            contact_speed: 1.0,
+            still_speed: 0.15,
+            still_contact_height: 0.15,
+            release_height: 0.08,
+            release_rise: 0.04,
+            release_distance: 0.2,
+            release_reach: 1.03,
+            step_frames: 8.0,
+            step_height: 0.04,
+        }
+    }
+}
+
 const MODEL_RATE_HZ: f32 = 60.0;
 
 const LEGS: [[Joint; 4]; 2] = [
@@ -44,6 +71,7 @@ struct Foot {
 /// Foot contact and locking for one tracking session.
 #[derive(Clone, Debug, Default)]
 pub struct FootLock {
+    pub config: FootLockConfig,
     feet: [Foot; 2],
 }
 
@@ -56,8 +84,15 @@ fn sole_height(skeleton: &Skeleton, ankle: Vec3, ankle_rotation: Quat, toe: Join
 }
 
 impl FootLock {
+    pub fn new(config: FootLockConfig) -> Self {
+        Self {
+            config,
+            feet: Default::default(),
+        }
+    }
+
     pub fn reset(&mut self) {
-        *self = Self::default();
+        self.feet = Default::default();
     }
 
     /// Whether each foot (left, right) is locked.
@@ -69,6 +104,7 @@ impl FootLock {
     /// (pelvis global) posed on `skeleton` at `root`.
     pub fn apply(&mut self, skeleton: &Skeleton, local: &mut [Quat; NUM_JOINTS], root: Vec3) {
         let pose = skeleton.forward(root, local);
+        let c = self.config;
         for (foot, [hip, knee, ankle, toe]) in self.feet.iter_mut().zip(LEGS) {
             let predicted = pose.positions[ankle.index()];
             let rotation = pose.rotations[ankle.index()];
@@ -80,27 +116,32 @@ impl FootLock {
             let leg =
                 skeleton.offsets[knee.index()].length() + skeleton.offsets[ankle.index()].length();
             // A little past full stretch the ankle misses its lock by a centimetre or two.
-            let reachable = |p: Vec3| pose.positions[hip.index()].distance(p) <= 1.03 * leg;
+            let within = |p: Vec3, legs: f32| pose.positions[hip.index()].distance(p) <= legs * leg;
+            let reachable = |p: Vec3| within(p, 1.03);
             let landing = predicted - Vec3::Y * sole;
             if let Some((p, landed)) = foot.planted {
                 let away = Vec3::new(predicted.x - p.x, 0.0, predicted.z - p.z).length();
-                let out_of_reach = !reachable(p);
-                let lifted = sole > RELEASE_HEIGHT_M.max(landed + RELEASE_RISE_M);
-                if lifted || away > RELEASE_DISTANCE_M || out_of_reach {
+                let out_of_reach = !within(p, c.release_reach);
+                let lifted = sole > c.release_height.max(landed + c.release_rise);
+                if lifted || away > c.release_distance || out_of_reach {
                     foot.planted = None;
                     foot.release = Some((p - predicted, 1.0));
                 }
-            } else if foot.release.is_none() && sole < CONTACT_HEIGHT_M && speed < CONTACT_SPEED_MS
+            } else if foot.release.is_none()
+                && ((sole < c.contact_height && speed < c.contact_speed)
+                    || (sole < c.still_contact_height && speed < c.still_speed))
+                && reachable(landing)
             {
-                // (A foot still blending back to the prediction lands once it is there.)
+                // (A foot still stepping lands once it is back on the prediction.)
                 // Land it on the floor: the sole exactly at its standing clearance.
                 foot.planted = Some((landing, sole));
             }
             let mut target = match (foot.planted, &mut foot.release) {
                 (Some((p, _)), _) => p,
                 (None, Some((offset, left))) => {
-                    let t = predicted + *offset * *left;
-                    *left -= 1.0 / RELEASE_BLEND_FRAMES;
+                    let arc = (std::f32::consts::PI * *left).sin() * c.step_height;
+                    let t = predicted + *offset * *left + Vec3::Y * arc;
+                    *left -= 1.0 / c.step_frames.max(1.0);
                     if *left <= 0.0 {
                         foot.release = None;
                     }
@@ -200,6 +241,47 @@ mod tests {
         assert_eq!(lock.planted(), [false, true]);
         for j in LOWER_BODY {
             assert!(l[j].angle_between(raised[j]) < 1e-4, "joint {j}");
+        }
+    }
+
+    #[test]
+    fn a_still_hovering_foot_lands_and_an_unreachable_floor_is_left_alone() {
+        let s = Skeleton::default();
+        let stand = s.leg_length() + FOOT_CLEARANCE;
+        // Knees bent, the pelvis 10 cm low and the feet tucked up 7 cm: still, so planted on
+        // the floor (the knees straighten a little).
+        let mut bent = standing();
+        bent[Joint::LHip.index()] = Quat::from_rotation_x(0.6);
+        bent[Joint::LKnee.index()] = Quat::from_rotation_x(-1.2);
+        bent[Joint::RHip.index()] = Quat::from_rotation_x(0.6);
+        bent[Joint::RKnee.index()] = Quat::from_rotation_x(-1.2);
+        let root = Vec3::new(0.0, stand - 0.02, 0.0);
+        let before = foot_y(&s, &bent, root);
+        assert!(
+            before
+                .iter()
+                .all(|y| *y > FOOT_CLEARANCE + 0.05 && *y < 0.15),
+            "{before:?}"
+        );
+        let mut lock = FootLock::default();
+        let mut l = bent;
+        for _ in 0..3 {
+            l = bent;
+            lock.apply(&s, &mut l, root);
+        }
+        assert_eq!(lock.planted(), [true, true]);
+        for y in foot_y(&s, &l, root) {
+            assert!((y - FOOT_CLEARANCE).abs() < 0.02, "foot at {y}");
+        }
+        // The pelvis 10 cm above standing: the floor is out of reach, nothing is planted and
+        // the legs keep the networks' pose (no flicker between locked and free).
+        let mut lock = FootLock::default();
+        let high = Vec3::new(0.0, stand + 0.1, 0.0);
+        for _ in 0..20 {
+            let mut l = standing();
+            lock.apply(&s, &mut l, high);
+            assert_eq!(lock.planted(), [false, false]);
+            assert!(l.iter().all(|q| q.angle_between(Quat::IDENTITY) < 1e-4));
         }
     }
 }

@@ -8,7 +8,7 @@ use crate::render::Image;
 use crate::train::number;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
-use xrmbt_core::feet::FootLock;
+use xrmbt_core::feet::{FootLock, FootLockConfig};
 use xrmbt_core::glam::{Quat, Vec3};
 use xrmbt_core::ik::IkBaseline;
 use xrmbt_core::metrics::{evaluate_sequence, foot_metrics, SequenceMetrics};
@@ -126,6 +126,7 @@ pub fn eval(args: &[&str]) -> Result<()> {
         return Err("--heights expects LO,HI (metres)".into());
     };
     let max_frames: usize = number(args, "--max-frames", usize::MAX)?;
+    let foot_lock = foot_lock_config(flag(args, "--foot-lock"))?;
     // `--split train|validation|test` (split.json) and/or `--subjects a,b`: the clips scored.
     let part = flag(args, "--split")
         .map(|p| Part::parse(p).map_err(|e| format!("--split: {e}")))
@@ -254,7 +255,7 @@ pub fn eval(args: &[&str]) -> Result<()> {
             SkeletonMode::Estimated => None,
         };
         let mut ik = IkBaseline::new(given.clone().unwrap_or_default());
-        let mut feet = FootLock::default();
+        let mut feet = FootLock::new(foot_lock);
         for p in std::iter::once(&mut synth_only)
             .chain(full.iter_mut())
             .chain(extras.iter_mut())
@@ -416,6 +417,7 @@ pub fn eval(args: &[&str]) -> Result<()> {
         "frames": frames_total,
         "skeleton": flag(args, "--skeleton").unwrap_or("estimated"),
         "heights_m": [min_height, max_height],
+        "foot_lock": format!("{foot_lock:?}"),
         // The size estimate at each clip's end against the body's height (`estimated` only).
         "height_error_cm": if given_skeleton(skeleton_mode) { f32::NAN } else { mean_height_error },
         "ground_truth": {
@@ -446,6 +448,39 @@ pub fn eval(args: &[&str]) -> Result<()> {
         plot.display()
     );
     Ok(())
+}
+
+/// `--foot-lock name=value,…`: the `xrmbt` row's foot lock, fields of [`FootLockConfig`]
+/// (metres, m/s, model frames) changed from their defaults.
+fn foot_lock_config(spec: Option<&str>) -> Result<FootLockConfig> {
+    let mut c = FootLockConfig::default();
+    for item in spec
+        .into_iter()
+        .flat_map(|s| s.split(','))
+        .filter(|s| !s.is_empty())
+    {
+        let (name, value) = item
+            .split_once('=')
+            .ok_or(format!("--foot-lock: `{item}` is not name=value"))?;
+        let v: f32 = value
+            .parse()
+            .map_err(|_| format!("--foot-lock: `{value}` is not a number"))?;
+        let field = match name {
+            "contact_height" => &mut c.contact_height,
+            "contact_speed" => &mut c.contact_speed,
+            "still_speed" => &mut c.still_speed,
+            "still_contact_height" => &mut c.still_contact_height,
+            "release_height" => &mut c.release_height,
+            "release_rise" => &mut c.release_rise,
+            "release_distance" => &mut c.release_distance,
+            "release_reach" => &mut c.release_reach,
+            "step_frames" => &mut c.step_frames,
+            "step_height" => &mut c.step_height,
+            _ => return Err(format!("--foot-lock: no field `{name}`").into()),
+        };
+        *field = v;
+    }
+    Ok(c)
 }
 
 /// The skeleton every method poses on (`--skeleton`).
