@@ -116,6 +116,8 @@ pub struct Pipeline {
     /// default.
     pub estimate_size: bool,
     size: SizeEstimator,
+    /// `size`'s estimate, made once per change of it (every frame while estimating).
+    estimate: SizeEstimate,
     /// The size the skeleton is made for, smoothed over frames (`None` before the first).
     posed_size: Option<BodySize>,
     /// Lock planted feet and keep feet out of the floor after the networks. On by default.
@@ -180,6 +182,7 @@ impl Pipeline {
             .as_ref()
             .filter(|m| m.config.ik_legs)
             .map_or(0, |m| m.config.measured_dim());
+        let estimate = SizeEstimator::default().estimate(&nets.proportions);
         let spc_scratch = nets.spc.as_ref().map(|s| s.scratch());
         let mpe_scratch = nets.mpe.as_ref().map(|m| m.scratch());
         let global_dim = nets.spc.as_ref().map_or(0, |s| s.config.global_dim());
@@ -216,6 +219,7 @@ impl Pipeline {
             skeleton,
             estimate_size: true,
             size: SizeEstimator::default(),
+            estimate,
             posed_size: None,
             plant_feet: true,
             feet: FootLock::default(),
@@ -293,9 +297,9 @@ impl Pipeline {
 
     /// Until the next frame, the skeleton of the size estimated (or set) so far.
     fn pose_on_estimate(&mut self) {
+        self.estimate = self.size.estimate(&self.nets.proportions);
         if self.estimate_size {
-            let size = self.size_estimate().size;
-            self.skeleton = self.nets.proportions.skeleton(size);
+            self.skeleton = self.nets.proportions.skeleton(self.estimate.size);
         }
     }
 
@@ -317,7 +321,7 @@ impl Pipeline {
 
     /// The user's size as estimated (or set) so far, and how far to trust it.
     pub fn size_estimate(&self) -> SizeEstimate {
-        self.size.estimate(&self.nets.proportions)
+        self.estimate
     }
 
     /// The size the current skeleton is made for (`None` while the skeleton is the caller's).
@@ -334,7 +338,8 @@ impl Pipeline {
     fn update_size(&mut self, tp: &ThreePoint) {
         let map = &self.nets.proportions;
         self.size.observe(tp, map);
-        let target = self.size.estimate(map).size;
+        self.estimate = self.size.estimate(map);
+        let target = self.estimate.size;
         let size = match self.posed_size {
             None => target,
             Some(s) => BodySize {
