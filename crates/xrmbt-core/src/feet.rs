@@ -5,6 +5,7 @@
 use crate::features::RigidPose;
 use crate::ik::reach;
 use crate::skeleton::{Joint, Skeleton, FOOT_CLEARANCE, NUM_JOINTS};
+use crate::MODEL_RATE_HZ;
 use glam::{Quat, Vec3};
 
 /// When a foot is in contact, when it lifts and how it steps (metres, m/s, model frames).
@@ -49,8 +50,6 @@ impl Default for FootLockConfig {
         }
     }
 }
-
-const MODEL_RATE_HZ: f32 = 60.0;
 
 const LEGS: [[Joint; 4]; 2] = [
     [Joint::LHip, Joint::LKnee, Joint::LAnkle, Joint::LFoot],

@@ -18,6 +18,10 @@ pub mod rng;
 pub mod rotation;
 pub mod skeleton;
 
+/// The networks' frame rate (AGRoL's): motion is resampled to it, display frames are resampled
+/// to it, and every per-frame constant of the runtime is in its frames.
+pub const MODEL_RATE_HZ: f32 = 60.0;
+
 pub use glam;
 pub use heading::HeadingFrame;
 pub use rng::Rng;

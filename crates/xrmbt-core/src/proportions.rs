@@ -147,6 +147,13 @@ impl ProportionMap {
         }
     }
 
+    /// The size of an average build whose standing head joint is at `head_height`, and its
+    /// skeleton's wrist span (what a T-pose of that build would spread the controllers to).
+    pub fn typical_size(&self, head_height: f32) -> (BodySize, f32) {
+        let size = self.size_for(head_height, None);
+        (size, wrist_span(&self.skeleton(size)))
+    }
+
     /// The arm span of an average person of `height`.
     pub fn typical_arm_span(&self, height: f32) -> f32 {
         self.reference.arm_span + self.arm_span_per_height * (height - self.reference.height)
@@ -210,8 +217,8 @@ const MAX_HEAD_TILT_COS: f32 = 0.82; // 35°
 /// A frame counts towards the T-pose spread when both wrists are this close to shoulder
 /// height (head height − 0.25 m).
 const SPREAD_HEIGHT_TOLERANCE_M: f32 = 0.2;
-/// The standing height is fully trusted after this many model frames (3 s at 60 Hz).
-const CONFIDENT_FRAMES: f32 = 180.0;
+/// The standing height is fully trusted after this many model frames (3 s).
+const CONFIDENT_FRAMES: f32 = 3.0 * crate::MODEL_RATE_HZ;
 
 /// The estimate and how far to trust it (0 = a guess from the first frame, 1 = settled or
 /// set by the app).
@@ -271,10 +278,6 @@ impl SizeEstimator {
         self.calibrating = None;
     }
 
-    pub fn fixed_size(&self) -> Option<BodySize> {
-        self.fixed
-    }
-
     /// Take the next `frames` model frames as the user standing straight (arms out, if they
     /// are, for the arm span) and fix the size from them.
     pub fn calibrate(&mut self, frames: u32) {
@@ -307,10 +310,9 @@ impl SizeEstimator {
             c.frames_left -= 1;
             if c.frames_left == 0 {
                 let head_height = c.head_sum / c.frames as f32;
-                let typical = map.size_for(head_height, None);
-                let seen = wrist_span(&map.skeleton(typical));
+                let (_, typical_span) = map.typical_size(head_height);
                 // Wrists spread near the typical span: a T-pose, take its span.
-                let span = (c.widest_spread > 0.9 * seen).then_some(c.widest_spread);
+                let span = (c.widest_spread > 0.9 * typical_span).then_some(c.widest_spread);
                 self.fixed = Some(clamp_size(map.size_for(head_height, span)));
                 self.calibrating = None;
             }
@@ -365,10 +367,9 @@ impl SizeEstimator {
             };
         };
         let head_height = observed / map.observed_head_ratio;
-        let typical = map.size_for(head_height, None);
         // The widest spread seen is a lower bound on the wrist span: wider than the typical
         // span, the arms are longer than typical.
-        let typical_span = wrist_span(&map.skeleton(typical));
+        let (typical, typical_span) = map.typical_size(head_height);
         let seen = self.widest_spread > typical_span;
         let size = if seen {
             map.size_for(head_height, Some(self.widest_spread))

@@ -18,7 +18,7 @@ use xrmbt_core::points::NUM_POINTS;
 use xrmbt_core::proportions::{BodySize, SizeEstimate, SizeEstimator};
 use xrmbt_core::rotation::quat_from_6d;
 use xrmbt_core::skeleton::{Skeleton, NUM_JOINTS};
-use xrmbt_core::Rng;
+use xrmbt_core::{Rng, MODEL_RATE_HZ};
 
 /// One frame in: the 3-point joint poses (after the device → joint offsets) and, when the
 /// depth sensor gave enough body points, exactly P of them in world space with the sensor
@@ -64,7 +64,6 @@ pub const DEFAULT_ONE_EURO: OneEuro = OneEuro {
     beta: 2.0,
 };
 
-const MODEL_RATE_HZ: f32 = 60.0;
 const ONE_EURO_DERIVATIVE_CUTOFF_HZ: f32 = 1.0;
 
 /// The smoothing factor of a first-order low-pass at `cutoff_hz`, sampled at the model rate.
@@ -75,7 +74,7 @@ fn one_euro_alpha(cutoff_hz: f32) -> f32 {
 
 /// α per model frame of the skeleton's approach to a new size estimate (about 1 s), so the
 /// avatar grows and shrinks smoothly as the estimate settles.
-const SIZE_SMOOTHING: f32 = 1.0 / 60.0;
+const SIZE_SMOOTHING: f32 = 1.0 / MODEL_RATE_HZ;
 
 /// α of the output pose's exponential smoothing at 60 Hz (1 = none).
 pub const DEFAULT_OUTPUT_SMOOTHING: f32 = 1.0;

@@ -12,7 +12,7 @@ use xrmbt_core::skeleton::{mirror_local_rotations, Joint, Pose, Skeleton, NUM_JO
 pub const FOOT_CONTACT_HEIGHT: f32 = 0.01;
 
 /// The model rate (AGRoL's).
-pub const MODEL_FPS: f32 = 60.0;
+pub const MODEL_FPS: f32 = xrmbt_core::MODEL_RATE_HZ;
 
 /// Height of the toe-ball ("foot") joint above the sole, added to the rest-pose skeleton
 /// height to get a standing height.
