@@ -4,6 +4,8 @@
 import init, {
   ModelFiles,
   WasmTracker,
+  checkBodySize,
+  checkCalibration,
   createWebGpuTracker,
   jointNames,
   jointParents,
@@ -467,7 +469,7 @@ class BodyTracker {
 
   #read(time) {
     const L = this.#layout;
-    const all = new Float32Array(this.#wasm.memory.buffer, this.#tracker.outputPtr(), L.length);
+    const all = this.#record();
     const n = all[L.pointCount];
     const field = (at, length) => all.slice(at, at + length);
     const s = L.stageMs;
@@ -521,12 +523,7 @@ class BodyTracker {
     if (typeof height !== 'number' || typeof armSpan !== 'number') {
       throw new Error(`xr-mbt: setBodySize expects { height, armSpan } in metres or null, got ${show(size)}`);
     }
-    this.#whenIdle(() => this.#tracker.setBodySize(height, armSpan), () => {
-      // Check now even when the call waits for the GPU: the same rule the wasm applies.
-      if (!(height >= 1 && height <= 2.4 && armSpan >= 0.9 && armSpan <= 2.6)) {
-        throw new Error(`xr-mbt: body size height ${height} m, arm span ${armSpan} m: expected a height in 1–2.4 m and an arm span in 0.9–2.6 m`);
-      }
-    });
+    this.#whenIdle(() => this.#tracker.setBodySize(height, armSpan), () => checkBodySize(height, armSpan));
   }
 
   /**
@@ -535,15 +532,16 @@ class BodyTracker {
    */
   calibrate(seconds = 1.5) {
     if (this.#disposed) throw new Error('xr-mbt: the tracker was disposed');
-    if (typeof seconds !== 'number' || !(seconds >= 0.2 && seconds <= 10)) {
+    if (typeof seconds !== 'number') {
       throw new Error(`xr-mbt: calibrate: ${show(seconds)} s, expected 0.2 to 10 seconds`);
     }
-    this.#whenIdle(() => this.#tracker.calibrate(seconds));
+    this.#whenIdle(() => this.#tracker.calibrate(seconds), () => checkCalibration(seconds));
   }
 
   /** The user's size as the last frame was posed on it: `{ height, armSpan, confidence,
    * armSpanSeen }` (confidence 0: a first guess, 1: settled, calibrated or set). */
   get bodySize() {
+    if (this.#disposed) throw new Error('xr-mbt: the tracker was disposed');
     if (this.#inflight) return this.#body?.size ?? null; // the record is the GPU frame's
     return sizeOf(this.#record(), this.#layout.size);
   }
@@ -551,20 +549,25 @@ class BodyTracker {
   /** The skeleton the last frame was posed on: rest offsets of each joint from its parent
    * (metres, T-pose facing −Z), 22 × (x, y, z). */
   get skeleton() {
+    if (this.#disposed) throw new Error('xr-mbt: the tracker was disposed');
     if (this.#inflight) return this.#body?.offsets ?? null;
     const at = this.#layout.offsets;
     return this.#record().slice(at, at + 3 * JOINT_COUNT);
   }
 
+  /** The wasm output record, viewed in place. */
   #record() {
-    if (this.#disposed) throw new Error('xr-mbt: the tracker was disposed');
     return new Float32Array(this.#wasm.memory.buffer, this.#tracker.outputPtr(), this.#layout.length);
   }
 
   /** Run `apply` now, or after the frame on the GPU when one is in flight (`check` first,
-   * so a bad argument throws at the call either way). */
+   * the wasm's own rule, so a bad argument throws at the call either way). */
   #whenIdle(apply, check = () => {}) {
-    check();
+    try {
+      check();
+    } catch (e) {
+      throw new Error(`xr-mbt: ${e.message ?? e}`);
+    }
     if (this.#inflight) {
       this.#pendingSize = apply;
     } else {

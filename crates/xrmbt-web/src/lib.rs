@@ -58,6 +58,19 @@ impl ModelFiles {
 }
 
 /// The names of the files a model may have, in fetch order.
+/// Throws what `setBodySize(height, armSpan)` would for this size (nothing when it is valid).
+#[wasm_bindgen(js_name = checkBodySize)]
+pub fn check_body_size(height: f32, arm_span: f32) -> Result<(), JsError> {
+    tracker::check_body_size(xrmbt_core::proportions::BodySize { height, arm_span })
+        .map_err(|e| JsError::new(&e.0))
+}
+
+/// Throws what `calibrate(seconds)` would (nothing when it is valid).
+#[wasm_bindgen(js_name = checkCalibration)]
+pub fn check_calibration(seconds: f64) -> Result<(), JsError> {
+    tracker::check_calibration(seconds).map_err(|e| JsError::new(&e.0))
+}
+
 #[wasm_bindgen(js_name = modelFileNames)]
 pub fn model_file_names() -> Vec<String> {
     xrmbt_nn::model::MODEL_FILES

@@ -15,7 +15,7 @@ use xrmbt_nn::pipeline::{FrameInput, FrameOutput, Pipeline};
 use xrmbt_nn::Networks;
 
 /// The networks' frame rate: display frames (72–120 Hz on Quest) are resampled to it.
-pub const MODEL_RATE_HZ: f64 = 60.0;
+pub const MODEL_RATE_HZ: f64 = xrmbt_core::MODEL_RATE_HZ as f64;
 /// A longer pause between frames (hidden tab, lost tracking) starts a new session, and so does
 /// a time this much before the previous frame's (a new clock: a new XR session, or a bad
 /// frame's time far ahead); a frame less far back is out of order and rejected.
@@ -206,6 +206,34 @@ fn matrix(field: &str, m: &[f32; 16]) -> Result<Mat4, TrackError> {
     Ok(m)
 }
 
+/// The check of [`Tracker::set_body_size`], on its own so that the JS side can run it while
+/// the tracker is busy with a GPU frame.
+pub fn check_body_size(s: BodySize) -> Result<(), TrackError> {
+    if s.is_valid() {
+        return Ok(());
+    }
+    let (h, a) = (BodySize::HEIGHT_RANGE, BodySize::ARM_SPAN_RANGE);
+    fail(format!(
+        "body size height {} m, arm span {} m: expected a height in {}–{} m and an arm span in \
+         {}–{} m",
+        s.height, s.arm_span, h.0, h.1, a.0, a.1
+    ))
+}
+
+/// A calibration lasts this long at least and at most (seconds).
+pub const CALIBRATION_SECONDS: (f64, f64) = (0.2, 10.0);
+
+/// The check of [`Tracker::calibrate`] (see [`check_body_size`]).
+pub fn check_calibration(seconds: f64) -> Result<(), TrackError> {
+    let (lo, hi) = CALIBRATION_SECONDS;
+    if (lo..=hi).contains(&seconds) {
+        return Ok(());
+    }
+    fail(format!(
+        "calibrate: {seconds} s, expected {lo} to {hi} seconds"
+    ))
+}
+
 /// A display frame between [`Tracker::begin`] and its model frames.
 #[derive(Clone, Copy, Debug)]
 pub struct DisplayFrame {
@@ -310,14 +338,7 @@ impl Tracker {
     /// from the headset and controllers again.
     pub fn set_body_size(&mut self, size: Option<BodySize>) -> Result<(), TrackError> {
         if let Some(s) = size {
-            if !s.is_valid() {
-                let (h, a) = (BodySize::HEIGHT_RANGE, BodySize::ARM_SPAN_RANGE);
-                return fail(format!(
-                    "body size height {} m, arm span {} m: expected a height in {}–{} m and an \
-                     arm span in {}–{} m",
-                    s.height, s.arm_span, h.0, h.1, a.0, a.1
-                ));
-            }
+            check_body_size(s)?;
         }
         self.pipeline.set_body_size(size);
         self.write_size();
@@ -327,11 +348,7 @@ impl Tracker {
     /// Take the next `seconds` (0.2–10) as the user standing straight, arms out for the arm
     /// span, and fix the size from them.
     pub fn calibrate(&mut self, seconds: f64) -> Result<(), TrackError> {
-        if !(0.2..=10.0).contains(&seconds) {
-            return fail(format!(
-                "calibrate: {seconds} s, expected 0.2 to 10 seconds"
-            ));
-        }
+        check_calibration(seconds)?;
         self.pipeline.calibrate(seconds as f32);
         Ok(())
     }
