@@ -4,6 +4,7 @@
 
 use crate::cli_data::flag;
 use crate::error::{self, Error, Result};
+use crate::plot::{Axes, BLACK};
 use crate::render::Image;
 use crate::train::number;
 use std::collections::BTreeMap;
@@ -561,19 +562,35 @@ fn box_plot(results: &BTreeMap<&str, Vec<ClipResult>>, path: &Path) -> Result<()
         .flatten()
         .map(|r| r.metrics.lower_pe_cm)
         .fold(1.0f32, f32::max);
-    let (w, h) = (120 * actions.len().max(1) + 80, 420);
-    let mut img = Image::new(w, h, [255, 255, 255]);
-    let y_of = |v: f32| 400.0 - v / top * 380.0;
-    img.line((40.0, 400.0), (w as f32 - 20.0, 400.0), [0, 0, 0]);
-    img.line((40.0, 20.0), (40.0, 400.0), [0, 0, 0]);
-    for tick in (0..=(top as i32)).step_by(5) {
-        img.line(
-            (35.0, y_of(tick as f32)),
-            (40.0, y_of(tick as f32)),
-            [0, 0, 0],
-        );
-    }
+    let group = 30.0 * results.len().max(1) as f32 + 40.0;
+    let w = (group as usize * actions.len().max(1) + 100).max(640);
+    let mut img = Image::new(w, 460, [255, 255, 255]);
+    let axes = Axes::in_image(
+        &img,
+        (0.0, actions.len().max(1) as f64),
+        (0.0, top as f64),
+        false,
+    );
+    axes.draw(
+        &mut img,
+        "Lower-body MPJPE per clip (boxes: quartiles, whiskers: range)",
+        "action",
+        "lower-body MPJPE (cm)",
+        false,
+    );
+    let y_of = |v: f32| axes.px(0.0, v as f64).1;
+    let slot = axes.width / actions.len().max(1) as f32;
     for (ai, action) in actions.iter().enumerate() {
+        let centre = axes.left + (ai as f32 + 0.5) * slot;
+        let label_x = centre as i32 - 4 * action.chars().count() as i32;
+        img.text(
+            label_x,
+            (axes.top + axes.height) as i32 + 8,
+            action,
+            1,
+            BLACK,
+        );
+        let first = centre - 15.0 * results.len() as f32;
         for (mi, list) in results.values().enumerate() {
             let mut v: Vec<f32> = list
                 .iter()
@@ -585,7 +602,7 @@ fn box_plot(results: &BTreeMap<&str, Vec<ClipResult>>, path: &Path) -> Result<()
             }
             v.sort_by(f32::total_cmp);
             let q = |f: f32| v[((v.len() - 1) as f32 * f).round() as usize];
-            let x = 60.0 + ai as f32 * 120.0 + mi as f32 * 28.0;
+            let x = first + mi as f32 * 30.0 + 4.0;
             let c = COLORS[mi % COLORS.len()];
             img.line(
                 (x + 10.0, y_of(v[0])),
@@ -595,8 +612,14 @@ fn box_plot(results: &BTreeMap<&str, Vec<ClipResult>>, path: &Path) -> Result<()
             for yy in y_of(q(0.75)) as i32..=y_of(q(0.25)) as i32 {
                 img.line((x, yy as f32), (x + 20.0, yy as f32), c);
             }
-            img.line((x - 2.0, y_of(q(0.5))), (x + 22.0, y_of(q(0.5))), [0, 0, 0]);
+            img.line((x - 2.0, y_of(q(0.5))), (x + 22.0, y_of(q(0.5))), BLACK);
         }
     }
+    let entries: Vec<(&str, [u8; 3])> = results
+        .keys()
+        .enumerate()
+        .map(|(i, name)| (*name, COLORS[i % COLORS.len()]))
+        .collect();
+    axes.legend(&mut img, &entries);
     img.save_png(path)
 }

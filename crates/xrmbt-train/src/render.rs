@@ -52,6 +52,48 @@ impl Image {
         }
     }
 
+    /// `text` in an 8 × 8 pixel font scaled by `scale`, its top-left corner at (x, y) (ASCII
+    /// and Latin-1; other characters draw as blanks).
+    pub fn text(&mut self, x: i32, y: i32, text: &str, scale: i32, c: [u8; 3]) {
+        use font8x8::legacy::{BASIC_LEGACY, LATIN_LEGACY};
+        for (i, ch) in text.chars().enumerate() {
+            let code = ch as usize;
+            let glyph = match code {
+                0..=127 => BASIC_LEGACY[code],
+                0xA0..=0xFF => LATIN_LEGACY[code - 0xA0],
+                _ => [0; 8],
+            };
+            let left = x + i as i32 * 8 * scale;
+            for (row, bits) in glyph.iter().enumerate() {
+                for col in 0..8 {
+                    if bits & (1 << col) != 0 {
+                        for dy in 0..scale {
+                            for dx in 0..scale {
+                                self.put(left + col * scale + dx, y + row as i32 * scale + dy, c);
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    /// `text` turned to read bottom to top (a y axis title), within the 8-pixel-wide column
+    /// from x, starting at y.
+    pub fn text_vertical(&mut self, x: i32, y: i32, text: &str, c: [u8; 3]) {
+        let mut strip = Image::new(text.chars().count() * 8, 8, [255, 255, 255]);
+        strip.text(0, 0, text, 1, c);
+        for r in 0..strip.height {
+            for col in 0..strip.width {
+                let px = strip.rgb[r * strip.width + col];
+                if px != [255, 255, 255] {
+                    // Rotated a quarter turn counter-clockwise: reads bottom to top.
+                    self.put(x + r as i32, y + (strip.width - 1 - col) as i32, px);
+                }
+            }
+        }
+    }
+
     /// Paste `other` with its top-left corner at (x, y).
     pub fn blit(&mut self, other: &Image, x: usize, y: usize) {
         for r in 0..other.height {
