@@ -11,6 +11,10 @@ mkdir -p "$out"
 if [ "$(realpath "$synth")" != "$(realpath "$out")" ]; then
   cp "$synth"/synthesis.json "$synth"/synthesis.safetensors "$out"/
 fi
+# The proportions map ships with the weights; a new directory takes the shipped one.
+if [ ! -f "$out"/proportions.json ]; then
+  cp "${PROPORTIONS:-pkg/models/default/proportions.json}" "$out"/
+fi
 cp "$spcmpe"/spc.json "$spcmpe"/spc.safetensors "$spcmpe"/mpe.json "$spcmpe"/mpe.safetensors "$out"/
 python3 - "$out" "$synth" "$spcmpe" <<'PY'
 import json, os, sys

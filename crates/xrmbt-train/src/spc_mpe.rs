@@ -157,11 +157,11 @@ pub fn terms(
         .forward(Tensor::cat(vec![measured, y.clone(), f, mask3], 2), y);
     let target = tensor(batch.base.motion.clone(), [b, w, MOTION_DIM], device);
     let rot = mse(z.clone(), target);
-    let offsets = tensor(batch.offsets.clone(), [b, 1, NUM_JOINTS, 3], device)
+    let offsets = tensor(batch.base.offsets.clone(), [b, 1, NUM_JOINTS, 3], device)
         .repeat_dim(1, w)
         .reshape([n, NUM_JOINTS, 3]);
     let (rel, rotations) = forward_kinematics(z.reshape([n, MOTION_DIM]), offsets);
-    let head = tensor(batch.head.clone(), [n, 3], device);
+    let head = tensor(batch.base.head.clone(), [n, 3], device);
     let gt_pos = tensor(batch.base.positions.clone(), [n, NUM_JOINTS, 3], device);
     let pos = position_loss(rel.clone(), head.clone(), gt_pos.clone());
     let pos_lower = lower_position_loss(rel.clone(), head.clone(), gt_pos);
@@ -577,6 +577,14 @@ mod tests {
                 sparse: noise(b * w * FEATURE_DIM),
                 motion: noise(b * w * MOTION_DIM),
                 positions: noise(b * w * NUM_JOINTS * 3),
+                offsets: xrmbt_core::Skeleton::default()
+                    .offsets
+                    .iter()
+                    .flat_map(|o| o.to_array())
+                    .cycle()
+                    .take(b * 66)
+                    .collect(),
+                head: noise(b * w * 3),
             },
             points_rel: noise(b * w * NUM_POINTS * 3),
             frame_features: noise(b * w * FEATURE_DIM),
@@ -584,14 +592,6 @@ mod tests {
             one_hot: vec![0.0; b * w * NUM_POINTS * NUM_CLASSES],
             mask: vec![0.0; b * w],
             ik_legs: noise(b * w * LEG_FEATURE_DIM),
-            offsets: xrmbt_core::Skeleton::default()
-                .offsets
-                .iter()
-                .flat_map(|o| o.to_array())
-                .cycle()
-                .take(b * 66)
-                .collect(),
-            head: noise(b * w * 3),
         };
         let surface = RigidSurface {
             joint: vec![0, 4, 15],

@@ -4,8 +4,11 @@
 
 use crate::cli_data::flag;
 use crate::error::{self, Error, Result};
-use crate::model::losses::mse;
+use crate::fit_probe::FitProbe;
+use crate::model::losses::{forward_kinematics, mse, place_on_head};
+use crate::model::normalization::Normalization;
 use crate::model::synthesis::SynthesisNet;
+use crate::plot::{line_chart, Series};
 use crate::render::Image;
 use crate::windows::{Batch, Split};
 use burn::module::Module;
@@ -15,9 +18,12 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 use xrmbt_core::features::FEATURE_DIM;
+use xrmbt_core::metrics::SequenceMetrics;
+use xrmbt_core::skeleton::{HANDS, NUM_JOINTS};
 use xrmbt_core::Rng;
+use xrmbt_core::MODEL_RATE_HZ;
 use xrmbt_nn::config::MOTION_DIM;
-use xrmbt_nn::synthesis::cosine_alphas_cumprod;
+use xrmbt_nn::synthesis::{cosine_alphas_cumprod, Synthesis};
 use xrmbt_nn::{SynthesisConfig, Weights};
 
 #[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
@@ -28,6 +34,105 @@ pub struct RunConfig {
     pub learning_rate: f64,
     pub seed: u64,
     pub data: PathBuf,
+    /// The position terms beside the 6D MSE (all 0 in runs made before they existed).
+    #[serde(default)]
+    pub loss: SynthesisLoss,
+    /// `--normalize`: standardise the input (and a regression network's output) with the
+    /// training windows' statistics, folded into the exported weights.
+    #[serde(default)]
+    pub normalize: bool,
+    /// `--lr-schedule cosine`: the learning rate falls along a half cosine to a tenth of
+    /// `--lr` at `--iters` (constant by default, and in older runs).
+    #[serde(default)]
+    pub cosine_lr: bool,
+}
+
+impl RunConfig {
+    /// The learning rate of step `step`.
+    pub fn learning_rate_at(&self, step: usize) -> f64 {
+        if !self.cosine_lr {
+            return self.learning_rate;
+        }
+        let done = (step as f64 / self.iterations.max(1) as f64).min(1.0);
+        self.learning_rate * (0.1 + 0.45 * (1.0 + (std::f64::consts::PI * done).cos()))
+    }
+}
+
+/// Weights of the synthesis loss's position terms, each against the 6D rotation MSE
+/// (`--pos-weight`, `--hand-weight`, `--velocity-weight`). The rotations alone leave the hands
+/// 12–15 cm from the controllers that are the network's input: an error at the shoulder
+/// costs the same as one at the wrist, and nothing says where the chain ends up.
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct SynthesisLoss {
+    /// L_pos: every joint's position (m²) through FK on the window's body, hung from the
+    /// observed head as the runtime hangs it.
+    pub pos: f64,
+    /// The two wrists' positions again (m²).
+    pub hand: f64,
+    /// Joint velocities (m/s, squared) against the ground truth's: the regression variant's
+    /// output jumps between frames without it.
+    pub velocity: f64,
+}
+
+impl SynthesisLoss {
+    fn from_args(args: &[&str]) -> Result<Self> {
+        let loss = Self {
+            pos: number(args, "--pos-weight", 0.0)?,
+            hand: number(args, "--hand-weight", 0.0)?,
+            velocity: number(args, "--velocity-weight", 0.0)?,
+        };
+        for (name, w) in [
+            ("--pos-weight", loss.pos),
+            ("--hand-weight", loss.hand),
+            ("--velocity-weight", loss.velocity),
+        ] {
+            if !(w.is_finite() && w >= 0.0) {
+                return Err(format!("{name} must be a number ≥ 0, got {w}").into());
+            }
+        }
+        Ok(loss)
+    }
+
+    fn uses_positions(&self) -> bool {
+        self.pos > 0.0 || self.hand > 0.0 || self.velocity > 0.0
+    }
+
+    /// The whole loss of predicted clean motion `pred` `[B, W, 132]` on `batch`.
+    pub fn of(&self, pred: Tensor<3>, target: Tensor<3>, batch: &Batch) -> Tensor<1> {
+        let rot = mse(pred.clone(), target);
+        if !self.uses_positions() {
+            return rot;
+        }
+        let device = pred.device();
+        let (b, w) = (batch.size, batch.window);
+        let n = b * w;
+        let offsets = Tensor::<4>::from_data(
+            TensorData::new(batch.offsets.clone(), [b, 1, NUM_JOINTS, 3]),
+            &device,
+        )
+        .repeat_dim(1, w)
+        .reshape([n, NUM_JOINTS, 3]);
+        let (rel, _) = forward_kinematics(pred.reshape([n, MOTION_DIM]), offsets);
+        let head = Tensor::<2>::from_data(TensorData::new(batch.head.clone(), [n, 3]), &device);
+        let placed = place_on_head(rel, head);
+        let truth = to_tensor(batch.positions.clone(), [n, NUM_JOINTS, 3], &device);
+        let mut loss = rot;
+        if self.pos > 0.0 {
+            loss = loss + mse(placed.clone(), truth.clone()) * self.pos as f32;
+        }
+        if self.hand > 0.0 {
+            let hands = |t: Tensor<3>| t.narrow(1, HANDS[0], HANDS.len());
+            loss = loss + mse(hands(placed.clone()), hands(truth.clone())) * self.hand as f32;
+        }
+        if self.velocity > 0.0 && w > 1 {
+            let velocity = |t: Tensor<3>| {
+                let t = t.reshape([b, w, NUM_JOINTS * 3]);
+                (t.clone().narrow(1, 1, w - 1) - t.narrow(1, 0, w - 1)) * MODEL_RATE_HZ
+            };
+            loss = loss + mse(velocity(placed), velocity(truth)) * self.velocity as f32;
+        }
+        loss
+    }
 }
 
 /// Progress of a run, saved with its checkpoint.
@@ -293,7 +398,8 @@ pub fn synthesis(args: &[&str]) -> Result<()> {
     let (mut model, mut optim) = ckpt.resume(&state, fresh, AdamConfig::new().init())?;
     let alphas = cosine_alphas_cumprod(c.diffusion_steps);
     let log_path = out.join("log.csv");
-    let header = "step,train_loss,val_loss,elapsed_s";
+    let header = "step,train_loss,val_loss,elapsed_s,train_mpjre_deg,train_hand_cm,\
+                  train_lower_cm,train_mpjpe_cm,val_mpjre_deg,val_hand_cm,val_lower_cm,val_mpjpe_cm";
     let mut log = open_log(&log_path, header, state.step == 0)?;
     let pace = Pace::start(&state, budget.minutes);
     let mut running = RunningLoss::default();
@@ -304,10 +410,11 @@ pub fn synthesis(args: &[&str]) -> Result<()> {
             .train
             .random_batch(&data.starts, config.batch, c.window, &mut rng);
         let (x_t, sparse, target, emb) = diffusion_inputs(&batch, c, &alphas, &mut rng, &device);
-        let loss = mse(model.forward(x_t, sparse, emb), target);
+        let pred = predict(&model, data.norm.as_ref(), x_t, sparse, emb);
+        let loss = config.loss.of(pred, target, &batch);
         running.add(scalar(loss.clone()));
         let grads = GradientsParams::from_grads(loss.backward(), &model);
-        model = optim.step(config.learning_rate, model, grads);
+        model = optim.step(config.learning_rate_at(state.step), model, grads);
 
         let done = pace.step(&mut state, config.iterations);
         if state.step.is_multiple_of(10) || done {
@@ -315,19 +422,35 @@ pub fn synthesis(args: &[&str]) -> Result<()> {
         }
         if budget.evaluate_at(state.step) || done {
             let val_loss = synthesis_validation_loss(&model, &config, &data, &alphas, &device);
+            let net = Synthesis::load(c, &exported(&model, &data, c)?)
+                .map_err(|e| format!("the trained network does not load: {e}"))?;
+            let (train_fit, val_fit) = data.probe.measure(&net);
+            let fit = |m: &SequenceMetrics| {
+                format!(
+                    "{:.2},{:.2},{:.2},{:.2}",
+                    m.mpjre_deg, m.hand_pe_cm, m.lower_pe_cm, m.mpjpe_cm
+                )
+            };
             let line = format!(
-                "{},{:.6},{:.6},{:.1}",
+                "{},{:.6},{:.6},{:.1},{},{}",
                 state.step,
                 running.mean(),
                 val_loss,
-                state.elapsed_s
+                state.elapsed_s,
+                fit(&train_fit),
+                fit(&val_fit)
+            );
+            eprintln!(
+                "  MPJRE °, hand / lower body / MPJPE cm: train {}, val {}",
+                fit(&train_fit),
+                fit(&val_fit)
             );
             writeln!(log, "{line}").map_err(|e| Error::io(&log_path, e))?;
             running = RunningLoss::default();
         }
         if budget.checkpoint_at(state.step) || done {
             ckpt.save(&model, &optim, &state)?;
-            export_network(&out, "synthesis", &model.to_weights(), c)?;
+            export_network(&out, "synthesis", &exported(&model, &data, c)?, c)?;
             plot(&log_path, &out.join("curves.png"))?;
         }
         if done {
@@ -340,6 +463,31 @@ pub fn synthesis(args: &[&str]) -> Result<()> {
         out.join("synthesis.safetensors").display()
     );
     Ok(())
+}
+
+/// The clean motion the network predicts, through the run's standardisation if it has one.
+fn predict(
+    model: &SynthesisNet,
+    norm: Option<&Normalization>,
+    x_t: Tensor<3>,
+    sparse: Tensor<3>,
+    emb: Tensor<2>,
+) -> Tensor<3> {
+    match norm {
+        Some(n) => n.motion(model.forward(x_t, n.sparse(sparse), emb)),
+        None => model.forward(x_t, sparse, emb),
+    }
+}
+
+/// The weights the runtime loads: the standardisation folded in.
+fn exported(model: &SynthesisNet, data: &SynthesisData, c: &SynthesisConfig) -> Result<Weights> {
+    let weights = model.to_weights();
+    match &data.norm {
+        Some(n) => n
+            .fold(weights, c.latent)
+            .map_err(|e| format!("cannot fold the standardisation in: {e}").into()),
+        None => Ok(weights),
+    }
 }
 
 /// A training step's own random stream (so a resumed run draws the batches it would have).
@@ -371,6 +519,21 @@ fn configure_synthesis(args: &[&str], out: &Path) -> Result<RunConfig> {
             data: PathBuf::from(
                 flag(args, "--data").ok_or("train synthesis needs --data DATASET_DIR")?,
             ),
+            loss: SynthesisLoss::from_args(args)?,
+            normalize: match flag(args, "--normalize").unwrap_or("off") {
+                "on" => true,
+                "off" => false,
+                other => return Err(format!("--normalize: `{other}` is not on or off").into()),
+            },
+            cosine_lr: match flag(args, "--lr-schedule").unwrap_or("constant") {
+                "cosine" => true,
+                "constant" => false,
+                other => {
+                    return Err(
+                        format!("--lr-schedule: `{other}` is not constant or cosine").into(),
+                    )
+                }
+            },
         }
     };
     let lr = config.learning_rate;
@@ -388,6 +551,10 @@ struct SynthesisData {
     starts: Vec<usize>,
     /// Up to 256 validation windows spread over the split.
     val_starts: Vec<usize>,
+    /// 256 windows of each split, measured in cm at every evaluation.
+    probe: FitProbe,
+    /// The standardisation trained with, when the run has one (from 512 training windows).
+    norm: Option<Normalization>,
 }
 
 impl SynthesisData {
@@ -401,11 +568,18 @@ impl SynthesisData {
             let data = config.data.display();
             return Err(format!("no windows of {window} frames in {data}").into());
         }
+        let probe = FitProbe::new(&train, &spread(&starts, 256), &val, &val_starts, window);
+        let norm = config.normalize.then(|| {
+            let sample = train.batch(&spread(&starts, 512), window);
+            Normalization::fit(&sample.sparse, &sample.motion, !config.model.diffusion)
+        });
         Ok(Self {
             train,
             val,
             starts,
             val_starts,
+            probe,
+            norm,
         })
     }
 }
@@ -430,7 +604,8 @@ fn synthesis_validation_loss(
     for chunk in data.val_starts.chunks(config.batch) {
         let batch = data.val.batch(chunk, c.window);
         let (x_t, sparse, target, emb) = diffusion_inputs(&batch, c, alphas, &mut rng, device);
-        total += scalar(mse(model.forward(x_t, sparse, emb), target)) as f64 * chunk.len() as f64;
+        let pred = predict(model, data.norm.as_ref(), x_t, sparse, emb);
+        total += scalar(mse(pred, target)) as f64 * chunk.len() as f64;
     }
     total / data.val_starts.len() as f64
 }
@@ -463,51 +638,70 @@ pub fn export_network(
     error::write_json(&out.join(format!("{name}.json")), config)
 }
 
-/// Train and validation loss against step, log scale, on a 800 × 400 PNG.
+/// The run's curves from its CSV log: training and validation loss against step (log scale)
+/// and, where the log has them, the fit probe's hand and lower-body errors on the training
+/// and validation windows (cm), side by side on one PNG.
 pub fn plot(log: &Path, png: &Path) -> Result<()> {
     let text = error::read_to_string(log)?;
-    let rows: Vec<[f64; 3]> = text
-        .lines()
-        .skip(1)
-        .filter_map(|l| {
-            let f: Vec<f64> = l.split(',').filter_map(|x| x.parse().ok()).collect();
-            (f.len() >= 3).then(|| [f[0], f[1], f[2]])
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap_or("").split(',').collect();
+    let rows: Vec<Vec<f64>> = lines
+        .map(|l| {
+            l.split(',')
+                .map(|x| x.parse().unwrap_or(f64::NAN))
+                .collect()
         })
+        .filter(|r: &Vec<f64>| r.len() == header.len())
         .collect();
-    let mut img = Image::new(800, 400, [255, 255, 255]);
-    if rows.len() >= 2 {
-        let max_step = rows.last().map_or(1.0, |r| r[0]).max(1.0);
-        let ys: Vec<f64> = rows
-            .iter()
-            .flat_map(|r| [r[1], r[2]])
-            .filter(|v| *v > 0.0)
-            .map(f64::log10)
-            .collect();
-        let (lo, hi) = ys
-            .iter()
-            .fold((f64::MAX, f64::MIN), |(a, b), &v| (a.min(v), b.max(v)));
-        let span = (hi - lo).max(1e-3);
-        let to_px = |s: f64, v: f64| {
-            (
-                (40.0 + s / max_step * 740.0) as f32,
-                (380.0 - (v.max(1e-12).log10() - lo) / span * 360.0) as f32,
-            )
-        };
-        img.line((40.0, 380.0), (780.0, 380.0), [0, 0, 0]);
-        img.line((40.0, 20.0), (40.0, 380.0), [0, 0, 0]);
-        for w in rows.windows(2) {
-            img.line(
-                to_px(w[0][0], w[0][1]),
-                to_px(w[1][0], w[1][1]),
-                [30, 90, 230],
-            );
-            img.line(
-                to_px(w[0][0], w[0][2]),
-                to_px(w[1][0], w[1][2]),
-                [230, 60, 30],
-            );
-        }
+    let series = |column: &str, name: &str, color: [u8; 3]| {
+        header.iter().position(|h| *h == column).map(|i| Series {
+            name: name.to_string(),
+            color,
+            points: rows.iter().map(|r| (r[0], r[i])).collect(),
+        })
+    };
+    let (blue, red) = ([30, 90, 230], [230, 60, 30]);
+    let (light_blue, light_red) = ([120, 170, 250], [250, 150, 120]);
+    let losses: Vec<Series> = [
+        series("train_loss", "training loss", blue),
+        series("val_loss", "validation loss", red),
+    ]
+    .into_iter()
+    .flatten()
+    .collect();
+    let left = line_chart(
+        600,
+        420,
+        ["Loss", "Adam step", "loss (log scale)"],
+        true,
+        &losses,
+    );
+    let errors: Vec<Series> = [
+        series("train_lower_cm", "train lower body", blue),
+        series("val_lower_cm", "validation lower body", red),
+        series("train_hand_cm", "train hands", light_blue),
+        series("val_hand_cm", "validation hands", light_red),
+    ]
+    .into_iter()
+    .flatten()
+    .collect();
+    if errors.is_empty() {
+        return left.save_png(png);
     }
+    let right = line_chart(
+        600,
+        420,
+        [
+            "Position error, last frame of 256 windows",
+            "Adam step",
+            "error (cm)",
+        ],
+        false,
+        &errors,
+    );
+    let mut img = Image::new(1200, 420, [255, 255, 255]);
+    img.blit(&left, 0, 0);
+    img.blit(&right, 600, 0);
     img.save_png(png)
 }
 
@@ -548,6 +742,8 @@ mod tests {
             sparse,
             motion,
             positions: vec![0.0; b * w * 66],
+            offsets: vec![0.0; b * 66],
+            head: vec![0.0; b * w * 3],
         };
         let alphas = cosine_alphas_cumprod(c.diffusion_steps);
         let mut model = SynthesisNet::new(&c, &device);

@@ -120,10 +120,6 @@ pub struct DepthBatch {
     pub one_hot: Vec<f32>,
     /// 1 where the frame had depth.
     pub mask: Vec<f32>,
-    /// `[B × 22 × 3]` bone offsets of each window's body.
-    pub offsets: Vec<f32>,
-    /// Observed head joint per frame, heading frame.
-    pub head: Vec<f32>,
     /// `[B × W × LEG_FEATURE_DIM]` the IK baseline's legs per frame.
     pub ik_legs: Vec<f32>,
 }
@@ -134,6 +130,11 @@ pub struct Batch {
     pub sparse: Vec<f32>,
     pub motion: Vec<f32>,
     pub positions: Vec<f32>,
+    /// `[B × 22 × 3]` bone offsets of each window's body.
+    pub offsets: Vec<f32>,
+    /// `[B × W × 3]` the observed head per frame, heading frame (where the losses place the
+    /// predicted head joint, as the runtime does).
+    pub head: Vec<f32>,
 }
 
 impl Split {
@@ -228,8 +229,11 @@ impl Split {
             } else {
                 self.three_point(i)
             };
-            let feats = three_point_features(&prev, &self.three_point(i), &heading);
+            let now = self.three_point(i);
+            let feats = three_point_features(&prev, &now, &heading);
             let row = b * w + k;
+            let head = heading.point_to_local(now.head.position);
+            out.head[row * 3..row * 3 + 3].copy_from_slice(&head.to_array());
             out.sparse[row * FEATURE_DIM..(row + 1) * FEATURE_DIM].copy_from_slice(&feats);
             let f = self.frame(i);
             let m = &mut out.motion[row * MOTION_DIM..(row + 1) * MOTION_DIM];
@@ -253,8 +257,12 @@ impl Split {
             sparse: vec![0.0; n * w * FEATURE_DIM],
             motion: vec![0.0; n * w * MOTION_DIM],
             positions: vec![0.0; n * w * NUM_JOINTS * 3],
+            offsets: Vec::with_capacity(n * NUM_JOINTS * 3),
+            head: vec![0.0; n * w * 3],
         };
         for (b, &s) in starts.iter().enumerate() {
+            out.offsets
+                .extend_from_slice(&self.skeletons[self.sequence_of(s)]);
             self.fill(s, w, b, &mut out);
         }
         out
@@ -278,8 +286,6 @@ impl Split {
             points: vec![0.0; n * w * p * 3],
             one_hot: vec![0.0; n * w * p * NUM_CLASSES],
             mask: vec![0.0; n * w],
-            offsets: Vec::with_capacity(n * NUM_JOINTS * 3),
-            head: vec![0.0; n * w * 3],
             ik_legs: Vec::with_capacity(n * w * LEG_FEATURE_DIM),
             base,
         };
@@ -291,8 +297,6 @@ impl Split {
             offset_of("sensor_pose"),
         );
         for (b, &start) in starts.iter().enumerate() {
-            d.offsets
-                .extend_from_slice(&self.skeletons[self.sequence_of(start)]);
             d.ik_legs.extend_from_slice(
                 &self.ik_legs[start * LEG_FEATURE_DIM..(start + w) * LEG_FEATURE_DIM],
             );
@@ -305,8 +309,6 @@ impl Split {
                     .copy_from_slice(&f[feat..feat + FEATURE_DIM]);
                 let own = self.three_point(start + k).head;
                 let own_heading = HeadingFrame::from_head(own.position, own.rotation);
-                let head = heading.point_to_local(own.position);
-                d.head[row * 3..row * 3 + 3].copy_from_slice(&head.to_array());
                 if f[cnt] < 1.0 {
                     continue;
                 }

@@ -4,5 +4,6 @@
 pub mod layers;
 pub mod losses;
 pub mod mpe;
+pub mod normalization;
 pub mod spc;
 pub mod synthesis;
