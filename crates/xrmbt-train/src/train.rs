@@ -681,6 +681,8 @@ pub fn plot(log: &Path, png: &Path) -> Result<()> {
         series("val_lower_cm", "validation lower body", red),
         series("train_hand_cm", "train hands", light_blue),
         series("val_hand_cm", "validation hands", light_red),
+        // The SPC + MPE trainer's log: its validation joints' position error.
+        series("val_pos_cm", "validation joints", red),
     ]
     .into_iter()
     .flatten()
@@ -691,11 +693,7 @@ pub fn plot(log: &Path, png: &Path) -> Result<()> {
     let right = line_chart(
         600,
         420,
-        [
-            "Position error, last frame of 256 windows",
-            "Adam step",
-            "error (cm)",
-        ],
+        ["Position error", "Adam step", "error (cm)"],
         false,
         &errors,
     );

@@ -149,3 +149,93 @@ fn render_writes_a_two_panel_png() {
     ]);
     assert!(!ok && err.contains("past the clip"), "{err}");
 }
+
+/// Fit first: the whole chain (features, standardisation, the regression synthesis, FK and
+/// the position loss, the export the runtime loads) learns one short walk of a training
+/// subject — MPJRE ≤ 3° and hand PE ≤ 1 cm on the windows of that walk, on the body it was
+/// simulated with, measured by the trainer's probe on the exported network.
+#[test]
+fn the_synthesis_overfits_one_clip() {
+    let Some(m) = mocap() else { return };
+    if xrmbt_sim::anny::find_wheel().is_none() {
+        eprintln!("SKIPPED: no Anny wheel");
+        return;
+    }
+    let root = std::env::temp_dir().join(format!("xrmbt-overfit-{}", std::process::id()));
+    // One walk of training subject 03 (3 s), and one validation clip so the run has a
+    // validation split.
+    let clips = [
+        ("cmu_asfamc/03", "03.asf"),
+        ("cmu_asfamc/03", "03_02.amc"),
+        ("cmu_bvh_daz/08", "08_01.bvh"),
+    ];
+    for (dir, file) in clips {
+        let folder = root.join("mocap").join(dir);
+        std::fs::create_dir_all(&folder).unwrap();
+        std::os::unix::fs::symlink(m.join(dir).join(file), folder.join(file)).unwrap();
+    }
+    let (data, run) = (root.join("data"), root.join("run"));
+    let (ok, _, err) = xrmbt(&[
+        "data",
+        "build",
+        root.join("mocap").to_str().unwrap(),
+        "--out",
+        data.to_str().unwrap(),
+    ]);
+    assert!(ok, "{err}");
+    let iters = "1200";
+    let (ok, _, err) = xrmbt(&[
+        "train",
+        "synthesis",
+        "--data",
+        data.to_str().unwrap(),
+        "--out",
+        run.to_str().unwrap(),
+        "--preset",
+        "regression",
+        "--latent",
+        "96",
+        "--blocks",
+        "4",
+        "--window",
+        "31",
+        "--batch",
+        "32",
+        "--lr",
+        "1e-3",
+        "--lr-schedule",
+        "cosine",
+        "--normalize",
+        "on",
+        "--pos-weight",
+        "10",
+        "--hand-weight",
+        "10",
+        "--iters",
+        iters,
+        "--eval-every",
+        iters,
+    ]);
+    assert!(ok, "{err}");
+    let log = std::fs::read_to_string(run.join("log.csv")).unwrap();
+    let header: Vec<&str> = log.lines().next().unwrap().split(',').collect();
+    let last: Vec<f64> = log
+        .lines()
+        .last()
+        .unwrap()
+        .split(',')
+        .map(|v| v.parse().unwrap())
+        .collect();
+    let column = |name: &str| last[header.iter().position(|h| *h == name).unwrap()];
+    std::fs::remove_dir_all(&root).ok();
+    let (mpjre, hand) = (column("train_mpjre_deg"), column("train_hand_cm"));
+    eprintln!("one clip after {iters} steps: MPJRE {mpjre:.2}°, hand {hand:.2} cm");
+    assert!(
+        mpjre <= 3.0,
+        "MPJRE {mpjre:.2}° on the clip it was trained on"
+    );
+    assert!(
+        hand <= 1.0,
+        "hand PE {hand:.2} cm on the clip it was trained on"
+    );
+}
