@@ -15,7 +15,10 @@ const USAGE: &str = "usage:
   xrmbt data recording FILE.xrmbtrec            check a demo recording, print its summary
   xrmbt train synthesis --data DATASET --out RUN [--preset realtime|paper|regression]
         [--latent D] [--blocks N] [--window W] [--sampling-steps K] [--batch B] [--iters N]
-        [--minutes M] [--lr 3e-4] [--seed S]     pre-train AGRoL's DiffMLP (resumes RUN)
+        [--minutes M] [--lr 3e-4] [--lr-schedule constant|cosine] [--seed S] [--normalize on|off]
+        [--pos-weight W] [--hand-weight W] [--velocity-weight W] [--eval-every N]
+                                               pre-train AGRoL's DiffMLP (resumes RUN)
+  xrmbt train plot RUN                          redraw RUN/curves.png from RUN/log.csv
   xrmbt train spc-mpe --data DATASET --synthesis SYNTH_RUN --out RUN [--batch B] [--iters N]
         [--minutes M] [--mpe-latent D] [--mpe-blocks N] [--spc-encoder 64,128,256]
         [--spc-decoder 128,64] [--spc-feature F] [--pos-weight 0.01] [--ce-weight 0.1] [--spc-weight 0.01]
@@ -43,6 +46,10 @@ fn main() -> ExitCode {
         ["data", "recording", rest @ ..] => recording::inspect(rest),
         ["train", "synthesis", rest @ ..] => train::synthesis(rest),
         ["train", "spc-mpe", rest @ ..] => spc_mpe::train(rest),
+        ["train", "plot", run] => {
+            let run = std::path::Path::new(run);
+            train::plot(&run.join("log.csv"), &run.join("curves.png"))
+        }
         ["eval", rest @ ..] => eval::eval(rest),
         ["track", rest @ ..] => track::track(rest),
         ["--help"] | ["-h"] | ["help"] => {

@@ -13,7 +13,9 @@ use crate::model::losses::{
 };
 use crate::model::mpe::MpeNet;
 use crate::model::spc::SpcNet;
-use crate::train::{export_network, number, open_log, plot, run_dir, spread, step_rng};
+use crate::train::{
+    export_network, number, open_log, plot, run_dir, scheduled_learning_rate, spread, step_rng,
+};
 use crate::train::{Budget, Checkpoint, Pace, RunState, RunningLoss};
 use crate::windows::{DepthBatch, Split, WindowSampler};
 use burn::module::Module;
@@ -72,6 +74,12 @@ pub struct SpcMpeRun {
     /// alike ([`crate::windows::WindowSampler`]).
     #[serde(default)]
     pub balance: f32,
+    /// `--synthesis-noise σ`: each training window's synthesis sample is offset by a Gaussian
+    /// draw of this standard deviation per motion component, the same on every frame of the
+    /// window (a deterministic synthesis gives the MPE its training-set error only, which is
+    /// smaller than on new people; 0: none).
+    #[serde(default)]
+    pub synthesis_noise: f32,
 }
 
 /// The loss terms of one batch (tensors, so the total can be back-propagated).
@@ -123,6 +131,20 @@ pub fn synthesis_samples(net: &Synthesis, batch: &DepthBatch, rng: &mut Rng) -> 
         );
     }
     out
+}
+
+/// Add to every window of `y` `[B × W × 132]` one Gaussian offset of standard deviation
+/// `sigma` per motion component, the same on each of its `w` frames.
+pub fn offset_windows(y: &mut [f32], w: usize, sigma: f32, rng: &mut Rng) {
+    if sigma <= 0.0 {
+        return;
+    }
+    for window in y.chunks_exact_mut(w * MOTION_DIM) {
+        let offset: Vec<f32> = (0..MOTION_DIM).map(|_| sigma * rng.normal()).collect();
+        for frame in window.chunks_exact_mut(MOTION_DIM) {
+            frame.iter_mut().zip(&offset).for_each(|(v, o)| *v += o);
+        }
+    }
 }
 
 /// Forward pass and loss terms for one batch; the PC-loss term needs the body `surface`.
@@ -253,7 +275,8 @@ pub fn train(args: &[&str]) -> Result<()> {
             .map(|_| data.sampler.draw(&mut rng))
             .collect();
         let batch = data.train.depth_batch(&picks, w);
-        let y = synthesis_samples(&data.synthesis, &batch, &mut rng);
+        let mut y = synthesis_samples(&data.synthesis, &batch, &mut rng);
+        offset_windows(&mut y, w, run.synthesis_noise, &mut rng);
         let surface = data.surface.as_ref();
         let loss = terms(&model, &run.spc, &run.mpe, &batch, y, surface, &device);
         let loss = loss.total(&run.weights);
@@ -300,14 +323,9 @@ pub fn train(args: &[&str]) -> Result<()> {
 }
 
 impl SpcMpeRun {
-    /// The learning rate of step `step`: constant, or annealed along half a cosine.
+    /// The learning rate of step `step`: constant, or annealed to zero along half a cosine.
     fn learning_rate_at(&self, step: usize) -> f64 {
-        if self.cosine {
-            let progress = step as f64 / self.iterations as f64;
-            0.5 * self.learning_rate * (1.0 + (std::f64::consts::PI * progress).cos())
-        } else {
-            self.learning_rate
-        }
+        scheduled_learning_rate(self.learning_rate, step, self.iterations, self.cosine, 0.0)
     }
 }
 
@@ -353,6 +371,7 @@ fn configure(args: &[&str], out: &Path) -> Result<SpcMpeRun> {
             seed: number(args, "--seed", 1)?,
             ema: number(args, "--ema", 0.0)?,
             balance: number(args, "--balance", 0.0)?,
+            synthesis_noise: number(args, "--synthesis-noise", 0.0)?,
             cosine: match flag(args, "--lr-schedule").unwrap_or("constant") {
                 "constant" => false,
                 "cosine" => true,
@@ -546,6 +565,24 @@ mod tests {
 
     /// Frames without depth contribute nothing to L_ce, L_spc and the PC-loss; the pose terms
     /// stay finite.
+    /// The synthesis noise moves each window by one offset on all its frames, windows apart.
+    #[test]
+    fn synthesis_noise_is_one_offset_per_window() {
+        let (b, w) = (3, 4);
+        let mut y = vec![0.5f32; b * w * MOTION_DIM];
+        offset_windows(&mut y, w, 0.1, &mut Rng::new(2));
+        let frame = |b: usize, k: usize| &y[(b * w + k) * MOTION_DIM..(b * w + k + 1) * MOTION_DIM];
+        for b in 0..3 {
+            assert!((1..w).all(|k| frame(b, k) == frame(b, 0)));
+        }
+        assert_ne!(frame(0, 0), frame(1, 0));
+        let spread = frame(0, 0).iter().map(|v| (v - 0.5).powi(2)).sum::<f32>() / MOTION_DIM as f32;
+        assert!((0.004..0.02).contains(&spread), "variance {spread}");
+        let mut untouched = vec![0.5f32; w * MOTION_DIM];
+        offset_windows(&mut untouched, w, 0.0, &mut Rng::new(2));
+        assert!(untouched.iter().all(|v| *v == 0.5));
+    }
+
     #[test]
     fn frames_without_depth_only_train_the_pose() {
         let device = Device::flex();

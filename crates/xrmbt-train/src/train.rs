@@ -50,12 +50,30 @@ pub struct RunConfig {
 impl RunConfig {
     /// The learning rate of step `step`.
     pub fn learning_rate_at(&self, step: usize) -> f64 {
-        if !self.cosine_lr {
-            return self.learning_rate;
-        }
-        let done = (step as f64 / self.iterations.max(1) as f64).min(1.0);
-        self.learning_rate * (0.1 + 0.45 * (1.0 + (std::f64::consts::PI * done).cos()))
+        scheduled_learning_rate(
+            self.learning_rate,
+            step,
+            self.iterations,
+            self.cosine_lr,
+            0.1,
+        )
     }
+}
+
+/// The learning rate of step `step` of `iterations`: `base`, or with `cosine` annealed along
+/// half a cosine from `base` to `floor × base` (both trainers' `--lr-schedule cosine`).
+pub fn scheduled_learning_rate(
+    base: f64,
+    step: usize,
+    iterations: usize,
+    cosine: bool,
+    floor: f64,
+) -> f64 {
+    if !cosine {
+        return base;
+    }
+    let done = (step as f64 / iterations.max(1) as f64).min(1.0);
+    base * (floor + (1.0 - floor) * 0.5 * (1.0 + (std::f64::consts::PI * done).cos()))
 }
 
 /// Weights of the synthesis loss's position terms, each against the 6D rotation MSE
@@ -590,7 +608,7 @@ pub fn spread(all: &[usize], n: usize) -> Vec<usize> {
     (0..n).map(|i| all[i * all.len() / n.max(1)]).collect()
 }
 
-/// The diffusion loss on the validation windows, with a fixed noise stream.
+/// The training loss on the validation windows, with a fixed noise stream.
 fn synthesis_validation_loss(
     model: &SynthesisNet,
     config: &RunConfig,
@@ -605,7 +623,8 @@ fn synthesis_validation_loss(
         let batch = data.val.batch(chunk, c.window);
         let (x_t, sparse, target, emb) = diffusion_inputs(&batch, c, alphas, &mut rng, device);
         let pred = predict(model, data.norm.as_ref(), x_t, sparse, emb);
-        total += scalar(mse(pred, target)) as f64 * chunk.len() as f64;
+        let loss = config.loss.of(pred, target, &batch);
+        total += scalar(loss) as f64 * chunk.len() as f64;
     }
     total / data.val_starts.len() as f64
 }
