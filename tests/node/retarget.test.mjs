@@ -97,8 +97,11 @@ test('posing a captured rig allocates no three.js objects and keeps no state bet
   const fresh = rig(tracker.restOffsets);
   applyToSkeleton(fresh.skeleton, bodies.at(-1));
   let worst = 0;
+  // Component by component: angleTo reads a quaternion a few 1e-8 off unit length (the
+  // body's float32 rotations) as 5e-4 rad away from itself.
   posed.skeleton.bones.forEach((bone, j) => {
-    worst = Math.max(worst, bone.quaternion.angleTo(fresh.skeleton.bones[j].quaternion));
+    const other = fresh.skeleton.bones[j].quaternion.toArray();
+    bone.quaternion.toArray().forEach((v, i) => { worst = Math.max(worst, Math.abs(v - other[i])); });
     worst = Math.max(worst, 100 * bone.position.distanceTo(fresh.skeleton.bones[j].position));
   });
   assert.ok(worst < 1e-5, `posed after 30 frames differs from a fresh rig by ${worst}`);
