@@ -13,9 +13,8 @@ use crate::model::losses::{
 };
 use crate::model::mpe::MpeNet;
 use crate::model::spc::SpcNet;
-use crate::train::{
-    export_network, number, open_log, plot, run_dir, scheduled_learning_rate, spread, step_rng,
-};
+use crate::train::{cosine_schedule, export_network, number, open_log, plot, run_dir};
+use crate::train::{scheduled_learning_rate, spread, step_rng};
 use crate::train::{Budget, Checkpoint, Pace, RunState, RunningLoss};
 use crate::windows::{DepthBatch, Split, WindowSampler};
 use burn::module::Module;
@@ -372,15 +371,7 @@ fn configure(args: &[&str], out: &Path) -> Result<SpcMpeRun> {
             ema: number(args, "--ema", 0.0)?,
             balance: number(args, "--balance", 0.0)?,
             synthesis_noise: number(args, "--synthesis-noise", 0.0)?,
-            cosine: match flag(args, "--lr-schedule").unwrap_or("constant") {
-                "constant" => false,
-                "cosine" => true,
-                other => {
-                    return Err(
-                        format!("--lr-schedule: `{other}` is not constant or cosine").into(),
-                    )
-                }
-            },
+            cosine: cosine_schedule(args)?,
             weights: LossWeights {
                 rot: 1.0,
                 pos: number(args, "--pos-weight", 0.01)?,

@@ -60,6 +60,15 @@ impl RunConfig {
     }
 }
 
+/// `--lr-schedule constant|cosine` (default constant): whether the run anneals along a cosine.
+pub fn cosine_schedule(args: &[&str]) -> Result<bool> {
+    match flag(args, "--lr-schedule").unwrap_or("constant") {
+        "constant" => Ok(false),
+        "cosine" => Ok(true),
+        other => Err(format!("--lr-schedule: `{other}` is not constant or cosine").into()),
+    }
+}
+
 /// The learning rate of step `step` of `iterations`: `base`, or with `cosine` annealed along
 /// half a cosine from `base` to `floor × base` (both trainers' `--lr-schedule cosine`).
 pub fn scheduled_learning_rate(
@@ -543,15 +552,7 @@ fn configure_synthesis(args: &[&str], out: &Path) -> Result<RunConfig> {
                 "off" => false,
                 other => return Err(format!("--normalize: `{other}` is not on or off").into()),
             },
-            cosine_lr: match flag(args, "--lr-schedule").unwrap_or("constant") {
-                "cosine" => true,
-                "constant" => false,
-                other => {
-                    return Err(
-                        format!("--lr-schedule: `{other}` is not constant or cosine").into(),
-                    )
-                }
-            },
+            cosine_lr: cosine_schedule(args)?,
         }
     };
     let lr = config.learning_rate;
