@@ -14,7 +14,9 @@ use crate::model::losses::{
 use crate::model::mpe::MpeNet;
 use crate::model::spc::SpcNet;
 use crate::train::{cosine_schedule, export_network, number, open_log, plot, run_dir};
-use crate::train::{scheduled_learning_rate, spread, step_rng};
+use crate::train::{
+    frame_offsets, observed_head, scheduled_learning_rate, spread, step_rng, tensor,
+};
 use crate::train::{Budget, Checkpoint, Pace, RunState, RunningLoss};
 use crate::windows::{DepthBatch, Split, WindowSampler};
 use burn::module::Module;
@@ -111,10 +113,6 @@ impl Terms {
     }
 }
 
-fn tensor<const D: usize>(v: Vec<f32>, shape: [usize; D], device: &Device) -> Tensor<D> {
-    Tensor::from_data(TensorData::new(v, shape), device)
-}
-
 /// Fresh synthesis samples `[B × W × 132]` for the batch's sparse windows.
 pub fn synthesis_samples(net: &Synthesis, batch: &DepthBatch, rng: &mut Rng) -> Vec<f32> {
     let w = batch.base.window;
@@ -178,11 +176,9 @@ pub fn terms(
         .forward(Tensor::cat(vec![measured, y.clone(), f, mask3], 2), y);
     let target = tensor(batch.base.motion.clone(), [b, w, MOTION_DIM], device);
     let rot = mse(z.clone(), target);
-    let offsets = tensor(batch.base.offsets.clone(), [b, 1, NUM_JOINTS, 3], device)
-        .repeat_dim(1, w)
-        .reshape([n, NUM_JOINTS, 3]);
+    let offsets = frame_offsets(&batch.base, device);
     let (rel, rotations) = forward_kinematics(z.reshape([n, MOTION_DIM]), offsets);
-    let head = tensor(batch.base.head.clone(), [n, 3], device);
+    let head = observed_head(&batch.base, device);
     let gt_pos = tensor(batch.base.positions.clone(), [n, NUM_JOINTS, 3], device);
     let pos = position_loss(rel.clone(), head.clone(), gt_pos.clone());
     let pos_lower = lower_position_loss(rel.clone(), head.clone(), gt_pos);
@@ -554,8 +550,6 @@ mod tests {
     use super::*;
     use crate::windows::Batch;
 
-    /// Frames without depth contribute nothing to L_ce, L_spc and the PC-loss; the pose terms
-    /// stay finite.
     /// The synthesis noise moves each window by one offset on all its frames, windows apart.
     #[test]
     fn synthesis_noise_is_one_offset_per_window() {
@@ -574,6 +568,8 @@ mod tests {
         assert!(untouched.iter().all(|v| *v == 0.5));
     }
 
+    /// Frames without depth contribute nothing to L_ce, L_spc and the PC-loss; the pose terms
+    /// stay finite.
     #[test]
     fn frames_without_depth_only_train_the_pose() {
         let device = Device::flex();

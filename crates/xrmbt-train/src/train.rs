@@ -133,16 +133,10 @@ impl SynthesisLoss {
         let device = pred.device();
         let (b, w) = (batch.size, batch.window);
         let n = b * w;
-        let offsets = Tensor::<4>::from_data(
-            TensorData::new(batch.offsets.clone(), [b, 1, NUM_JOINTS, 3]),
-            &device,
-        )
-        .repeat_dim(1, w)
-        .reshape([n, NUM_JOINTS, 3]);
+        let offsets = frame_offsets(batch, &device);
         let (rel, _) = forward_kinematics(pred.reshape([n, MOTION_DIM]), offsets);
-        let head = Tensor::<2>::from_data(TensorData::new(batch.head.clone(), [n, 3]), &device);
-        let placed = place_on_head(rel, head);
-        let truth = to_tensor(batch.positions.clone(), [n, NUM_JOINTS, 3], &device);
+        let placed = place_on_head(rel, observed_head(batch, &device));
+        let truth = tensor(batch.positions.clone(), [n, NUM_JOINTS, 3], &device);
         let mut loss = rot;
         if self.pos > 0.0 {
             loss = loss + mse(placed.clone(), truth.clone()) * self.pos as f32;
@@ -257,8 +251,21 @@ pub fn number<T: std::str::FromStr>(args: &[&str], name: &str, default: T) -> Re
     })
 }
 
-fn to_tensor(v: Vec<f32>, shape: [usize; 3], device: &Device) -> Tensor<3> {
+pub fn tensor<const D: usize>(v: Vec<f32>, shape: [usize; D], device: &Device) -> Tensor<D> {
     Tensor::from_data(TensorData::new(v, shape), device)
+}
+
+/// Every frame's bone offsets `[B·W, 22, 3]`: each window's body, repeated over its frames.
+pub fn frame_offsets(batch: &Batch, device: &Device) -> Tensor<3> {
+    let (b, w) = (batch.size, batch.window);
+    tensor(batch.offsets.clone(), [b, 1, NUM_JOINTS, 3], device)
+        .repeat_dim(1, w)
+        .reshape([b * w, NUM_JOINTS, 3])
+}
+
+/// The observed head of every frame `[B·W, 3]` (where the losses hang the predicted body).
+pub fn observed_head(batch: &Batch, device: &Device) -> Tensor<2> {
+    tensor(batch.head.clone(), [batch.size * batch.window, 3], device)
 }
 
 /// Noisy inputs, targets and timestep embeddings for one batch.
@@ -284,9 +291,9 @@ fn diffusion_inputs(
         }
     }
     (
-        to_tensor(x_t, [b, w, MOTION_DIM], device),
-        to_tensor(batch.sparse.clone(), [b, w, FEATURE_DIM], device),
-        to_tensor(batch.motion.clone(), [b, w, MOTION_DIM], device),
+        tensor(x_t, [b, w, MOTION_DIM], device),
+        tensor(batch.sparse.clone(), [b, w, FEATURE_DIM], device),
+        tensor(batch.motion.clone(), [b, w, MOTION_DIM], device),
         SynthesisNet::embed_timesteps(&steps, c.latent, device),
     )
 }
@@ -447,9 +454,17 @@ pub fn synthesis(args: &[&str]) -> Result<()> {
         if state.step.is_multiple_of(10) || done {
             pace.print(&state, config.iterations, running.mean());
         }
-        if budget.evaluate_at(state.step) || done {
+        let (evaluate, checkpoint) = (
+            budget.evaluate_at(state.step) || done,
+            budget.checkpoint_at(state.step) || done,
+        );
+        // The runtime's weights, folded once for the probe and the export alike.
+        let weights = (evaluate || checkpoint)
+            .then(|| exported(&model, &data, c))
+            .transpose()?;
+        if let (true, Some(weights)) = (evaluate, &weights) {
             let val_loss = synthesis_validation_loss(&model, &config, &data, &alphas, &device);
-            let net = Synthesis::load(c, &exported(&model, &data, c)?)
+            let net = Synthesis::load(c, weights)
                 .map_err(|e| format!("the trained network does not load: {e}"))?;
             let (train_fit, val_fit) = data.probe.measure(&net);
             let fit = |m: &SequenceMetrics| {
@@ -475,9 +490,9 @@ pub fn synthesis(args: &[&str]) -> Result<()> {
             writeln!(log, "{line}").map_err(|e| Error::io(&log_path, e))?;
             running = RunningLoss::default();
         }
-        if budget.checkpoint_at(state.step) || done {
+        if let (true, Some(weights)) = (checkpoint, &weights) {
             ckpt.save(&model, &optim, &state)?;
-            export_network(&out, "synthesis", &exported(&model, &data, c)?, c)?;
+            export_network(&out, "synthesis", weights, c)?;
             plot(&log_path, &out.join("curves.png"))?;
         }
         if done {
