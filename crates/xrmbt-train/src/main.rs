@@ -22,6 +22,8 @@ const USAGE: &str = "usage:
   xrmbt train spc-mpe --data DATASET --synthesis SYNTH_RUN --out RUN [--batch B] [--iters N]
         [--minutes M] [--mpe-latent D] [--mpe-blocks N] [--spc-encoder 64,128,256]
         [--spc-decoder 128,64] [--spc-feature F] [--pos-weight 0.01] [--ce-weight 0.1] [--spc-weight 0.01]
+        [--lr 3e-4] [--lr-schedule constant|cosine] [--seed S] [--normalize on|off] [--ik-legs]
+        [--balance 0..1] [--synthesis-noise S] [--pc-weight W] [--ema D]
                                                SPC + MPE on the frozen synthesis (resumes RUN)
   xrmbt eval --weights DIR --mocap DIR --out results.json [--action-table] [--split train|validation|test] [--subjects a,b]
         [--max-frames N] [--seed S] [--residual-smoothing A]   IK baseline, AGRoL and XR-MBT on simulated headsets

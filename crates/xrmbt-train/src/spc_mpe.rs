@@ -12,8 +12,11 @@ use crate::model::losses::{
     position_loss, spc_loss, RigidSurface,
 };
 use crate::model::mpe::MpeNet;
+use crate::model::normalization::DepthNormalization;
 use crate::model::spc::SpcNet;
-use crate::train::{cosine_schedule, export_network, number, open_log, plot, run_dir};
+use crate::train::{
+    cosine_schedule, export_network, normalize_flag, number, open_log, plot, run_dir,
+};
 use crate::train::{
     frame_offsets, observed_head, scheduled_learning_rate, spread, step_rng, tensor,
 };
@@ -81,6 +84,20 @@ pub struct SpcMpeRun {
     /// smaller than on new people; 0: none).
     #[serde(default)]
     pub synthesis_noise: f32,
+    /// `--normalize on`: standardise SPC's 3-point input and the MPE's measured part and
+    /// synthesis pose ([`DepthNormalization`], folded in at export).
+    #[serde(default)]
+    pub normalize: bool,
+}
+
+/// What the loss terms need besides the model and the batch.
+pub struct TermsSetup<'a> {
+    pub spc: &'a SpcConfig,
+    pub mpe: &'a MpeConfig,
+    /// The PC-loss's body; without it the PC-loss term is zero.
+    pub surface: Option<&'a RigidSurface>,
+    /// The inputs' standardisation when the run has one.
+    pub norm: Option<&'a DepthNormalization>,
 }
 
 /// The loss terms of one batch (tensors, so the total can be back-propagated).
@@ -144,16 +161,15 @@ pub fn offset_windows(y: &mut [f32], w: usize, sigma: f32, rng: &mut Rng) {
     }
 }
 
-/// Forward pass and loss terms for one batch; the PC-loss term needs the body `surface`.
+/// Forward pass and loss terms for one batch.
 pub fn terms(
     model: &SpcMpe,
-    spc: &SpcConfig,
-    mpe: &MpeConfig,
+    setup: &TermsSetup,
     batch: &DepthBatch,
     y: Vec<f32>,
-    surface: Option<&RigidSurface>,
     device: &Device,
 ) -> Terms {
+    let (spc, mpe) = (setup.spc, setup.mpe);
     let (b, w, p) = (batch.base.size, batch.base.window, NUM_POINTS);
     let n = b * w;
     let points_rel = tensor(batch.points_rel.clone(), [b, w, p, 3], device);
@@ -169,11 +185,18 @@ pub fn terms(
     let mask3 = tensor(batch.mask.clone(), [b, w, 1], device);
     let mask = tensor(batch.mask.clone(), [n], device);
     let frame_features = tensor(batch.frame_features.clone(), [b, w, FEATURE_DIM], device);
-    let out = model.spc.forward(spc, points_rel, frame_features);
+    let three_point = match setup.norm {
+        Some(n) => n.three_point.apply(frame_features),
+        None => frame_features,
+    };
+    let out = model.spc.forward(spc, points_rel, three_point);
     let f = out.feature * mask3.clone();
-    let z = model
-        .mpe
-        .forward(Tensor::cat(vec![measured, y.clone(), f, mask3], 2), y);
+    let input = Tensor::cat(vec![measured, y.clone(), f, mask3], 2);
+    let input = match setup.norm {
+        Some(n) => n.mpe_input.apply(input),
+        None => input,
+    };
+    let z = model.mpe.forward(input, y);
     let target = tensor(batch.base.motion.clone(), [b, w, MOTION_DIM], device);
     let rot = mse(z.clone(), target);
     let offsets = frame_offsets(&batch.base, device);
@@ -196,7 +219,7 @@ pub fn terms(
         placed.clone(),
         mask.clone(),
     );
-    let pc = match surface {
+    let pc = match setup.surface {
         Some(surface) => {
             // The newest PC_FRAMES of every window; the surface hangs from the placed joints.
             let k = PC_FRAMES.min(w);
@@ -272,8 +295,7 @@ pub fn train(args: &[&str]) -> Result<()> {
         let batch = data.train.depth_batch(&picks, w);
         let mut y = synthesis_samples(&data.synthesis, &batch, &mut rng);
         offset_windows(&mut y, w, run.synthesis_noise, &mut rng);
-        let surface = data.surface.as_ref();
-        let loss = terms(&model, &run.spc, &run.mpe, &batch, y, surface, &device);
+        let loss = terms(&model, &data.setup(&run), &batch, y, &device);
         let loss = loss.total(&run.weights);
         running.add(scalar(loss.clone()));
         let grads = GradientsParams::from_grads(loss.backward(), &model);
@@ -306,7 +328,7 @@ pub fn train(args: &[&str]) -> Result<()> {
         }
         if budget.checkpoint_at(state.step) || done {
             ckpt.save(&model, &optim, &state)?;
-            save(&out, &ckpt, &run, &model, averages.as_ref())?;
+            save(&out, &ckpt, &run, &data, &model, averages.as_ref())?;
             plot(&log_path, &out.join("curves.png"))?;
         }
         if done {
@@ -368,6 +390,7 @@ fn configure(args: &[&str], out: &Path) -> Result<SpcMpeRun> {
             balance: number(args, "--balance", 0.0)?,
             synthesis_noise: number(args, "--synthesis-noise", 0.0)?,
             cosine: cosine_schedule(args)?,
+            normalize: normalize_flag(args)?,
             weights: LossWeights {
                 rot: 1.0,
                 pos: number(args, "--pos-weight", 0.01)?,
@@ -398,6 +421,8 @@ struct SpcMpeData {
     /// Up to 64 validation windows spread over the split.
     val_starts: Vec<usize>,
     surface: Option<RigidSurface>,
+    /// The inputs' standardisation, when the run has one (from 512 training windows).
+    norm: Option<DepthNormalization>,
 }
 
 impl SpcMpeData {
@@ -419,6 +444,13 @@ impl SpcMpeData {
             let data = run.data.display();
             return Err(format!("no windows of {w} frames in {data}").into());
         }
+        let norm = run.normalize.then(|| {
+            let starts = spread(&train.window_starts(w), 512);
+            let batch = train.depth_batch(&starts, w);
+            let y = synthesis_samples(&synthesis, &batch, &mut Rng::new(999));
+            let measured = measured_rows(&batch, &run.mpe);
+            DepthNormalization::fit(&batch.frame_features, &measured, &y, &run.mpe)
+        });
         Ok(Self {
             synthesis,
             train,
@@ -426,8 +458,34 @@ impl SpcMpeData {
             sampler,
             val_starts,
             surface: pc_surface(run)?,
+            norm,
         })
     }
+
+    fn setup<'a>(&'a self, run: &'a SpcMpeRun) -> TermsSetup<'a> {
+        TermsSetup {
+            spc: &run.spc,
+            mpe: &run.mpe,
+            surface: self.surface.as_ref(),
+            norm: self.norm.as_ref(),
+        }
+    }
+}
+
+/// The MPE's measured part of every frame of `batch`, `[B·W × measured_dim]`: the 3-point
+/// features, then the IK legs if it reads them.
+fn measured_rows(batch: &DepthBatch, c: &MpeConfig) -> Vec<f32> {
+    if !c.ik_legs {
+        return batch.base.sparse.clone();
+    }
+    let legs = batch.ik_legs.chunks_exact(LEG_FEATURE_DIM);
+    batch
+        .base
+        .sparse
+        .chunks_exact(FEATURE_DIM)
+        .zip(legs)
+        .flat_map(|(f, l)| f.iter().chain(l).copied())
+        .collect()
 }
 
 /// The PC-loss's body when the run has one: MakeHuman's average shape (the paper: "a default
@@ -488,8 +546,7 @@ fn validate(model: &SpcMpe, run: &SpcMpeRun, data: &SpcMpeData, device: &Device)
     for chunk in &chunks {
         let batch = data.val.depth_batch(chunk, w);
         let y = synthesis_samples(&data.synthesis, &batch, &mut rng);
-        let surface = data.surface.as_ref();
-        let t = terms(model, &run.spc, &run.mpe, &batch, y, surface, device);
+        let t = terms(model, &data.setup(run), &batch, y, device);
         let parts = [
             scalar(t.total(&run.weights)),
             scalar(t.rot),
@@ -513,6 +570,28 @@ fn validate(model: &SpcMpe, run: &SpcMpeRun, data: &SpcMpeData, device: &Device)
     }
 }
 
+/// Export SPC and MPE into `dir` as the runtime loads them: the standardisation folded in.
+fn export(
+    dir: &Path,
+    run: &SpcMpeRun,
+    data: &SpcMpeData,
+    spc: Weights,
+    mpe: Weights,
+) -> Result<()> {
+    let (spc, mpe) = match &data.norm {
+        Some(n) => {
+            let fold = |e| format!("cannot fold the standardisation in: {e}");
+            (
+                n.fold_spc(spc, &run.spc).map_err(fold)?,
+                n.fold_mpe(mpe, &run.mpe).map_err(fold)?,
+            )
+        }
+        None => (spc, mpe),
+    };
+    export_network(dir, "spc", &spc, &run.spc)?;
+    export_network(dir, "mpe", &mpe, &run.mpe)
+}
+
 /// The weights the runtime loads: the moving averages when the run keeps them (then the last
 /// step's weights go to `last/` beside them, and the averages' sums to the checkpoint), else
 /// the last step's.
@@ -520,6 +599,7 @@ fn save(
     out: &Path,
     ckpt: &Checkpoint,
     run: &SpcMpeRun,
+    data: &SpcMpeData,
     model: &SpcMpe,
     averages: Option<&[WeightAverage; 2]>,
 ) -> Result<()> {
@@ -535,14 +615,13 @@ fn save(
             }
             let last = out.join("last");
             error::create_dir_all(&last)?;
-            export_network(&last, "spc", &model.spc.to_weights(), &run.spc)?;
-            export_network(&last, "mpe", &model.mpe.to_weights(), &run.mpe)?;
+            let (s, m) = (model.spc.to_weights(), model.mpe.to_weights());
+            export(&last, run, data, s, m)?;
             (spc.average(), mpe.average())
         }
         None => (model.spc.to_weights(), model.mpe.to_weights()),
     };
-    export_network(out, "spc", &spc, &run.spc)?;
-    export_network(out, "mpe", &mpe, &run.mpe)
+    export(out, run, data, spc, mpe)
 }
 
 #[cfg(test)]
@@ -622,15 +701,13 @@ mod tests {
             local: vec![[0.1, 0.0, 0.0], [0.0, -0.2, 0.0], [0.0, 0.1, 0.0]],
         };
         let y = noise(b * w * MOTION_DIM);
-        let t = terms(
-            &model,
-            &spc,
-            &mpe,
-            &batch,
-            y.clone(),
-            Some(&surface),
-            &device,
-        );
+        let setup = TermsSetup {
+            spc: &spc,
+            mpe: &mpe,
+            surface: Some(&surface),
+            norm: None,
+        };
+        let t = terms(&model, &setup, &batch, y.clone(), &device);
         assert_eq!(scalar(t.ce), 0.0);
         assert_eq!(scalar(t.spc), 0.0);
         assert_eq!(scalar(t.pc), 0.0);
@@ -641,7 +718,7 @@ mod tests {
             mask: vec![1.0; b * w],
             ..batch
         };
-        let pc = scalar(terms(&model, &spc, &mpe, &seen, y, Some(&surface), &device).pc);
+        let pc = scalar(terms(&model, &setup, &seen, y, &device).pc);
         assert!(pc.is_finite() && pc > 0.0, "{pc}");
     }
 }

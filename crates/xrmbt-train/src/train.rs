@@ -69,6 +69,15 @@ pub fn cosine_schedule(args: &[&str]) -> Result<bool> {
     }
 }
 
+/// `--normalize on|off` (default off): whether the run standardises its networks' inputs.
+pub fn normalize_flag(args: &[&str]) -> Result<bool> {
+    match flag(args, "--normalize").unwrap_or("off") {
+        "on" => Ok(true),
+        "off" => Ok(false),
+        other => Err(format!("--normalize: `{other}` is not on or off").into()),
+    }
+}
+
 /// The learning rate of step `step` of `iterations`: `base`, or with `cosine` annealed along
 /// half a cosine from `base` to `floor × base` (both trainers' `--lr-schedule cosine`).
 pub fn scheduled_learning_rate(
@@ -562,11 +571,7 @@ fn configure_synthesis(args: &[&str], out: &Path) -> Result<RunConfig> {
                 flag(args, "--data").ok_or("train synthesis needs --data DATASET_DIR")?,
             ),
             loss: SynthesisLoss::from_args(args)?,
-            normalize: match flag(args, "--normalize").unwrap_or("off") {
-                "on" => true,
-                "off" => false,
-                other => return Err(format!("--normalize: `{other}` is not on or off").into()),
-            },
+            normalize: normalize_flag(args)?,
             cosine_lr: cosine_schedule(args)?,
         }
     };
