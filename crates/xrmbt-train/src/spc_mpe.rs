@@ -283,8 +283,31 @@ pub fn train(args: &[&str]) -> Result<()> {
     let (mut model, mut optim) = ckpt.resume(&state, fresh, AdamConfig::new().init())?;
     let mut averages = resume_averages(&run, &ckpt, &state)?;
     let log_path = out.join("log.csv");
-    let header = "step,train_loss,val_loss,val_rot,val_pos_cm,val_ce,val_spc,elapsed_s,val_pc_cm";
+    let header = "step,train_loss,val_loss,val_rot,val_pos_cm,val_ce,val_spc,elapsed_s,val_pc_cm,\
+                  val_lower_cm,train_pos_cm,train_lower_cm";
     let mut log = open_log(&log_path, header, state.step == 0)?;
+    let mut write_line = |step: usize, train_loss: f64, elapsed_s: f64, model: &SpcMpe| {
+        let v = validate(model, &run, &data, &data.val, &data.val_starts, &device);
+        let t = validate(model, &run, &data, &data.train, &data.train_starts, &device);
+        let line = format!(
+            "{step},{train_loss:.6},{:.6},{:.6},{:.3},{:.5},{:.5},{elapsed_s:.1},{:.3},{:.3},{:.3},{:.3}",
+            v.total,
+            v.rot,
+            100.0 * v.pos.sqrt(),
+            v.ce,
+            v.spc,
+            100.0 * v.pc,
+            100.0 * v.pos_lower.sqrt(),
+            100.0 * t.pos.sqrt(),
+            100.0 * t.pos_lower.sqrt(),
+        );
+        writeln!(log, "{line}").map_err(|e| Error::io(&log_path, e))
+    };
+    if state.step == 0 {
+        // Before the first step the MPE's residual is zero: this line is the synthesis alone,
+        // the baseline the curves must go below (no training loss yet: NaN).
+        write_line(0, f64::NAN, 0.0, &model)?;
+    }
     let pace = Pace::start(&state, budget.minutes);
     let mut running = RunningLoss::default();
     while state.step < run.iterations {
@@ -310,20 +333,7 @@ pub fn train(args: &[&str]) -> Result<()> {
             pace.print(&state, run.iterations, running.mean());
         }
         if budget.evaluate_at(state.step) || done {
-            let v = validate(&model, &run, &data, &device);
-            let line = format!(
-                "{},{:.6},{:.6},{:.6},{:.3},{:.5},{:.5},{:.1},{:.3}",
-                state.step,
-                running.mean(),
-                v.total,
-                v.rot,
-                100.0 * v.pos.sqrt(),
-                v.ce,
-                v.spc,
-                state.elapsed_s,
-                100.0 * v.pc
-            );
-            writeln!(log, "{line}").map_err(|e| Error::io(&log_path, e))?;
+            write_line(state.step, running.mean(), state.elapsed_s, &model)?;
             running = RunningLoss::default();
         }
         if budget.checkpoint_at(state.step) || done {
@@ -420,6 +430,9 @@ struct SpcMpeData {
     sampler: WindowSampler,
     /// Up to 64 validation windows spread over the split.
     val_starts: Vec<usize>,
+    /// 64 training windows spread over the split, scored like the validation ones (the
+    /// learning curve's training side).
+    train_starts: Vec<usize>,
     surface: Option<RigidSurface>,
     /// The inputs' standardisation, when the run has one (from 512 training windows).
     norm: Option<DepthNormalization>,
@@ -440,6 +453,7 @@ impl SpcMpeData {
             .sampler(w, run.balance)
             .map_err(|e| Error::content(&run.data, e))?;
         let val_starts = spread(&val.window_starts(w), 64);
+        let train_starts = spread(&train.window_starts(w), 64);
         if val_starts.is_empty() {
             let data = run.data.display();
             return Err(format!("no windows of {w} frames in {data}").into());
@@ -457,6 +471,7 @@ impl SpcMpeData {
             val,
             sampler,
             val_starts,
+            train_starts,
             surface: pc_surface(run)?,
             norm,
         })
@@ -527,30 +542,39 @@ fn resume_averages(
     ]))
 }
 
-/// The validation windows' mean loss terms (rot, pos and pc are squared metres / radians).
+/// Fixed windows' mean loss terms (rot, pos, pos_lower and pc are squared metres / radians).
 struct Validation {
     total: f64,
     rot: f64,
     pos: f64,
+    pos_lower: f64,
     ce: f64,
     spc: f64,
     pc: f64,
 }
 
-/// The loss terms on the validation windows, with a fixed synthesis-noise stream.
-fn validate(model: &SpcMpe, run: &SpcMpeRun, data: &SpcMpeData, device: &Device) -> Validation {
+/// The loss terms on `split`'s windows at `starts`, with a fixed synthesis-noise stream.
+fn validate(
+    model: &SpcMpe,
+    run: &SpcMpeRun,
+    data: &SpcMpeData,
+    split: &Split,
+    starts: &[usize],
+    device: &Device,
+) -> Validation {
     let w = data.synthesis.config.window;
     let mut rng = Rng::new(777);
-    let mut sums = [0.0f64; 6];
-    let chunks: Vec<&[usize]> = data.val_starts.chunks(run.batch).collect();
+    let mut sums = [0.0f64; 7];
+    let chunks: Vec<&[usize]> = starts.chunks(run.batch).collect();
     for chunk in &chunks {
-        let batch = data.val.depth_batch(chunk, w);
+        let batch = split.depth_batch(chunk, w);
         let y = synthesis_samples(&data.synthesis, &batch, &mut rng);
         let t = terms(model, &data.setup(run), &batch, y, device);
         let parts = [
             scalar(t.total(&run.weights)),
             scalar(t.rot),
             scalar(t.pos),
+            scalar(t.pos_lower),
             scalar(t.ce),
             scalar(t.spc),
             scalar(t.pc),
@@ -559,11 +583,12 @@ fn validate(model: &SpcMpe, run: &SpcMpeRun, data: &SpcMpeData, device: &Device)
             *s += v as f64 / chunks.len() as f64;
         }
     }
-    let [total, rot, pos, ce, spc, pc] = sums;
+    let [total, rot, pos, pos_lower, ce, spc, pc] = sums;
     Validation {
         total,
         rot,
         pos,
+        pos_lower,
         ce,
         spc,
         pc,

@@ -721,8 +721,9 @@ pub fn plot(log: &Path, png: &Path) -> Result<()> {
         series("val_lower_cm", "validation lower body", red),
         series("train_hand_cm", "train hands", light_blue),
         series("val_hand_cm", "validation hands", light_red),
-        // The SPC + MPE trainer's log: its validation joints' position error.
-        series("val_pos_cm", "validation joints", red),
+        // The SPC + MPE trainer's log: all joints' position error (RMS per axis).
+        series("train_pos_cm", "train joints", light_blue),
+        series("val_pos_cm", "validation joints", light_red),
     ]
     .into_iter()
     .flatten()
