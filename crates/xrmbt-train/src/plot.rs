@@ -153,10 +153,13 @@ pub fn line_chart(
             .into_iter()
             .fold((f64::MAX, f64::MIN), |(a, b), v| (a.min(v), b.max(v)))
     };
+    // A missing value (NaN: the SPC + MPE log's training loss before the first step) or, on
+    // a log scale, a non-positive one is left out, and so are the segments that end on it.
+    let drawable = |p: &(f64, f64)| p.0.is_finite() && p.1.is_finite() && (!log_y || p.1 > 0.0);
     let points: Vec<(f64, f64)> = series
         .iter()
         .flat_map(|s| s.points.iter().copied())
-        .filter(|p| p.0.is_finite() && p.1.is_finite() && (!log_y || p.1 > 0.0))
+        .filter(drawable)
         .collect();
     let x = span(points.iter().map(|p| p.0).collect());
     let mut y = span(points.iter().map(|p| p.1).collect());
@@ -170,7 +173,11 @@ pub fn line_chart(
     let axes = Axes::in_image(&img, x, y, log_y);
     axes.draw(&mut img, titles[0], titles[1], titles[2], true);
     for s in series {
-        for w in s.points.windows(2) {
+        for w in s
+            .points
+            .windows(2)
+            .filter(|w| drawable(&w[0]) && drawable(&w[1]))
+        {
             img.line(axes.px(w[0].0, w[0].1), axes.px(w[1].0, w[1].1), s.color);
         }
     }
@@ -195,5 +202,13 @@ mod tests {
         let count = |c: [u8; 3]| img.rgb.iter().filter(|p| **p == c).count();
         assert!(count([30, 90, 230]) > 100);
         assert!(count(BLACK) > 500);
+        // A missing value draws no line to it: the chart is the one without it.
+        let gap = [Series {
+            name: "train".into(),
+            color: [30, 90, 230],
+            points: vec![(0.0, 3.0), (100.0, 1.0), (150.0, f64::NAN)],
+        }];
+        let with_gap = line_chart(400, 300, ["title", "step", "cm"], false, &gap);
+        assert_eq!(with_gap.rgb, img.rgb);
     }
 }
