@@ -230,7 +230,7 @@ mod tests {
     use super::*;
     use crate::model::layers::values;
     use crate::model::mpe::MpeNet;
-    use crate::model::spc::SpcNet;
+    use crate::model::spc::{small_config, SpcNet};
     use crate::model::synthesis::SynthesisNet;
     use burn::nn::LinearConfig;
     use xrmbt_core::Rng;
@@ -290,13 +290,7 @@ mod tests {
     #[test]
     fn folded_depth_weights_reproduce_the_standardised_networks() {
         let device = Device::flex();
-        let spc_c = SpcConfig {
-            points: 10,
-            encoder: vec![16, 32, 48],
-            decoder: vec![24, 12],
-            feature: 8,
-            temporal_frames: 3,
-        };
+        let spc_c = small_config();
         let mpe_c = MpeConfig {
             latent: 32,
             blocks: 2,

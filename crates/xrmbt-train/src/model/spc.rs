@@ -111,6 +111,18 @@ impl SpcNet {
     }
 }
 
+/// A small SPC for tests: 10 points, three encoder and two decoder layers.
+#[cfg(test)]
+pub fn small_config() -> SpcConfig {
+    SpcConfig {
+        points: 10,
+        encoder: vec![16, 32, 48],
+        decoder: vec![24, 12],
+        feature: 8,
+        temporal_frames: 3,
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -123,13 +135,7 @@ mod tests {
     #[test]
     fn cpu_inference_matches_the_training_forward() {
         let device = Device::flex();
-        let c = SpcConfig {
-            points: 10,
-            encoder: vec![16, 32, 48],
-            decoder: vec![24, 12],
-            feature: 8,
-            temporal_frames: 3,
-        };
+        let c = small_config();
         let net = SpcNet::new(&c, &device);
         let cpu = Spc::load(&c, &net.to_weights()).unwrap();
         let (w, p) = (5, c.points);
