@@ -76,8 +76,11 @@ fn one_euro_alpha(cutoff_hz: f32) -> f32 {
 /// avatar grows and shrinks smoothly as the estimate settles.
 const SIZE_SMOOTHING: f32 = 1.0 / MODEL_RATE_HZ;
 
-/// α of the output pose's exponential smoothing at 60 Hz (1 = none).
-pub const DEFAULT_OUTPUT_SMOOTHING: f32 = 1.0;
+/// α of the output pose's exponential smoothing at 60 Hz (1 = none). 0.7 since the
+/// regression synthesis (one pass per frame, no fixed-noise sample to steady it): on the
+/// validation subjects it took jitter from 2.41 to 1.73 × the ground truth's for 0.04 cm
+/// MPJPE, a lag of about (1 − α)/α = 0.4 frames (docs/RESULTS.md, "Eleventh round").
+pub const DEFAULT_OUTPUT_SMOOTHING: f32 = 0.7;
 
 /// One model frame between `prepare` and the networks.
 struct PreparedFrame {
@@ -578,13 +581,15 @@ impl Pipeline {
     fn finish(&mut self, frame: &PreparedFrame) -> FrameOutput {
         let mut evidence = [0.0f32; NUM_JOINTS];
         if self.has_depth_networks() {
-            let a = if self.residual_valid {
-                self.residual_smoothing.clamp(0.0, 1.0)
-            } else {
-                1.0 // a new session starts from this frame's residual
-            };
+            let a = self.residual_smoothing.clamp(0.0, 1.0);
             for ((r, z), y) in self.residual.iter_mut().zip(&self.z).zip(&self.last) {
-                *r += a * (z - y - *r);
+                // A new session starts from this frame's residual exactly (r + 1·(x − r)
+                // need not round to x).
+                *r = if self.residual_valid {
+                    *r + a * (z - y - *r)
+                } else {
+                    z - y
+                };
             }
             self.residual_valid = true;
             for (l, r) in self.last.iter_mut().zip(&self.residual) {
@@ -605,13 +610,13 @@ impl Pipeline {
                 .for_each(|e| *e = (*e / (0.1 * p as f32)).min(1.0));
         }
 
-        let a = if self.smoothed_valid {
-            self.output_smoothing.clamp(0.0, 1.0)
-        } else {
-            1.0
-        };
+        let a = self.output_smoothing.clamp(0.0, 1.0);
         for (s, v) in self.smoothed.iter_mut().zip(&self.last) {
-            *s += a * (v - *s);
+            *s = if self.smoothed_valid {
+                *s + a * (v - *s)
+            } else {
+                *v // a new session starts from this frame's pose exactly
+            };
         }
         self.smoothed_valid = true;
         let cur = frame.three_point;
