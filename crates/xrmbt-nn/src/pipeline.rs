@@ -76,11 +76,11 @@ fn one_euro_alpha(cutoff_hz: f32) -> f32 {
 /// avatar grows and shrinks smoothly as the estimate settles.
 const SIZE_SMOOTHING: f32 = 1.0 / MODEL_RATE_HZ;
 
-/// α of the output pose's exponential smoothing at 60 Hz (1 = none). 0.7 since the
-/// regression synthesis (one pass per frame, no fixed-noise sample to steady it): on the
-/// validation subjects it took jitter from 2.41 to 1.73 × the ground truth's for 0.04 cm
-/// MPJPE, a lag of about (1 − α)/α = 0.4 frames (docs/RESULTS.md, "Eleventh round").
-pub const DEFAULT_OUTPUT_SMOOTHING: f32 = 0.7;
+/// α of the output pose's exponential smoothing at 60 Hz (1 = none). Off: 0.7 took the
+/// validation jitter from 2.41 to 1.73 × the ground truth's for 0.04 cm MPJPE, but on the
+/// demo's walk it helped 3-point only more than XR-MBT, leaving depth no gain there
+/// (docs/RESULTS.md, "Eleventh round"; `xrmbt eval --output-smoothing A` measures it).
+pub const DEFAULT_OUTPUT_SMOOTHING: f32 = 1.0;
 
 /// One model frame between `prepare` and the networks.
 struct PreparedFrame {
