@@ -173,14 +173,11 @@ pub fn terms(
     let (b, w, p) = (batch.base.size, batch.base.window, NUM_POINTS);
     let n = b * w;
     let points_rel = tensor(batch.points_rel.clone(), [b, w, p, 3], device);
-    let sparse = tensor(batch.base.sparse.clone(), [b, w, FEATURE_DIM], device);
-    // MPE's measured input: the 3-point features, then the IK legs if it reads them.
-    let measured = if mpe.ik_legs {
-        let legs = tensor(batch.ik_legs.clone(), [b, w, LEG_FEATURE_DIM], device);
-        Tensor::cat(vec![sparse, legs], 2)
-    } else {
-        sparse
-    };
+    let measured = tensor(
+        measured_rows(batch, mpe),
+        [b, w, mpe.measured_dim()],
+        device,
+    );
     let y = tensor(y, [b, w, MOTION_DIM], device);
     let mask3 = tensor(batch.mask.clone(), [b, w, 1], device);
     let mask = tensor(batch.mask.clone(), [n], device);
@@ -453,13 +450,14 @@ impl SpcMpeData {
             .sampler(w, run.balance)
             .map_err(|e| Error::content(&run.data, e))?;
         let val_starts = spread(&val.window_starts(w), 64);
-        let train_starts = spread(&train.window_starts(w), 64);
+        let train_windows = train.window_starts(w);
+        let train_starts = spread(&train_windows, 64);
         if val_starts.is_empty() {
             let data = run.data.display();
             return Err(format!("no windows of {w} frames in {data}").into());
         }
         let norm = run.normalize.then(|| {
-            let starts = spread(&train.window_starts(w), 512);
+            let starts = spread(&train_windows, 512);
             let batch = train.depth_batch(&starts, w);
             let y = synthesis_samples(&synthesis, &batch, &mut Rng::new(999));
             let measured = measured_rows(&batch, &run.mpe);
