@@ -82,6 +82,16 @@ const SIZE_SMOOTHING: f32 = 1.0 / MODEL_RATE_HZ;
 /// (docs/RESULTS.md, "Eleventh round"; `xrmbt eval --output-smoothing A` measures it).
 pub const DEFAULT_OUTPUT_SMOOTHING: f32 = 1.0;
 
+/// One step of `state`'s exponential smoothing towards `target` with factor `alpha` (clamped
+/// to 0–1; 1 = none). Before a session's first frame (`!started`) it takes `target` exactly:
+/// `s + 1·(x − s)` need not round to `x`.
+fn smooth_towards(state: &mut [f32], target: impl Iterator<Item = f32>, alpha: f32, started: bool) {
+    let a = alpha.clamp(0.0, 1.0);
+    for (s, x) in state.iter_mut().zip(target) {
+        *s = if started { *s + a * (x - *s) } else { x };
+    }
+}
+
 /// One model frame between `prepare` and the networks.
 struct PreparedFrame {
     three_point: ThreePoint,
@@ -581,16 +591,13 @@ impl Pipeline {
     fn finish(&mut self, frame: &PreparedFrame) -> FrameOutput {
         let mut evidence = [0.0f32; NUM_JOINTS];
         if self.has_depth_networks() {
-            let a = self.residual_smoothing.clamp(0.0, 1.0);
-            for ((r, z), y) in self.residual.iter_mut().zip(&self.z).zip(&self.last) {
-                // A new session starts from this frame's residual exactly (r + 1·(x − r)
-                // need not round to x).
-                *r = if self.residual_valid {
-                    *r + a * (z - y - *r)
-                } else {
-                    z - y
-                };
-            }
+            let residual = self.z.iter().zip(&self.last).map(|(z, y)| z - y);
+            smooth_towards(
+                &mut self.residual,
+                residual,
+                self.residual_smoothing,
+                self.residual_valid,
+            );
             self.residual_valid = true;
             for (l, r) in self.last.iter_mut().zip(&self.residual) {
                 *l += r;
@@ -610,14 +617,13 @@ impl Pipeline {
                 .for_each(|e| *e = (*e / (0.1 * p as f32)).min(1.0));
         }
 
-        let a = self.output_smoothing.clamp(0.0, 1.0);
-        for (s, v) in self.smoothed.iter_mut().zip(&self.last) {
-            *s = if self.smoothed_valid {
-                *s + a * (v - *s)
-            } else {
-                *v // a new session starts from this frame's pose exactly
-            };
-        }
+        let pose = self.last.iter().copied();
+        smooth_towards(
+            &mut self.smoothed,
+            pose,
+            self.output_smoothing,
+            self.smoothed_valid,
+        );
         self.smoothed_valid = true;
         let cur = frame.three_point;
         let heading = &frame.heading;
