@@ -10,7 +10,7 @@ init=${1:?a model directory (scripts/ship-weights.sh output)}
 tag=${2:?a run name}
 steps=${3:-300}
 shift $(($# < 3 ? $# : 3))
-x=./target/release/xrmbt
+x=${XRMBT:-./target/release/xrmbt}
 recordings=${RECORDINGS:-out/recordings/quest3-train}
 if [ ! -d "$recordings" ]; then
   $x data record --mocap ../shared/data/mocap --split train --sensor quest3 --out "$recordings"

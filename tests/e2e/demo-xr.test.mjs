@@ -72,6 +72,10 @@ test('the demo page in WebXR mode under IWER', { skip: !ready && 'needs /usr/bin
     assert.ok(miss(moved(20), [0, 0.2, 0]) < 0.03, `left wrist moved ${moved(20)}`);
     assert.ok(miss(moved(21), [0.2, 0, 0]) < 0.03, `right wrist moved ${moved(21)}`);
     assert.ok(after.recorded >= 20, `the recorder kept ${after.recorded} frames`);
+    // The page says what a recording holds and where it goes.
+    const privacy = await page.textContent('#record-privacy');
+    assert.match(privacy, /no camera images/);
+    assert.match(privacy, /never leaves the device unless you press Stop \+ download/);
     // The controllers are drawn where they are (grip poses sit a few cm from the target ray).
     for (const [k, at] of [[0, [-0.25, 1.3, -0.3]], [1, [0.45, 1.1, -0.3]]]) {
       assert.ok(after.grips[k] && miss(after.grips[k], at) < 0.1, `controller ${k} drawn at ${after.grips[k]}, expected near ${at}`);
