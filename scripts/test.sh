@@ -16,6 +16,16 @@ RUSTFLAGS="-C target-feature=+simd128" \
 cargo test --workspace --release
 echo "== WebGPU backend against the CPU, natively (lavapipe)"
 XDG_RUNTIME_DIR=${XDG_RUNTIME_DIR:-$(mktemp -d)} cargo test -p xrmbt-nn --release --features webgpu --test gpu
+# The trainers' `--backend wgpu` (burn's GPU backend) against flex, on lavapipe: opt-in, as the
+# feature's first build (cubecl) costs about an hour of CPU, 30+ minutes on 2 cores.
+if [ "${XRMBT_TEST_WGPU_TRAINING:-0}" = 1 ]; then
+  echo "== the trainers on burn's wgpu backend against flex (lavapipe)"
+  cargo clippy -p xrmbt-train --release --all-targets --features wgpu -- -D warnings
+  XDG_RUNTIME_DIR=${XDG_RUNTIME_DIR:-$(mktemp -d)} \
+    cargo test -p xrmbt-train --release --features wgpu --lib flex_and_wgpu
+else
+  echo "skipped: the trainers' wgpu backend against flex (XRMBT_TEST_WGPU_TRAINING=1 runs it)"
+fi
 # The npm package (wasm32 + wasm-bindgen + wasm-opt) and its Node tests: the JS API, bad
 # inputs, and the packed tarball installed into a temporary project tracking a simulated
 # sequence (a DeepMimic kick from PyPI pybullet, legs in the depth view).

@@ -21,6 +21,7 @@ const USAGE: &str = "usage:
         [--latent D] [--blocks N] [--window W] [--sampling-steps K] [--batch B] [--iters N]
         [--minutes M] [--lr 3e-4] [--lr-schedule constant|cosine] [--seed S] [--normalize on|off]
         [--pos-weight W] [--hand-weight W] [--velocity-weight W] [--eval-every N]
+        [--backend flex|wgpu]
                                                pre-train AGRoL's DiffMLP (resumes RUN)
   xrmbt train plot RUN                          redraw RUN/curves.png from RUN/log.csv
   xrmbt train spc-mpe --data DATASET --synthesis SYNTH_RUN --out RUN [--batch B] [--iters N]
@@ -29,6 +30,7 @@ const USAGE: &str = "usage:
         [--lr 3e-4] [--lr-schedule constant|cosine] [--seed S] [--normalize on|off] [--ik-legs]
         [--balance 0..1] [--synthesis-noise S] [--pc-weight W] [--ema D]
         [--init WEIGHTS_DIR] [--unlabeled RECORDINGS_DIR] [--unlabeled-batch N]
+        [--unlabeled-loss spc|pc] [--backend flex|wgpu]
                                                SPC + MPE on the frozen synthesis (resumes RUN)
   xrmbt eval --weights DIR --mocap DIR --out results.json [--action-table] [--split train|validation|test] [--subjects a,b]
         [--max-frames N] [--seed S] [--residual-smoothing A] [--sensor default|quest3] [--hand-cutout M]

@@ -19,9 +19,10 @@ use crate::train::{
     cosine_schedule, export_network, normalize_flag, number, open_log, plot, run_dir,
 };
 use crate::train::{
-    frame_offsets, observed_head, scheduled_learning_rate, spread, step_rng, tensor,
+    frame_offsets, initial_weights_device, observed_head, scheduled_learning_rate, spread,
+    step_rng, tensor,
 };
-use crate::train::{Budget, Checkpoint, Pace, RunState, RunningLoss};
+use crate::train::{Budget, Checkpoint, Pace, RunState, RunningLoss, TrainingBackend};
 use crate::windows::{DepthBatch, Split, WindowSampler};
 use burn::module::Module;
 use burn::optim::{AdamConfig, GradientsParams};
@@ -93,16 +94,40 @@ pub struct SpcMpeRun {
     #[serde(default)]
     pub normalize: bool,
     /// `--unlabeled DIR`: every `.xrmbtrec` under DIR gives unlabeled windows; each step adds
-    /// `unlabeled_batch` of them, on which only the SPC-loss is computed (averaged with the
-    /// mocap batch's). `None`: mocap only.
+    /// `unlabeled_batch` of them, on which only `unlabeled_loss` is computed (averaged with
+    /// the mocap batch's same term). `None`: mocap only.
     #[serde(default)]
     pub unlabeled: Option<PathBuf>,
+    /// `--unlabeled-loss spc|pc`: the self-supervised term on the unlabeled batch, the
+    /// SPC-loss (the paper's recipe) or the plain PC-loss (its Table 3 baseline).
+    #[serde(default)]
+    pub unlabeled_loss: UnlabeledLoss,
     #[serde(default)]
     pub unlabeled_batch: usize,
     /// `--init DIR`: SPC and MPE start from the exported weights in DIR (shipped weights or a
     /// run's), their configurations taken from DIR's `spc.json` and `mpe.json`.
     #[serde(default)]
     pub init: Option<PathBuf>,
+}
+
+/// The loss an unlabeled batch trains with (it has no ground truth, so one of the two that
+/// need none).
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum UnlabeledLoss {
+    #[default]
+    Spc,
+    Pc,
+}
+
+impl UnlabeledLoss {
+    fn from_flag(args: &[&str]) -> Result<Self> {
+        match flag(args, "--unlabeled-loss") {
+            None | Some("spc") => Ok(Self::Spc),
+            Some("pc") => Ok(Self::Pc),
+            Some(other) => Err(format!("--unlabeled-loss {other}: expected spc or pc").into()),
+        }
+    }
 }
 
 /// What the loss terms need besides the model and the batch.
@@ -240,23 +265,46 @@ fn spc_term(out: &Forward, batch: &DepthBatch, device: &Device) -> Tensor<1> {
     )
 }
 
-/// The SPC-loss alone on an unlabeled batch (the fine-tuning's recordings).
-pub fn unlabeled_spc_loss(
+/// The PC-loss of `batch` for the networks' outputs `out`: each point's distance to the
+/// default-shape surface hung from the placed joints (needs no ground truth either). The
+/// newest `PC_FRAMES` of every window only.
+fn pc_term(out: Forward, batch: &DepthBatch, surface: &RigidSurface, device: &Device) -> Tensor<1> {
+    let (b, w, p) = (batch.base.size, batch.base.window, NUM_POINTS);
+    let n = b * w;
+    let k = PC_FRAMES.min(w);
+    let newest = |t: Tensor<3>| {
+        let [_, a, c] = t.dims();
+        t.reshape([b, w, a, c])
+            .narrow(1, w - k, k)
+            .reshape([b * k, a, c])
+    };
+    let placed = place_on_head(out.rel, observed_head(&batch.base, device));
+    let r = newest(out.rotations.reshape([n, NUM_JOINTS * 3, 3]));
+    let vertices = surface.place(newest(placed), r.reshape([b * k, NUM_JOINTS, 3, 3]));
+    let mask = tensor(batch.mask.clone(), [n, 1, 1], device);
+    let mask_k = newest(mask).reshape([b * k]);
+    let points = tensor(batch.points.clone(), [n, p, 3], device);
+    pc_loss(newest(points), vertices, mask_k)
+}
+
+/// The self-supervised loss alone on an unlabeled batch (the fine-tuning's recordings): the
+/// SPC-loss, or the PC-loss (zero without a surface).
+pub fn unlabeled_loss(
     model: &SpcMpe,
     setup: &TermsSetup,
     batch: &DepthBatch,
     y: Vec<f32>,
+    loss: UnlabeledLoss,
     device: &Device,
 ) -> Tensor<1> {
     let (b, w) = (batch.base.size, batch.base.window);
-    let out = forward(
-        model,
-        setup,
-        batch,
-        tensor(y, [b, w, MOTION_DIM], device),
-        device,
-    );
-    spc_term(&out, batch, device)
+    let y = tensor(y, [b, w, MOTION_DIM], device);
+    let out = forward(model, setup, batch, y, device);
+    match (loss, setup.surface) {
+        (UnlabeledLoss::Spc, _) => spc_term(&out, batch, device),
+        (UnlabeledLoss::Pc, Some(surface)) => pc_term(out, batch, surface, device),
+        (UnlabeledLoss::Pc, None) => Tensor::zeros([1], device),
+    }
 }
 
 /// Forward pass and loss terms for one batch.
@@ -285,22 +333,7 @@ pub fn terms(
     );
     let spc_term = spc_term(&out, batch, device);
     let pc = match setup.surface {
-        Some(surface) => {
-            // The newest PC_FRAMES of every window; the surface hangs from the placed joints.
-            let k = PC_FRAMES.min(w);
-            let newest = |t: Tensor<3>| {
-                let [_, a, c] = t.dims();
-                t.reshape([b, w, a, c])
-                    .narrow(1, w - k, k)
-                    .reshape([b * k, a, c])
-            };
-            let placed = place_on_head(out.rel, head);
-            let r = newest(out.rotations.reshape([n, NUM_JOINTS * 3, 3]));
-            let vertices = surface.place(newest(placed), r.reshape([b * k, NUM_JOINTS, 3, 3]));
-            let mask_k = newest(mask.reshape([n, 1, 1])).reshape([b * k]);
-            let points = tensor(batch.points.clone(), [n, p, 3], device);
-            pc_loss(newest(points), vertices, mask_k)
-        }
+        Some(surface) => pc_term(out, batch, surface, device),
         None => Tensor::zeros([1], device),
     };
     Terms {
@@ -336,16 +369,16 @@ pub fn train(args: &[&str]) -> Result<()> {
     let out = run_dir(args, "train spc-mpe")?;
     let run = configure(args, &out)?;
     let budget = Budget::from_args(args, 100)?;
+    let backend = TrainingBackend::from_flag(args)?;
+    let device = backend.device()?;
     let data = SpcMpeData::open(&run)?;
     let w = data.synthesis.config.window;
-    let device = Device::flex().autodiff();
-    // burn draws the initial weights from its own generator: seed it, or no two runs match.
-    device.seed(run.seed);
     let ckpt = Checkpoint::new(&out)?;
     let mut state = ckpt.state();
+    let start = initial_weights_device(run.seed);
     let mut fresh = SpcMpe {
-        spc: SpcNet::new(&run.spc, &device),
-        mpe: MpeNet::new(&run.mpe, &device),
+        spc: SpcNet::new(&run.spc, &start),
+        mpe: MpeNet::new(&run.mpe, &start),
     };
     if let Some(dir) = &run.init {
         let read = |name: &str| -> Result<Weights> {
@@ -362,6 +395,7 @@ pub fn train(args: &[&str]) -> Result<()> {
             .import(&read("mpe")?)
             .map_err(|e| content("mpe", e))?;
     }
+    let fresh = backend.start(fresh, &device);
     let (mut model, mut optim) = ckpt.resume(&state, fresh, AdamConfig::new().init())?;
     let mut averages = resume_averages(&run, &ckpt, &state)?;
     let log_path = out.join("log.csv");
@@ -405,15 +439,19 @@ pub fn train(args: &[&str]) -> Result<()> {
         offset_windows(&mut y, w, run.synthesis_noise, &mut rng);
         let mut loss = terms(&model, &data.setup(&run), &batch, y, &device);
         if let Some(u) = &data.unlabeled {
-            // The paper's fine-tuning: the SPC-loss on the mocap and the unlabeled batch,
-            // averaged; every other term on mocap only.
+            // The paper's fine-tuning: the SPC-loss (or the PC-loss) on the mocap and the
+            // unlabeled batch, averaged; every other term on mocap only.
             let picks: Vec<usize> = (0..run.unlabeled_batch)
                 .map(|_| u.sampler.draw(&mut rng))
                 .collect();
             let batch = u.split.depth_batch(&picks, w);
             let y = synthesis_samples(&data.synthesis, &batch, &mut rng);
-            let spc = unlabeled_spc_loss(&model, &data.setup(&run), &batch, y, &device);
-            loss.spc = (loss.spc + spc) * 0.5;
+            let kind = run.unlabeled_loss;
+            let u = unlabeled_loss(&model, &data.setup(&run), &batch, y, kind, &device);
+            match kind {
+                UnlabeledLoss::Spc => loss.spc = (loss.spc + u) * 0.5,
+                UnlabeledLoss::Pc => loss.pc = (loss.pc + u) * 0.5,
+            }
         }
         let loss = loss.total(&run.weights);
         running.add(scalar(loss.clone()));
@@ -515,6 +553,7 @@ fn configure(args: &[&str], out: &Path) -> Result<SpcMpeRun> {
             unlabeled: flag(args, "--unlabeled").map(PathBuf::from),
             // The paper's 32 beside 128.
             unlabeled_batch: number(args, "--unlabeled-batch", batch.div_ceil(4))?,
+            unlabeled_loss: UnlabeledLoss::from_flag(args)?,
             init,
             spc,
             mpe,
@@ -549,6 +588,9 @@ fn configure(args: &[&str], out: &Path) -> Result<SpcMpeRun> {
     WindowSampler::check_balance(run.balance)?;
     if run.unlabeled.is_some() && run.unlabeled_batch == 0 {
         return Err("--unlabeled-batch must be ≥ 1".into());
+    }
+    if run.unlabeled_loss == UnlabeledLoss::Pc && run.weights.pc <= 0.0 {
+        return Err("--unlabeled-loss pc needs --pc-weight above 0".into());
     }
     error::write_json(&config_path, &run)?;
     Ok(run)
@@ -840,13 +882,15 @@ fn validate_unlabeled(
     for chunk in &chunks {
         let batch = u.split.depth_batch(chunk, w);
         let y = synthesis_samples(&data.synthesis, &batch, &mut rng);
-        sum += scalar(unlabeled_spc_loss(
+        let spc = unlabeled_loss(
             model,
             &data.setup(run),
             &batch,
             y,
+            UnlabeledLoss::Spc,
             device,
-        )) as f64;
+        );
+        sum += scalar(spc) as f64;
     }
     sum / chunks.len().max(1) as f64
 }
@@ -1069,45 +1113,137 @@ mod tests {
         assert!(batch.base.sparse.iter().all(|v| v.is_finite()));
     }
 
+    /// `--backend wgpu` trains as flex does: the same start, five Adam steps of every loss
+    /// term on both, the losses and the exported weights compared (lavapipe stands in for a
+    /// GPU in the tests).
+    #[cfg(feature = "wgpu")]
     #[test]
-    fn a_fine_tuning_step_lowers_the_spc_loss_on_an_unlabeled_recording() {
-        let device = Device::flex().autodiff();
-        device.seed(2);
+    fn flex_and_wgpu_train_alike() {
         let (spc, mpe) = tiny_networks(false);
-        let mut model = SpcMpe {
-            spc: SpcNet::new(&spc, &device),
-            mpe: MpeNet::new(&mpe, &device),
-        };
         let split = Split::from_recordings(
             &[walking_recording(60.0, 40)],
             &DeviceConfig::default(),
             &ProportionMap::uniform(),
         );
         let batch = split.depth_batch(&[10, 20, 30], mpe.window);
-        // The rest pose as the synthesis's guess.
         let rest: Vec<f32> = (0..3 * mpe.window)
             .flat_map(|_| {
                 (0..NUM_JOINTS).flat_map(|_| xrmbt_core::rotation::quat_to_6d(Default::default()))
             })
             .collect();
+        let surface = RigidSurface {
+            joint: (0..NUM_JOINTS).collect(),
+            local: vec![[0.0, 0.05, 0.0]; NUM_JOINTS],
+        };
         let setup = TermsSetup {
             spc: &spc,
             mpe: &mpe,
-            surface: None,
+            surface: Some(&surface),
             norm: None,
         };
-        let loss = |m: &SpcMpe| unlabeled_spc_loss(m, &setup, &batch, rest.clone(), &device);
-        let before = scalar(loss(&model));
-        assert!(before > 0.0, "{before}");
-        // Plain gradient steps: Adam scales every gradient to about ±1, the rounding noise of
-        // parameters the loss hardly touches too, so its first steps are not reproducible.
-        let mut optim = burn::optim::SgdConfig::new().init();
-        for _ in 0..3 {
-            let l = loss(&model);
-            let grads = GradientsParams::from_grads(l.backward(), &model);
-            model = optim.step(1e-2, model, grads);
+        let weights = LossWeights {
+            rot: 1.0,
+            pos: 10.0,
+            ce: 0.1,
+            spc: 1.0,
+            pc: 1.0,
+            pos_lower: 1.0,
+        };
+        let flex = Device::flex().autodiff();
+        flex.seed(2);
+        let start = (
+            SpcNet::new(&spc, &flex).to_weights(),
+            MpeNet::new(&mpe, &flex).to_weights(),
+        );
+        let train_on = |device: Device| {
+            let mut model = SpcMpe {
+                spc: SpcNet::new(&spc, &device),
+                mpe: MpeNet::new(&mpe, &device),
+            };
+            model.spc.import(&start.0).unwrap();
+            model.mpe.import(&start.1).unwrap();
+            let mut optim = AdamConfig::new().init();
+            let mut losses = Vec::new();
+            for _ in 0..5 {
+                let loss = terms(&model, &setup, &batch, rest.clone(), &device).total(&weights);
+                losses.push(scalar(loss.clone()));
+                let grads = GradientsParams::from_grads(loss.backward(), &model);
+                model = optim.step(1e-3, model, grads);
+            }
+            (losses, model.mpe.to_weights())
+        };
+        let (flex_losses, flex_mpe) = train_on(Device::flex().autodiff());
+        let wgpu = crate::train::TrainingBackend::Wgpu.device().unwrap();
+        let (wgpu_losses, wgpu_mpe) = train_on(wgpu);
+        eprintln!("losses: flex {flex_losses:?}, wgpu {wgpu_losses:?}");
+        for (a, b) in flex_losses.iter().zip(&wgpu_losses) {
+            assert!((a - b).abs() <= 1e-4 * a.abs(), "flex {a}, wgpu {b}");
         }
-        let after = scalar(loss(&model));
-        assert!(after < before, "SPC-loss {before} → {after}");
+        let largest_difference = |x: &Weights, y: &Weights| {
+            let mut largest = 0.0f32;
+            for (name, (_, a)) in &x.tensors {
+                for (u, v) in a.iter().zip(&y.tensors[name].1) {
+                    largest = largest.max((u - v).abs());
+                }
+            }
+            largest
+        };
+        // Five Adam steps of lr 1e-3 move a weight up to 5e-3; the backends agree on far less.
+        let moved = largest_difference(&flex_mpe, &start.1);
+        let apart = largest_difference(&flex_mpe, &wgpu_mpe);
+        eprintln!("MPE weights: moved {moved}, flex against wgpu {apart}");
+        assert!(moved > 1e-3, "the steps did not train: moved {moved}");
+        assert!(apart < 1e-4, "exported MPE weights differ by {apart}");
+    }
+
+    #[test]
+    fn a_fine_tuning_step_lowers_either_unlabeled_loss_on_a_recording() {
+        // The PC-loss's body: one vertex on every joint (enough for the gradient to exist).
+        let surface = RigidSurface {
+            joint: (0..NUM_JOINTS).collect(),
+            local: vec![[0.0; 3]; NUM_JOINTS],
+        };
+        for kind in [UnlabeledLoss::Spc, UnlabeledLoss::Pc] {
+            let device = Device::flex().autodiff();
+            device.seed(2);
+            let (spc, mpe) = tiny_networks(false);
+            let mut model = SpcMpe {
+                spc: SpcNet::new(&spc, &device),
+                mpe: MpeNet::new(&mpe, &device),
+            };
+            let split = Split::from_recordings(
+                &[walking_recording(60.0, 40)],
+                &DeviceConfig::default(),
+                &ProportionMap::uniform(),
+            );
+            let batch = split.depth_batch(&[10, 20, 30], mpe.window);
+            // The rest pose as the synthesis's guess.
+            let rest: Vec<f32> = (0..3 * mpe.window)
+                .flat_map(|_| {
+                    (0..NUM_JOINTS)
+                        .flat_map(|_| xrmbt_core::rotation::quat_to_6d(Default::default()))
+                })
+                .collect();
+            let setup = TermsSetup {
+                spc: &spc,
+                mpe: &mpe,
+                surface: Some(&surface),
+                norm: None,
+            };
+            let loss = |m: &SpcMpe| unlabeled_loss(m, &setup, &batch, rest.clone(), kind, &device);
+            let before = scalar(loss(&model));
+            assert!(before > 0.0, "{kind:?} {before}");
+            // Plain gradient steps: Adam scales every gradient to about ±1, the rounding noise
+            // of parameters the loss hardly touches too, so its first steps are not
+            // reproducible.
+            let mut optim = burn::optim::SgdConfig::new().init();
+            for _ in 0..3 {
+                let l = loss(&model);
+                let grads = GradientsParams::from_grads(l.backward(), &model);
+                model = optim.step(1e-2, model, grads);
+            }
+            let after = scalar(loss(&model));
+            assert!(after < before, "{kind:?}: {before} → {after}");
+        }
     }
 }

@@ -69,6 +69,89 @@ pub fn cosine_schedule(args: &[&str]) -> Result<bool> {
     }
 }
 
+/// Where a trainer computes (`--backend flex|wgpu`, default flex). flex is burn's pure-Rust
+/// CPU backend, which every build has; wgpu is burn's GPU backend (Vulkan, Metal or DX12),
+/// only in an xrmbt built with `--features wgpu`. Same networks, losses and exports.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum TrainingBackend {
+    Flex,
+    Wgpu,
+}
+
+impl TrainingBackend {
+    pub fn from_flag(args: &[&str]) -> Result<Self> {
+        match flag(args, "--backend").unwrap_or("flex") {
+            "flex" => Ok(Self::Flex),
+            "wgpu" => Ok(Self::Wgpu),
+            other => Err(format!("--backend: `{other}` is not flex or wgpu").into()),
+        }
+    }
+
+    /// The backend's device with autodiff. wgpu is probed with one small computation, so a
+    /// machine without an adapter is an error here, not a panic mid-run.
+    pub fn device(self) -> Result<Device> {
+        match self {
+            Self::Flex => Ok(Device::flex().autodiff()),
+            Self::Wgpu => wgpu_device(),
+        }
+    }
+}
+
+/// The device a run's initial weights are drawn on: flex, seeded (burn draws them from its own
+/// generator: seed it, or no two runs match). Each backend has its own generator, so the
+/// weights are drawn here for every backend and moved by [`TrainingBackend::start`].
+pub fn initial_weights_device(seed: u64) -> Device {
+    let device = Device::flex().autodiff();
+    device.seed(seed);
+    device
+}
+
+impl TrainingBackend {
+    /// `model`, made on [`initial_weights_device`], ready to train on `device`. burn draws a
+    /// parameter lazily, on first use; flex keeps that (the shipped weights' runs drew so),
+    /// wgpu draws every parameter now, in the module's order, and takes the copies.
+    pub fn start<M: Module>(self, model: M, device: &Device) -> M {
+        struct Draw;
+        impl burn::module::ModuleVisitor for Draw {
+            fn visit_float<const D: usize>(&mut self, param: &burn::module::Param<Tensor<D>>) {
+                param.val();
+            }
+        }
+        match self {
+            Self::Flex => model,
+            Self::Wgpu => {
+                model.visit(&mut Draw);
+                // `fork`, not `to_device`: the copies are leaves of the new device's graph.
+                model.fork(device)
+            }
+        }
+    }
+}
+
+#[cfg(feature = "wgpu")]
+fn wgpu_device() -> Result<Device> {
+    let probe = std::panic::catch_unwind(|| {
+        let device = Device::wgpu(burn::tensor::DeviceKind::DefaultDevice).autodiff();
+        let t = Tensor::<1>::from_data(TensorData::new(vec![1.0f32, 2.0], [2]), &device);
+        (crate::model::layers::values(t.sum()) == [3.0]).then_some(device)
+    });
+    match probe {
+        Ok(Some(device)) => Ok(device),
+        _ => Err(
+            "--backend wgpu: no usable wgpu adapter (a GPU with Vulkan, Metal or DX12; \
+                  lavapipe for a CPU stand-in)"
+                .into(),
+        ),
+    }
+}
+
+#[cfg(not(feature = "wgpu"))]
+fn wgpu_device() -> Result<Device> {
+    Err("--backend wgpu: this xrmbt was built without it \
+         (cargo build --release -p xrmbt-train --features wgpu)"
+        .into())
+}
+
 /// `--normalize on|off` (default off): whether the run standardises its networks' inputs.
 pub fn normalize_flag(args: &[&str]) -> Result<bool> {
     match flag(args, "--normalize").unwrap_or("off") {
@@ -420,6 +503,8 @@ pub fn synthesis(args: &[&str]) -> Result<()> {
     if config.batch == 0 {
         return Err("--batch must be at least 1".into());
     }
+    let backend = TrainingBackend::from_flag(args)?;
+    let device = backend.device()?;
     let data = SynthesisData::open(&config)?;
     let c = &config.model;
     eprintln!(
@@ -432,12 +517,12 @@ pub fn synthesis(args: &[&str]) -> Result<()> {
         data.val_starts.len()
     );
 
-    let device = Device::flex().autodiff();
-    // burn draws the initial weights from its own generator: seed it, or no two runs match.
-    device.seed(config.seed);
     let ckpt = Checkpoint::new(&out)?;
     let mut state = ckpt.state();
-    let fresh = SynthesisNet::new(c, &device);
+    let fresh = backend.start(
+        SynthesisNet::new(c, &initial_weights_device(config.seed)),
+        &device,
+    );
     let (mut model, mut optim) = ckpt.resume(&state, fresh, AdamConfig::new().init())?;
     let alphas = cosine_alphas_cumprod(c.diffusion_steps);
     let log_path = out.join("log.csv");
@@ -747,6 +832,66 @@ pub fn plot(log: &Path, png: &Path) -> Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// `--backend wgpu` trains the synthesis as flex does: one seeded start, five Adam steps
+    /// of the regression recipe's loss (rotations, positions, hands, velocities) on both.
+    #[cfg(feature = "wgpu")]
+    #[test]
+    fn flex_and_wgpu_train_the_synthesis_alike() {
+        let c = SynthesisConfig {
+            latent: 32,
+            blocks: 2,
+            window: 8,
+            diffusion: false,
+            sampling_steps: 1,
+            ..SynthesisConfig::paper()
+        };
+        let mut rng = Rng::new(3);
+        let (b, w) = (4, c.window);
+        let normal = |n: usize, s: f32, rng: &mut Rng| -> Vec<f32> {
+            (0..n).map(|_| rng.normal() * s).collect()
+        };
+        let skeleton = xrmbt_core::skeleton::Skeleton::default();
+        let offsets: Vec<f32> = (0..b)
+            .flat_map(|_| skeleton.offsets.iter().flat_map(|o| o.to_array()))
+            .collect();
+        let batch = Batch {
+            size: b,
+            window: w,
+            sparse: normal(b * w * FEATURE_DIM, 1.0, &mut rng),
+            motion: normal(b * w * MOTION_DIM, 0.5, &mut rng),
+            positions: normal(b * w * 66, 0.5, &mut rng),
+            offsets,
+            head: normal(b * w * 3, 0.1, &mut rng),
+        };
+        let loss_of = SynthesisLoss {
+            pos: 10.0,
+            hand: 10.0,
+            velocity: 1.0,
+        };
+        let alphas = cosine_alphas_cumprod(c.diffusion_steps);
+        let train_on = |device: Device| {
+            let start = SynthesisNet::new(&c, &initial_weights_device(1));
+            let mut model = TrainingBackend::Wgpu.start(start, &device);
+            let mut optim = AdamConfig::new().init();
+            let mut losses = Vec::new();
+            for step in 0..5 {
+                let mut r = Rng::new(step);
+                let (x_t, s, target, emb) = diffusion_inputs(&batch, &c, &alphas, &mut r, &device);
+                let loss = loss_of.of(model.forward(x_t, s, emb), target, &batch);
+                losses.push(scalar(loss.clone()));
+                let grads = GradientsParams::from_grads(loss.backward(), &model);
+                model = optim.step(1e-3, model, grads);
+            }
+            losses
+        };
+        let flex = train_on(Device::flex().autodiff());
+        let wgpu = train_on(TrainingBackend::Wgpu.device().unwrap());
+        eprintln!("synthesis losses: flex {flex:?}, wgpu {wgpu:?}");
+        for (a, b) in flex.iter().zip(&wgpu) {
+            assert!((a - b).abs() <= 1e-4 * a.abs(), "flex {a}, wgpu {b}");
+        }
+    }
 
     /// A tiny run on a learnable mapping: the loss must go down.
     #[test]
