@@ -12,6 +12,7 @@ import { tmpdir } from 'node:os';
 import { join, resolve } from 'node:path';
 import { pathToFileURL } from 'node:url';
 import { createBodyTracker } from '../../pkg/index.js';
+import { loadSequence } from './sequence.mjs';
 
 const root = resolve(import.meta.dirname, '../..');
 const mocap = resolve(process.env.XRMBT_MOCAP_DIR ?? join(root, '../shared/data/mocap'));
@@ -19,21 +20,8 @@ const xrmbt = join(root, 'target/release/xrmbt');
 const sequence = process.env.XRMBT_SEQUENCE;
 
 function trackSequence(tracker, dir) {
-  const seq = JSON.parse(readFileSync(join(dir, 'sequence.json'), 'utf8'));
-  const depth = readFileSync(join(dir, 'depth.f32'));
-  const pixels = seq.width * seq.height;
-  return seq.frames.map((f, t) => {
-    const data = new Float32Array(depth.buffer, depth.byteOffset + t * pixels * 4, pixels);
-    const body = tracker.track({
-      time: f.time, head: f.head, left: f.left, right: f.right,
-      depth: {
-        data, width: seq.width, height: seq.height, format: 'float32', rawValueToMeters: 1,
-        normDepthBufferFromNormView: seq.normDepthBufferFromNormView,
-        projectionMatrix: seq.projectionMatrix, transform: f.transform,
-      },
-    });
-    return Array.from(body.joints);
-  });
+  const { seq, frameInput } = loadSequence(dir);
+  return seq.frames.map((_, t) => Array.from(tracker.track(frameInput(t)).joints));
 }
 
 test('a recording fine-tunes the shipped model and the npm package loads the result', { timeout: 600_000 }, async (t) => {

@@ -20,6 +20,7 @@ test('the packed tarball installs and tracks a simulated sequence', { timeout: 3
     writeFileSync(join(work, 'package.json'), JSON.stringify({ name: 'consumer', private: true, type: 'module' }));
     execFileSync('npm', ['install', '--silent', '--offline', '--no-audit', '--no-fund', join(work, tarball)], { cwd: work });
     copyFileSync(join(root, 'tests/node/track-sequence.mjs'), join(work, 'track.mjs'));
+    copyFileSync(join(root, 'tests/node/sequence.mjs'), join(work, 'sequence.mjs'));
     const out = JSON.parse(execFileSync('node', ['track.mjs', resolve(sequence)], { cwd: work, encoding: 'utf8' }));
     console.log(JSON.stringify(out));
     for (const method of ['xrmbt', 'synthesis']) {

@@ -3,11 +3,10 @@
 // temporary project that installed the packed tarball, so it imports 'xr-mbt' by name.
 import { existsSync, readFileSync } from 'node:fs';
 import { createBodyTracker, JOINT_NAMES } from 'xr-mbt';
+import { loadSequence } from './sequence.mjs';
 
 const dir = process.argv[2];
-const seq = JSON.parse(readFileSync(`${dir}/sequence.json`, 'utf8'));
-const depth = readFileSync(`${dir}/depth.f32`);
-const pixels = seq.width * seq.height;
+const { seq, frameInput } = loadSequence(dir);
 const lower = ['l_hip', 'r_hip', 'l_knee', 'r_knee', 'l_ankle', 'r_ankle', 'l_foot', 'r_foot'].map((n) => JOINT_NAMES.indexOf(n));
 
 // The native tracker's joints on the same sequence (`xrmbt track`), for the wasm ≡ native check.
@@ -17,15 +16,7 @@ async function run(withDepth) {
   const tracker = await createBodyTracker({ backend: 'cpu', depth: withDepth });
   const sums = { mpjpe: 0, lower: 0, head: 0, wrist: 0, frames: 0, nan: 0, withPoints: 0, vsNative: 0 };
   seq.frames.forEach((f, t) => {
-    const data = new Float32Array(depth.buffer, depth.byteOffset + t * pixels * 4, pixels);
-    const body = tracker.track({
-      time: f.time, head: f.head, left: f.left, right: f.right,
-      depth: {
-        data, width: seq.width, height: seq.height, format: 'float32', rawValueToMeters: 1,
-        normDepthBufferFromNormView: seq.normDepthBufferFromNormView,
-        projectionMatrix: seq.projectionMatrix, transform: f.transform,
-      },
-    });
+    const body = tracker.track(frameInput(t));
     const err = (j) => Math.hypot(...[0, 1, 2].map((k) => body.joints[3 * j + k] - f.joints[3 * j + k]));
     if (![...body.joints, ...body.rotations, ...body.evidence].every(Number.isFinite)) sums.nan++;
     let all = 0;

@@ -1113,6 +1113,23 @@ mod tests {
         assert!(batch.base.sparse.iter().all(|v| v.is_finite()));
     }
 
+    /// Three windows of a short walking recording and the rest pose as the synthesis's guess
+    /// for each of their frames.
+    fn recording_batch(mpe: &MpeConfig) -> (DepthBatch, Vec<f32>) {
+        let split = Split::from_recordings(
+            &[walking_recording(60.0, 40)],
+            &DeviceConfig::default(),
+            &ProportionMap::uniform(),
+        );
+        let batch = split.depth_batch(&[10, 20, 30], mpe.window);
+        let rest = (0..3 * mpe.window)
+            .flat_map(|_| {
+                (0..NUM_JOINTS).flat_map(|_| xrmbt_core::rotation::quat_to_6d(Default::default()))
+            })
+            .collect();
+        (batch, rest)
+    }
+
     /// `--backend wgpu` trains as flex does: the same start, five Adam steps of every loss
     /// term on both, the losses and the exported weights compared (lavapipe stands in for a
     /// GPU in the tests).
@@ -1120,17 +1137,7 @@ mod tests {
     #[test]
     fn flex_and_wgpu_train_alike() {
         let (spc, mpe) = tiny_networks(false);
-        let split = Split::from_recordings(
-            &[walking_recording(60.0, 40)],
-            &DeviceConfig::default(),
-            &ProportionMap::uniform(),
-        );
-        let batch = split.depth_batch(&[10, 20, 30], mpe.window);
-        let rest: Vec<f32> = (0..3 * mpe.window)
-            .flat_map(|_| {
-                (0..NUM_JOINTS).flat_map(|_| xrmbt_core::rotation::quat_to_6d(Default::default()))
-            })
-            .collect();
+        let (batch, rest) = recording_batch(&mpe);
         let surface = RigidSurface {
             joint: (0..NUM_JOINTS).collect(),
             local: vec![[0.0, 0.05, 0.0]; NUM_JOINTS],
@@ -1211,19 +1218,7 @@ mod tests {
                 spc: SpcNet::new(&spc, &device),
                 mpe: MpeNet::new(&mpe, &device),
             };
-            let split = Split::from_recordings(
-                &[walking_recording(60.0, 40)],
-                &DeviceConfig::default(),
-                &ProportionMap::uniform(),
-            );
-            let batch = split.depth_batch(&[10, 20, 30], mpe.window);
-            // The rest pose as the synthesis's guess.
-            let rest: Vec<f32> = (0..3 * mpe.window)
-                .flat_map(|_| {
-                    (0..NUM_JOINTS)
-                        .flat_map(|_| xrmbt_core::rotation::quat_to_6d(Default::default()))
-                })
-                .collect();
+            let (batch, rest) = recording_batch(&mpe);
             let setup = TermsSetup {
                 spc: &spc,
                 mpe: &mpe,
