@@ -11,12 +11,25 @@ export const FLAGS = ['--headless', '--no-sandbox', '--disable-quic', '--no-firs
 /** WebGL2 on SwiftShader through ANGLE (the XR and read-back pages). */
 export const SWIFTSHADER_GL = ['--use-gl=angle', '--use-angle=swiftshader'];
 
+// Chromium now and then dies while it starts, before any page (a SIGSEGV at launch, seen once
+// in a full suite): one more try, so a crash at launch does not fail the test it was for.
+export async function launch(args) {
+  const options = { executablePath: browserPath, args };
+  try {
+    return await chromium.launch(options);
+  } catch (e) {
+    console.error(`chromium did not start (${String(e.message).split('\n')[0]}); trying once more`);
+    return chromium.launch(options);
+  }
+}
+
 export async function withPage(path, flags, body) {
   const port = 9000 + Math.floor(Math.random() * 900);
   const server = spawn('node', [resolve(root, 'scripts/serve.mjs'), '--port', String(port)], { stdio: 'pipe' });
-  await new Promise((ok) => server.stdout.once('data', ok));
-  const browser = await chromium.launch({ executablePath: browserPath, args: [...FLAGS, ...flags] });
+  let browser = null;
   try {
+    await new Promise((ok) => server.stdout.once('data', ok));
+    browser = await launch([...FLAGS, ...flags]);
     const page = await browser.newPage();
     const problems = [];
     page.on('pageerror', (e) => problems.push(String(e)));
@@ -24,7 +37,7 @@ export async function withPage(path, flags, body) {
     await page.goto(`http://127.0.0.1:${port}/${path}`);
     return await body(page, problems);
   } finally {
-    await browser.close();
+    await browser?.close();
     server.kill();
   }
 }

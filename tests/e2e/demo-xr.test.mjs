@@ -7,10 +7,9 @@ import assert from 'node:assert/strict';
 import { execFileSync, spawn } from 'node:child_process';
 import { existsSync, mkdirSync } from 'node:fs';
 import { resolve } from 'node:path';
-import { chromium } from 'playwright-core';
+import { browserPath, launch } from './browser.mjs';
 
 const root = resolve(import.meta.dirname, '../..');
-const browserPath = process.env.CHROMIUM ?? '/usr/bin/chromium';
 const iwer = resolve(root, 'tests/node_modules/iwer/build/iwer.js');
 const sem = resolve(root, 'tests/node_modules/@iwer/sem/build/iwer-sem.js');
 const ready = existsSync(browserPath) && existsSync(iwer) && existsSync(resolve(root, 'web/assets/sequences/index.json'));
@@ -20,7 +19,7 @@ test('the demo page in WebXR mode under IWER', { skip: !ready && 'needs /usr/bin
   const port = 9000 + Math.floor(Math.random() * 900);
   const server = spawn('node', [resolve(root, 'scripts/serve.mjs'), '--port', String(port)], { stdio: 'pipe' });
   await new Promise((ok) => server.stdout.once('data', ok));
-  const browser = await chromium.launch({ executablePath: browserPath, args: flags });
+  const browser = await launch(flags);
   try {
     const page = await browser.newPage({ viewport: { width: 1024, height: 640 } });
     const problems = [];

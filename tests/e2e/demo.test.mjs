@@ -8,10 +8,9 @@ import assert from 'node:assert/strict';
 import { spawn } from 'node:child_process';
 import { existsSync, mkdirSync } from 'node:fs';
 import { resolve } from 'node:path';
-import { chromium } from 'playwright-core';
+import { browserPath, launch } from './browser.mjs';
 
 const root = resolve(import.meta.dirname, '../..');
-const browserPath = process.env.CHROMIUM ?? '/usr/bin/chromium';
 const artifacts = resolve(root, 'out/e2e');
 const port = 8000 + Math.floor(Math.random() * 900);
 const ready = existsSync(browserPath) && existsSync(resolve(root, 'web/assets/sequences/index.json'));
@@ -21,7 +20,7 @@ const flags = ['--headless', '--no-sandbox', '--disable-gpu', '--disable-quic', 
 async function withPage(extraFlags, url, body) {
   const server = spawn('node', [resolve(root, 'scripts/serve.mjs'), '--port', String(port)], { stdio: 'pipe' });
   await new Promise((ok) => server.stdout.once('data', ok));
-  const browser = await chromium.launch({ executablePath: browserPath, args: [...flags, ...extraFlags] });
+  const browser = await launch([...flags, ...extraFlags]);
   try {
     const page = await browser.newPage({ viewport: { width: 1280, height: 800 } });
     const problems = [];
