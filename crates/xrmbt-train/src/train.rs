@@ -95,18 +95,7 @@ impl TrainingBackend {
             Self::Wgpu => wgpu_device(),
         }
     }
-}
 
-/// The device a run's initial weights are drawn on: flex, seeded (burn draws them from its own
-/// generator: seed it, or no two runs match). Each backend has its own generator, so the
-/// weights are drawn here for every backend and moved by [`TrainingBackend::start`].
-pub fn initial_weights_device(seed: u64) -> Device {
-    let device = Device::flex().autodiff();
-    device.seed(seed);
-    device
-}
-
-impl TrainingBackend {
     /// `model`, made on [`initial_weights_device`], ready to train on `device`. burn draws a
     /// parameter lazily, on first use; flex keeps that (the shipped weights' runs drew so),
     /// wgpu draws every parameter now, in the module's order, and takes the copies.
@@ -126,6 +115,15 @@ impl TrainingBackend {
             }
         }
     }
+}
+
+/// The device a run's initial weights are drawn on: flex, seeded (burn draws them from its own
+/// generator: seed it, or no two runs match). Each backend has its own generator, so the
+/// weights are drawn here for every backend and moved by [`TrainingBackend::start`].
+pub fn initial_weights_device(seed: u64) -> Device {
+    let device = Device::flex().autodiff();
+    device.seed(seed);
+    device
 }
 
 #[cfg(feature = "wgpu")]
