@@ -1,4 +1,4 @@
-// The developer's fine-tuning loop (README, "Fine-tuning on your own recordings") end to end
+// The developer's fine-tuning loop (README, "On a Quest 3": record, fine-tune, ship) end to end
 // on a short simulated recording: `xrmbt data record` (the recorder's format) →
 // `xrmbt train spc-mpe --unlabeled … --init pkg/models/default` → scripts/ship-weights.sh →
 // `createBodyTracker({ model })` in the npm package, tracking XRMBT_SEQUENCE with the result.
