@@ -1,9 +1,13 @@
 //! Planted feet after the networks: a foot that comes down low and slow is locked where it
-//! landed until it lifts or the body walks away from it; no foot goes below the floor; the
-//! knee solves the difference (two-bone IK hip → ankle, the ankle keeping its rotation).
+//! landed, turned as it landed, until it lifts, turns or the body walks away from it; no foot
+//! goes below the floor; the knee solves the difference (two-bone IK hip → ankle). While the
+//! user walks swinging the arms, the arms say which foot stands ([`crate::gait`]): that one
+//! is locked even where the networks swing it, and the other lifts.
 
-use crate::features::RigidPose;
+use crate::features::{RigidPose, ThreePoint};
+use crate::gait::{GaitConfig, GaitPhase};
 use crate::ik::reach;
+use crate::rotation::rotation_between;
 use crate::skeleton::{Joint, Skeleton, FOOT_CLEARANCE, NUM_JOINTS};
 use crate::MODEL_RATE_HZ;
 use glam::{Quat, Vec3};
@@ -28,10 +32,26 @@ pub struct FootLockConfig {
     /// the hip this many leg lengths from the locked ankle (the leg stretched: toe-off).
     pub release_distance: f32,
     pub release_reach: f32,
+    /// …or the predicted foot points this far (radians, about the vertical) from the held one
+    /// (the user turned on the spot; the foot's pitch changes all through a stance).
+    pub release_turn: f32,
     /// After a foot lifts, it goes to the prediction over this many model frames, on an arc
-    /// this high (a step, not a slide along the floor).
+    /// this high (a step, not a slide along the floor); a foot locked above the floor comes
+    /// down over as many.
     pub step_frames: f32,
     pub step_height: f32,
+    /// The foot the arms say stands is locked when its sole is within this of the floor…
+    pub stance_contact_height: f32,
+    /// …and a locked foot the arms say swings lifts after this many model frames (both feet
+    /// stand for a moment after each heel strike).
+    pub swing_release_frames: f32,
+    /// The pelvis comes down up to this much (and back up at this much per model frame) so
+    /// a leg reaches its locked foot: the estimated legs can be a few centimetres short, and
+    /// a stretched leg would drag the foot it stands on.
+    pub max_pelvis_drop: f32,
+    pub pelvis_drop_rate: f32,
+    /// When the arms count as a cue.
+    pub gait: GaitConfig,
 }
 
 impl Default for FootLockConfig {
@@ -45,8 +65,14 @@ impl Default for FootLockConfig {
             release_rise: 0.04,
             release_distance: 0.2,
             release_reach: 1.03,
+            release_turn: 0.5,
             step_frames: 8.0,
             step_height: 0.04,
+            stance_contact_height: 0.3,
+            swing_release_frames: 6.0,
+            max_pelvis_drop: 0.0,
+            pelvis_drop_rate: 0.005,
+            gait: GaitConfig::default(),
         }
     }
 }
@@ -56,15 +82,33 @@ const LEGS: [[Joint; 4]; 2] = [
     [Joint::RHip, Joint::RKnee, Joint::RAnkle, Joint::RFoot],
 ];
 
+/// A locked foot.
+#[derive(Clone, Copy, Debug)]
+struct Plant {
+    /// Where the ankle is locked, on the floor.
+    at: Vec3,
+    /// Its global rotation, held so the toes do not swing round the ankle with the networks'.
+    rotation: Quat,
+    /// The predicted sole height when it was locked.
+    sole: f32,
+    /// How high above `at` the ankle still is, and how much it comes down per frame.
+    drop: f32,
+    drop_rate: f32,
+    /// Frames in a row the arms have said this foot swings.
+    swinging: f32,
+    /// The ankle and its rotation as last shown (coming down, the heel lifted): where the
+    /// step starts when it lifts.
+    shown: (Vec3, Quat),
+}
+
 #[derive(Clone, Copy, Debug, Default)]
 struct Foot {
-    /// Where the ankle is locked while the foot is planted, and the predicted sole height
-    /// when it was locked.
-    planted: Option<(Vec3, f32)>,
+    planted: Option<Plant>,
     /// The predicted ankle of the previous frame (for its speed).
     last: Option<Vec3>,
-    /// Output minus prediction when the foot lifted, and how much of it is left (1 → 0).
-    release: Option<(Vec3, f32)>,
+    /// Output minus prediction when the foot lifted, the rotation it was held at, and how
+    /// much of the step is left (1 → 0).
+    release: Option<(Vec3, Quat, f32)>,
 }
 
 /// Foot contact and locking for one tracking session.
@@ -72,6 +116,9 @@ struct Foot {
 pub struct FootLock {
     pub config: FootLockConfig,
     feet: [Foot; 2],
+    gait: GaitPhase,
+    /// How far the pelvis is brought down this frame (metres).
+    pelvis_drop: f32,
 }
 
 /// The lowest point of a foot above the floor: its toe-ball joint, or the sole under the
@@ -82,16 +129,73 @@ fn sole_height(skeleton: &Skeleton, ankle: Vec3, ankle_rotation: Quat, toe: Join
     (ankle.y + to_toe.y).min(ankle.y + skeleton.offsets[toe.index()].y)
 }
 
+/// A locked ankle at `ankle` (turned by `rotation`) the leg of length `leg` from `hip` cannot
+/// reach: the foot pivots on its toe-ball joint, the heel lifting only as far as the leg
+/// needs (toe-off), so the toes stay where they stand. Returns the ankle and its rotation.
+fn heel_off(
+    skeleton: &Skeleton,
+    hip: Vec3,
+    leg: f32,
+    ankle: Vec3,
+    rotation: Quat,
+    toe: Joint,
+) -> (Vec3, Quat) {
+    // (A straight leg is in reach: the two-bone solve misses by a tenth of a millimetre.)
+    let reach = leg;
+    if hip.distance(ankle) <= reach + 1e-3 {
+        return (ankle, rotation);
+    }
+    let toes = ankle + rotation * skeleton.offsets[toe.index()];
+    let (from, to) = (
+        ankle - toes,
+        (hip - toes).normalize_or_zero() * (ankle - toes).length(),
+    );
+    let lifted = |s: f32| {
+        let q = rotation_between(from, from.lerp(to, s));
+        (toes + q * from, q * rotation)
+    };
+    // The least lift that reaches (bisection on the lift towards the hip).
+    let (mut lo, mut hi) = (0.0f32, 1.0f32);
+    if hip.distance(lifted(hi).0) > reach {
+        return lifted(hi);
+    }
+    for _ in 0..12 {
+        let mid = 0.5 * (lo + hi);
+        if hip.distance(lifted(mid).0) > reach {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    lifted(hi)
+}
+
+/// The angle about the vertical between a foot turned by `a` and by `b` (radians, 0 – π).
+fn yaw_between(skeleton: &Skeleton, a: Quat, b: Quat, toe: Joint) -> f32 {
+    let flat = |q: Quat| {
+        let v = q * skeleton.offsets[toe.index()];
+        Vec3::new(v.x, 0.0, v.z).try_normalize()
+    };
+    match (flat(a), flat(b)) {
+        (Some(u), Some(v)) => u.dot(v).clamp(-1.0, 1.0).acos(),
+        _ => 0.0,
+    }
+}
+
 impl FootLock {
     pub fn new(config: FootLockConfig) -> Self {
         Self {
             config,
             feet: Default::default(),
+            gait: GaitPhase::new(config.gait),
+            pelvis_drop: 0.0,
         }
     }
 
     pub fn reset(&mut self) {
         self.feet = Default::default();
+        self.gait.reset();
+        self.pelvis_drop = 0.0;
     }
 
     /// Whether each foot (left, right) is locked.
@@ -100,11 +204,45 @@ impl FootLock {
     }
 
     /// Lock planted feet and lift feet out of the floor (y = 0), editing the legs of `local`
-    /// (pelvis global) posed on `skeleton` at `root`.
-    pub fn apply(&mut self, skeleton: &Skeleton, local: &mut [Quat; NUM_JOINTS], root: Vec3) {
-        let pose = skeleton.forward(root, local);
+    /// (pelvis global) posed on `skeleton` at `root`, and bring `root` down where a leg must
+    /// reach its locked foot; `three_point` is this frame's input (the arms' gait cue).
+    pub fn apply(
+        &mut self,
+        skeleton: &Skeleton,
+        local: &mut [Quat; NUM_JOINTS],
+        root: &mut Vec3,
+        three_point: &ThreePoint,
+    ) {
+        self.gait.config = self.config.gait;
+        let stance = self.gait.update(three_point);
         let c = self.config;
-        for (foot, [hip, knee, ankle, toe]) in self.feet.iter_mut().zip(LEGS) {
+        // How far down the hips must come for each leg to reach its locked ankle.
+        let pose = skeleton.forward(*root, local);
+        let needed = self
+            .feet
+            .iter()
+            .zip(LEGS)
+            .filter_map(|(foot, [hip, knee, ankle, _])| {
+                let p = foot.planted?.at;
+                let leg = skeleton.offsets[knee.index()].length()
+                    + skeleton.offsets[ankle.index()].length();
+                let d = pose.positions[hip.index()] - p;
+                let reach2 = (0.995 * leg).powi(2) - (d.x * d.x + d.z * d.z);
+                Some(if reach2 > 0.0 {
+                    d.y - reach2.sqrt()
+                } else {
+                    f32::MAX
+                })
+            })
+            .fold(0.0f32, f32::max)
+            .min(c.max_pelvis_drop);
+        self.pelvis_drop = needed.max(self.pelvis_drop - c.pelvis_drop_rate);
+        root.y -= self.pelvis_drop;
+        let root = *root;
+        let pose = skeleton.forward(root, local);
+        for (k, (foot, [hip, knee, ankle, toe])) in self.feet.iter_mut().zip(LEGS).enumerate() {
+            // What the arms say of this foot: Some(true) it stands, Some(false) it swings.
+            let arms = stance.map(|s| s == k);
             let predicted = pose.positions[ankle.index()];
             let rotation = pose.rotations[ankle.index()];
             let sole = sole_height(skeleton, predicted, rotation, toe) - FOOT_CLEARANCE;
@@ -116,50 +254,100 @@ impl FootLock {
                 skeleton.offsets[knee.index()].length() + skeleton.offsets[ankle.index()].length();
             // A little past full stretch the ankle misses its lock by a centimetre or two.
             let within = |p: Vec3, legs: f32| pose.positions[hip.index()].distance(p) <= legs * leg;
-            let reachable = |p: Vec3| within(p, 1.03);
-            let landing = predicted - Vec3::Y * sole;
-            if let Some((p, landed)) = foot.planted {
+            // Where a stepping foot is this frame: on its way from where it lifted to the
+            // prediction, on an arc.
+            let step = |release: Option<(Vec3, Quat, f32)>| {
+                release.map(|(offset, held, left)| {
+                    let arc = (std::f32::consts::PI * left).sin() * c.step_height;
+                    (
+                        predicted + offset * left + Vec3::Y * arc,
+                        rotation.slerp(held, left),
+                    )
+                })
+            };
+            let stepping = step(foot.release);
+            if let Some(plant) = &mut foot.planted {
+                let p = plant.at;
                 let away = Vec3::new(predicted.x - p.x, 0.0, predicted.z - p.z).length();
-                let out_of_reach = !within(p, c.release_reach);
-                let lifted = sole > c.release_height.max(landed + c.release_rise);
-                if lifted || away > c.release_distance || out_of_reach {
+                // (The heel may lift: the leg reaches as far as the toes, pivoting on them.)
+                let toes = p + plant.rotation * skeleton.offsets[toe.index()];
+                let heel_lift = skeleton.offsets[toe.index()].length();
+                let out_of_reach =
+                    pose.positions[hip.index()].distance(toes) > c.release_reach * leg + heel_lift;
+                let lifted = sole > c.release_height.max(plant.sole + c.release_rise);
+                // (A walker's stance lasts half a second: the networks' foot turning then is
+                // the networks', not the user's.)
+                let turned = yaw_between(skeleton, plant.rotation, rotation, toe) > c.release_turn
+                    && arms != Some(true);
+                plant.swinging = if arms == Some(false) {
+                    plant.swinging + 1.0
+                } else {
+                    0.0
+                };
+                // While the arms give a cue they time the lift, not the networks.
+                let networks_lift = (lifted || away > c.release_distance) && arms.is_none();
+                let arms_lift = plant.swinging >= c.swing_release_frames;
+                if networks_lift || arms_lift || out_of_reach || turned {
+                    let (ankle, held) = plant.shown;
+                    foot.release = Some((ankle - predicted, held, 1.0));
                     foot.planted = None;
-                    foot.release = Some((p - predicted, 1.0));
                 }
-            } else if foot.release.is_none()
-                && ((sole < c.contact_height && speed < c.contact_speed)
-                    || (sole < c.still_contact_height && speed < c.still_speed))
-                && reachable(landing)
-            {
+            } else {
+                let (now, turn) = stepping.unwrap_or((predicted, rotation));
+                let now_sole = sole_height(skeleton, now, turn, toe) - FOOT_CLEARANCE;
                 // (A foot still stepping lands once it is back on the prediction.)
-                // Land it on the floor: the sole exactly at its standing clearance.
-                foot.planted = Some((landing, sole));
+                let networks_contact = stepping.is_none()
+                    && ((sole < c.contact_height && speed < c.contact_speed)
+                        || (sole < c.still_contact_height && speed < c.still_speed));
+                let arms_contact = arms == Some(true) && now_sole < c.stance_contact_height;
+                // Land it on the floor under where it is: the sole at its standing clearance.
+                let landing = now - Vec3::Y * now_sole;
+                if ((networks_contact && arms != Some(false)) || arms_contact)
+                    && within(landing, 1.03)
+                {
+                    let drop = now_sole.max(0.0);
+                    foot.planted = Some(Plant {
+                        at: landing,
+                        rotation: turn,
+                        sole,
+                        drop,
+                        drop_rate: drop / c.step_frames.max(1.0),
+                        swinging: 0.0,
+                        shown: (landing + Vec3::Y * drop, turn),
+                    });
+                    foot.release = None;
+                }
             }
-            let mut target = match (foot.planted, &mut foot.release) {
-                (Some((p, _)), _) => p,
-                (None, Some((offset, left))) => {
-                    let arc = (std::f32::consts::PI * *left).sin() * c.step_height;
-                    let t = predicted + *offset * *left + Vec3::Y * arc;
-                    *left -= 1.0 / c.step_frames.max(1.0);
-                    if *left <= 0.0 {
+            let (mut target, turn) = match (&mut foot.planted, &mut foot.release) {
+                (Some(plant), _) => {
+                    let t = plant.at + Vec3::Y * plant.drop;
+                    plant.drop = (plant.drop - plant.drop_rate).max(0.0);
+                    let hip = pose.positions[hip.index()];
+                    plant.shown = heel_off(skeleton, hip, leg, t, plant.rotation, toe);
+                    plant.shown
+                }
+                (None, Some(release)) => {
+                    let now = step(Some(*release)).unwrap_or((predicted, rotation));
+                    release.2 -= 1.0 / c.step_frames.max(1.0);
+                    if release.2 <= 0.0 {
                         foot.release = None;
                     }
-                    t
+                    now
                 }
-                (None, None) => predicted,
+                (None, None) => (predicted, rotation),
             };
             // Nothing below the floor.
-            let below = sole_height(skeleton, target, rotation, toe) - FOOT_CLEARANCE;
+            let below = sole_height(skeleton, target, turn, toe) - FOOT_CLEARANCE;
             if below < 0.0 {
                 target.y -= below;
             }
-            if target.distance_squared(predicted) > 1e-10 {
+            if target.distance_squared(predicted) > 1e-10 || turn.angle_between(rotation) > 1e-4 {
                 reach(
                     skeleton,
                     local,
                     root,
                     [hip, knee, ankle],
-                    &RigidPose::new(target, rotation),
+                    &RigidPose::new(target, turn),
                     None,
                 );
             }
@@ -171,6 +359,15 @@ impl FootLock {
 mod tests {
     use super::*;
     use crate::skeleton::LOWER_BODY;
+
+    /// 3 points that never move: no gait cue.
+    fn no_cue() -> ThreePoint {
+        ThreePoint {
+            head: RigidPose::new(Vec3::new(0.0, 1.6, 0.0), Quat::IDENTITY),
+            left: RigidPose::new(Vec3::new(-0.3, 0.9, 0.0), Quat::IDENTITY),
+            right: RigidPose::new(Vec3::new(0.3, 0.9, 0.0), Quat::IDENTITY),
+        }
+    }
 
     /// The rest pose with the pelvis at `root` (feet flat on the floor at root.y = 0.97).
     fn standing() -> [Quat; NUM_JOINTS] {
@@ -189,14 +386,15 @@ mod tests {
         // Knees slightly bent (the pelvis 3 cm low), so the legs have room to reach.
         let root = Vec3::new(0.0, s.leg_length() + FOOT_CLEARANCE - 0.03, 0.0);
         let mut local = standing();
-        lock.apply(&s, &mut local, root);
+        lock.apply(&s, &mut local, &mut { root }, &no_cue());
         assert_eq!(lock.planted(), [true, true]);
         let ankle0 = s.forward(root, &local).positions[Joint::LAnkle.index()];
         // The whole body drifts 1 cm a frame (60 cm/s) for 10 frames: the feet stay.
         for k in 1..=10 {
-            let r = root + Vec3::new(0.01 * k as f32, 0.0, 0.0);
+            // (The pelvis may come down a little to keep the feet in reach.)
+            let mut r = root + Vec3::new(0.01 * k as f32, 0.0, 0.0);
             let mut l = standing();
-            lock.apply(&s, &mut l, r);
+            lock.apply(&s, &mut l, &mut r, &no_cue());
             let ankle = s.forward(r, &l).positions[Joint::LAnkle.index()];
             assert!(
                 ankle.distance(ankle0) < 1e-3,
@@ -208,10 +406,10 @@ mod tests {
         let far = root + Vec3::new(0.3, 0.0, 0.0);
         for _ in 0..12 {
             let mut l = standing();
-            lock.apply(&s, &mut l, far);
+            lock.apply(&s, &mut l, &mut { far }, &no_cue());
         }
         let mut l = standing();
-        lock.apply(&s, &mut l, far);
+        lock.apply(&s, &mut l, &mut { far }, &no_cue());
         let rest = s.forward(far, &standing()).positions;
         let now = s.forward(far, &l).positions;
         let d = now[Joint::LAnkle.index()] - rest[Joint::LAnkle.index()];
@@ -225,7 +423,7 @@ mod tests {
         // The body hangs 6 cm too low: both feet would be in the floor.
         let low = Vec3::new(0.0, s.leg_length() + FOOT_CLEARANCE - 0.06, 0.0);
         let mut l = standing();
-        lock.apply(&s, &mut l, low);
+        lock.apply(&s, &mut l, &mut { low }, &no_cue());
         for y in foot_y(&s, &l, low) {
             assert!(y >= FOOT_CLEARANCE - 1e-3, "foot at {y}");
         }
@@ -236,7 +434,7 @@ mod tests {
         raised[Joint::LHip.index()] = Quat::from_rotation_x(1.2);
         raised[Joint::LKnee.index()] = Quat::from_rotation_x(-1.4);
         let mut l = raised;
-        lock.apply(&s, &mut l, root);
+        lock.apply(&s, &mut l, &mut { root }, &no_cue());
         assert_eq!(lock.planted(), [false, true]);
         for j in LOWER_BODY {
             assert!(l[j].angle_between(raised[j]) < 1e-4, "joint {j}");
@@ -264,11 +462,19 @@ mod tests {
         );
         let mut lock = FootLock::default();
         let mut l = bent;
-        for _ in 0..3 {
+        // Planted at once, on the floor after `step_frames` (it comes down, not jumps).
+        let mut heights = Vec::new();
+        for _ in 0..10 {
             l = bent;
-            lock.apply(&s, &mut l, root);
+            lock.apply(&s, &mut l, &mut { root }, &no_cue());
+            assert_eq!(lock.planted(), [true, true]);
+            heights.push(foot_y(&s, &l, root)[0]);
         }
-        assert_eq!(lock.planted(), [true, true]);
+        assert!(heights[0] > FOOT_CLEARANCE + 0.04, "{heights:?}");
+        assert!(
+            heights.windows(2).all(|w| w[1] <= w[0] + 1e-4),
+            "{heights:?}"
+        );
         for y in foot_y(&s, &l, root) {
             assert!((y - FOOT_CLEARANCE).abs() < 0.02, "foot at {y}");
         }
@@ -278,9 +484,57 @@ mod tests {
         let high = Vec3::new(0.0, stand + 0.1, 0.0);
         for _ in 0..20 {
             let mut l = standing();
-            lock.apply(&s, &mut l, high);
+            lock.apply(&s, &mut l, &mut { high }, &no_cue());
             assert_eq!(lock.planted(), [false, false]);
             assert!(l.iter().all(|q| q.angle_between(Quat::IDENTITY) < 1e-4));
+        }
+    }
+
+    #[test]
+    fn the_arms_plant_the_foot_that_stands_while_the_networks_slide_it() {
+        let s = Skeleton::default();
+        // The networks' legs hang straight under a body walking at 0.6 m/s: both feet slide
+        // along the floor with it, side by side.
+        let stand = s.leg_length() + FOOT_CLEARANCE - 0.03;
+        let walk = |t: usize, swing: f32| {
+            let tp = crate::gait::tests::walking(t, 0.6, swing);
+            (tp, Vec3::new(0.0, stand, tp.head.position.z))
+        };
+        // Arms still: the networks' own rule treats both feet alike.
+        let mut lock = FootLock::default();
+        for t in 0..120 {
+            let (tp, mut root) = walk(t, 0.0);
+            lock.apply(&s, &mut standing(), &mut root, &tp);
+            let [left, right] = lock.planted();
+            assert_eq!(left, right, "arms still, frame {t}");
+        }
+        // Swinging arms: the left foot stands from about frame 48 to 78 (`gait`'s test), the
+        // right one from 78 to 108.
+        let mut lock = FootLock::default();
+        let (mut planted, mut toes) = (Vec::new(), Vec::new());
+        for t in 0..120 {
+            let (tp, mut root) = walk(t, 0.25);
+            let mut l = standing();
+            lock.apply(&s, &mut l, &mut root, &tp);
+            assert!(l.iter().all(|q| q.is_finite()));
+            planted.push(lock.planted());
+            let p = s.forward(root, &l).positions;
+            toes.push([p[Joint::LFoot.index()], p[Joint::RFoot.index()]]);
+        }
+        assert_eq!(planted[62], [true, false]);
+        assert_eq!(planted[95], [false, true]);
+        // A locked foot's toes do not move (horizontally) while it stays locked: the heel may
+        // lift as the body walks on.
+        for t in 1..120 {
+            for k in 0..2 {
+                if planted[t][k] && planted[t - 1][k] {
+                    let d = toes[t][k] - toes[t - 1][k];
+                    assert!(
+                        Vec3::new(d.x, 0.0, d.z).length() < 1e-3,
+                        "frame {t} foot {k}: {d}"
+                    );
+                }
+            }
         }
     }
 }

@@ -10,6 +10,7 @@ pub mod depth_feet;
 pub mod devices;
 pub mod features;
 pub mod feet;
+pub mod gait;
 pub mod heading;
 pub mod ik;
 pub mod metrics;

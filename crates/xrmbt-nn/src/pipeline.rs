@@ -356,6 +356,11 @@ impl Pipeline {
     }
 
     /// Whether each foot (left, right) was locked in the last frame.
+    /// The foot lock's thresholds (its state is kept).
+    pub fn set_foot_lock(&mut self, config: xrmbt_core::feet::FootLockConfig) {
+        self.feet.config = config;
+    }
+
     pub fn planted_feet(&self) -> [bool; 2] {
         self.feet.planted()
     }
@@ -674,7 +679,18 @@ impl Pipeline {
                 self.placed = Some((head, 0.0));
             }
         }
-        let root = head - rel.positions[15];
+        let mut root = head - rel.positions[15];
+        if self.follow_seen_feet && self.has_depth_networks() {
+            // Out of `self` for the call, so `labelled_points` can borrow the rest.
+            let mut depth_feet = std::mem::take(&mut self.depth_feet);
+            depth_feet.apply(&self.skeleton, &mut local, root, self.labelled_points());
+            self.depth_feet = depth_feet;
+        }
+        if self.plant_feet {
+            self.feet.apply(&self.skeleton, &mut local, &mut root, &cur);
+        }
+        // After the feet: the lock may bring the pelvis down, and the hands stay on the
+        // controllers.
         if self.align_hands {
             xrmbt_core::ik::reach_arms(
                 &self.skeleton,
@@ -684,15 +700,6 @@ impl Pipeline {
                 &cur.right,
                 None,
             );
-        }
-        if self.follow_seen_feet && self.has_depth_networks() {
-            // Out of `self` for the call, so `labelled_points` can borrow the rest.
-            let mut depth_feet = std::mem::take(&mut self.depth_feet);
-            depth_feet.apply(&self.skeleton, &mut local, root, self.labelled_points());
-            self.depth_feet = depth_feet;
-        }
-        if self.plant_feet {
-            self.feet.apply(&self.skeleton, &mut local, root);
         }
         let rel = self.skeleton.forward(Vec3::ZERO, &local);
         let joints = rel.positions.map(|p| p + root);

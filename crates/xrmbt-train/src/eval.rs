@@ -322,16 +322,9 @@ pub fn eval(args: &[&str]) -> Result<()> {
                     depth,
                 });
                 outs.push((x.local, x.root));
-                // The product's output: hands on the controllers, planted feet.
+                // The product's output: planted feet, hands on the controllers (in the
+                // pipeline's order).
                 let mut aligned = x.local;
-                xrmbt_core::ik::reach_arms(
-                    &skeleton,
-                    &mut aligned,
-                    x.root,
-                    &tp.left,
-                    &tp.right,
-                    None,
-                );
                 if let Some((_, _, labels)) = p.labelled_points() {
                     label_score.add(&sensed.labels, labels, NUM_CLASSES);
                 }
@@ -340,8 +333,17 @@ pub fn eval(args: &[&str]) -> Result<()> {
                     feet_seen += d.seen().iter().filter(|s| **s).count();
                     leg_frames += 2;
                 }
-                feet.apply(&skeleton, &mut aligned, x.root);
-                outs.push((aligned, x.root));
+                let mut root = x.root;
+                feet.apply(&skeleton, &mut aligned, &mut root, &tp);
+                xrmbt_core::ik::reach_arms(
+                    &skeleton,
+                    &mut aligned,
+                    root,
+                    &tp.left,
+                    &tp.right,
+                    None,
+                );
+                outs.push((aligned, root));
                 if !extras.is_empty() {
                     // Sum the members' joint rotations (signs aligned), normalise, and hang the
                     // average under the first member's head.
@@ -492,7 +494,7 @@ pub fn eval(args: &[&str]) -> Result<()> {
 
 /// `--foot-lock name=value,…`: the `xrmbt` row's foot lock, fields of [`FootLockConfig`]
 /// (metres, m/s, model frames) changed from their defaults.
-fn foot_lock_config(spec: Option<&str>) -> Result<FootLockConfig> {
+pub fn foot_lock_config(spec: Option<&str>) -> Result<FootLockConfig> {
     let mut c = FootLockConfig::default();
     for (name, v) in name_values("--foot-lock", spec)? {
         let field = match name {
@@ -504,8 +506,15 @@ fn foot_lock_config(spec: Option<&str>) -> Result<FootLockConfig> {
             "release_rise" => &mut c.release_rise,
             "release_distance" => &mut c.release_distance,
             "release_reach" => &mut c.release_reach,
+            "release_turn" => &mut c.release_turn,
             "step_frames" => &mut c.step_frames,
             "step_height" => &mut c.step_height,
+            "stance_contact_height" => &mut c.stance_contact_height,
+            "swing_release_frames" => &mut c.swing_release_frames,
+            "walk_speed" => &mut c.gait.walk_speed,
+            "swing_speed" => &mut c.gait.swing_speed,
+            "max_pelvis_drop" => &mut c.max_pelvis_drop,
+            "pelvis_drop_rate" => &mut c.pelvis_drop_rate,
             _ => return Err(format!("--foot-lock: no field `{name}`").into()),
         };
         *field = v;

@@ -1,4 +1,4 @@
-//! `xrmbt track SEQUENCE_DIR --weights DIR --out FILE.json [--no-depth]`: runs the SDK's
+//! `xrmbt track SEQUENCE_DIR --weights DIR --out FILE.json [--no-depth] [--foot-lock name=value,…]`: runs the SDK's
 //! tracker natively over a sequence from `xrmbt data sequence`, exactly as the npm package
 //! does in wasm (same code, same inputs): the reference the package's parity test compares
 //! against, and the native per-stage timings.
@@ -67,6 +67,7 @@ pub fn track(args: &[&str]) -> Result<()> {
     }
     let nets = load_networks_dir(Path::new(weights), with_depth)?;
     let mut tracker = Tracker::new(nets, 1, xrmbt_web::clock_ms);
+    tracker.set_foot_lock(crate::eval::foot_lock_config(flag(args, "--foot-lock"))?);
     let (mut joints, mut stage_ms, mut planted) = (Vec::new(), Vec::new(), Vec::new());
     for (t, f) in frames.iter().enumerate() {
         let input = TrackInput {

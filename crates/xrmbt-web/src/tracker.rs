@@ -359,6 +359,11 @@ impl Tracker {
     }
 
     /// The skeleton the output is posed on.
+    /// The foot lock's thresholds (`xrmbt track --foot-lock`, to choose them on validation).
+    pub fn set_foot_lock(&mut self, config: xrmbt_core::feet::FootLockConfig) {
+        self.pipeline.set_foot_lock(config);
+    }
+
     pub fn skeleton(&self) -> &xrmbt_core::Skeleton {
         &self.pipeline.skeleton
     }
