@@ -45,11 +45,6 @@ pub struct FootLockConfig {
     /// …and a locked foot the arms say swings lifts after this many model frames (both feet
     /// stand for a moment after each heel strike).
     pub swing_release_frames: f32,
-    /// The pelvis comes down up to this much (and back up at this much per model frame) so
-    /// a leg reaches its locked foot: the estimated legs can be a few centimetres short, and
-    /// a stretched leg would drag the foot it stands on.
-    pub max_pelvis_drop: f32,
-    pub pelvis_drop_rate: f32,
     /// When the arms count as a cue.
     pub gait: GaitConfig,
 }
@@ -70,8 +65,6 @@ impl Default for FootLockConfig {
             step_height: 0.04,
             stance_contact_height: 0.3,
             swing_release_frames: 6.0,
-            max_pelvis_drop: 0.0,
-            pelvis_drop_rate: 0.005,
             gait: GaitConfig::default(),
         }
     }
@@ -117,8 +110,6 @@ pub struct FootLock {
     pub config: FootLockConfig,
     feet: [Foot; 2],
     gait: GaitPhase,
-    /// How far the pelvis is brought down this frame (metres).
-    pelvis_drop: f32,
 }
 
 /// The lowest point of a foot above the floor: its toe-ball joint, or the sole under the
@@ -188,14 +179,12 @@ impl FootLock {
             config,
             feet: Default::default(),
             gait: GaitPhase::new(config.gait),
-            pelvis_drop: 0.0,
         }
     }
 
     pub fn reset(&mut self) {
         self.feet = Default::default();
         self.gait.reset();
-        self.pelvis_drop = 0.0;
     }
 
     /// Whether each foot (left, right) is locked.
@@ -204,41 +193,18 @@ impl FootLock {
     }
 
     /// Lock planted feet and lift feet out of the floor (y = 0), editing the legs of `local`
-    /// (pelvis global) posed on `skeleton` at `root`, and bring `root` down where a leg must
-    /// reach its locked foot; `three_point` is this frame's input (the arms' gait cue).
+    /// (pelvis global) posed on `skeleton` at `root`; `three_point` is this frame's input
+    /// (the arms' gait cue).
     pub fn apply(
         &mut self,
         skeleton: &Skeleton,
         local: &mut [Quat; NUM_JOINTS],
-        root: &mut Vec3,
+        root: Vec3,
         three_point: &ThreePoint,
     ) {
         self.gait.config = self.config.gait;
         let stance = self.gait.update(three_point);
         let c = self.config;
-        // How far down the hips must come for each leg to reach its locked ankle.
-        let pose = skeleton.forward(*root, local);
-        let needed = self
-            .feet
-            .iter()
-            .zip(LEGS)
-            .filter_map(|(foot, [hip, knee, ankle, _])| {
-                let p = foot.planted?.at;
-                let leg = skeleton.offsets[knee.index()].length()
-                    + skeleton.offsets[ankle.index()].length();
-                let d = pose.positions[hip.index()] - p;
-                let reach2 = (0.995 * leg).powi(2) - (d.x * d.x + d.z * d.z);
-                Some(if reach2 > 0.0 {
-                    d.y - reach2.sqrt()
-                } else {
-                    f32::MAX
-                })
-            })
-            .fold(0.0f32, f32::max)
-            .min(c.max_pelvis_drop);
-        self.pelvis_drop = needed.max(self.pelvis_drop - c.pelvis_drop_rate);
-        root.y -= self.pelvis_drop;
-        let root = *root;
         let pose = skeleton.forward(root, local);
         for (k, (foot, [hip, knee, ankle, toe])) in self.feet.iter_mut().zip(LEGS).enumerate() {
             // What the arms say of this foot: Some(true) it stands, Some(false) it swings.
@@ -386,15 +352,14 @@ mod tests {
         // Knees slightly bent (the pelvis 3 cm low), so the legs have room to reach.
         let root = Vec3::new(0.0, s.leg_length() + FOOT_CLEARANCE - 0.03, 0.0);
         let mut local = standing();
-        lock.apply(&s, &mut local, &mut { root }, &no_cue());
+        lock.apply(&s, &mut local, root, &no_cue());
         assert_eq!(lock.planted(), [true, true]);
         let ankle0 = s.forward(root, &local).positions[Joint::LAnkle.index()];
         // The whole body drifts 1 cm a frame (60 cm/s) for 10 frames: the feet stay.
         for k in 1..=10 {
-            // (The pelvis may come down a little to keep the feet in reach.)
-            let mut r = root + Vec3::new(0.01 * k as f32, 0.0, 0.0);
+            let r = root + Vec3::new(0.01 * k as f32, 0.0, 0.0);
             let mut l = standing();
-            lock.apply(&s, &mut l, &mut r, &no_cue());
+            lock.apply(&s, &mut l, r, &no_cue());
             let ankle = s.forward(r, &l).positions[Joint::LAnkle.index()];
             assert!(
                 ankle.distance(ankle0) < 1e-3,
@@ -406,10 +371,10 @@ mod tests {
         let far = root + Vec3::new(0.3, 0.0, 0.0);
         for _ in 0..12 {
             let mut l = standing();
-            lock.apply(&s, &mut l, &mut { far }, &no_cue());
+            lock.apply(&s, &mut l, far, &no_cue());
         }
         let mut l = standing();
-        lock.apply(&s, &mut l, &mut { far }, &no_cue());
+        lock.apply(&s, &mut l, far, &no_cue());
         let rest = s.forward(far, &standing()).positions;
         let now = s.forward(far, &l).positions;
         let d = now[Joint::LAnkle.index()] - rest[Joint::LAnkle.index()];
@@ -423,7 +388,7 @@ mod tests {
         // The body hangs 6 cm too low: both feet would be in the floor.
         let low = Vec3::new(0.0, s.leg_length() + FOOT_CLEARANCE - 0.06, 0.0);
         let mut l = standing();
-        lock.apply(&s, &mut l, &mut { low }, &no_cue());
+        lock.apply(&s, &mut l, low, &no_cue());
         for y in foot_y(&s, &l, low) {
             assert!(y >= FOOT_CLEARANCE - 1e-3, "foot at {y}");
         }
@@ -434,7 +399,7 @@ mod tests {
         raised[Joint::LHip.index()] = Quat::from_rotation_x(1.2);
         raised[Joint::LKnee.index()] = Quat::from_rotation_x(-1.4);
         let mut l = raised;
-        lock.apply(&s, &mut l, &mut { root }, &no_cue());
+        lock.apply(&s, &mut l, root, &no_cue());
         assert_eq!(lock.planted(), [false, true]);
         for j in LOWER_BODY {
             assert!(l[j].angle_between(raised[j]) < 1e-4, "joint {j}");
@@ -466,7 +431,7 @@ mod tests {
         let mut heights = Vec::new();
         for _ in 0..10 {
             l = bent;
-            lock.apply(&s, &mut l, &mut { root }, &no_cue());
+            lock.apply(&s, &mut l, root, &no_cue());
             assert_eq!(lock.planted(), [true, true]);
             heights.push(foot_y(&s, &l, root)[0]);
         }
@@ -484,7 +449,7 @@ mod tests {
         let high = Vec3::new(0.0, stand + 0.1, 0.0);
         for _ in 0..20 {
             let mut l = standing();
-            lock.apply(&s, &mut l, &mut { high }, &no_cue());
+            lock.apply(&s, &mut l, high, &no_cue());
             assert_eq!(lock.planted(), [false, false]);
             assert!(l.iter().all(|q| q.angle_between(Quat::IDENTITY) < 1e-4));
         }
@@ -503,8 +468,8 @@ mod tests {
         // Arms still: the networks' own rule treats both feet alike.
         let mut lock = FootLock::default();
         for t in 0..120 {
-            let (tp, mut root) = walk(t, 0.0);
-            lock.apply(&s, &mut standing(), &mut root, &tp);
+            let (tp, root) = walk(t, 0.0);
+            lock.apply(&s, &mut standing(), root, &tp);
             let [left, right] = lock.planted();
             assert_eq!(left, right, "arms still, frame {t}");
         }
@@ -513,9 +478,9 @@ mod tests {
         let mut lock = FootLock::default();
         let (mut planted, mut toes) = (Vec::new(), Vec::new());
         for t in 0..120 {
-            let (tp, mut root) = walk(t, 0.25);
+            let (tp, root) = walk(t, 0.25);
             let mut l = standing();
-            lock.apply(&s, &mut l, &mut root, &tp);
+            lock.apply(&s, &mut l, root, &tp);
             assert!(l.iter().all(|q| q.is_finite()));
             planted.push(lock.planted());
             let p = s.forward(root, &l).positions;

@@ -679,7 +679,7 @@ impl Pipeline {
                 self.placed = Some((head, 0.0));
             }
         }
-        let mut root = head - rel.positions[15];
+        let root = head - rel.positions[15];
         if self.follow_seen_feet && self.has_depth_networks() {
             // Out of `self` for the call, so `labelled_points` can borrow the rest.
             let mut depth_feet = std::mem::take(&mut self.depth_feet);
@@ -687,10 +687,9 @@ impl Pipeline {
             self.depth_feet = depth_feet;
         }
         if self.plant_feet {
-            self.feet.apply(&self.skeleton, &mut local, &mut root, &cur);
+            self.feet.apply(&self.skeleton, &mut local, root, &cur);
         }
-        // After the feet: the lock may bring the pelvis down, and the hands stay on the
-        // controllers.
+        // The hands last: on the controllers whatever the legs did.
         if self.align_hands {
             xrmbt_core::ik::reach_arms(
                 &self.skeleton,

@@ -333,17 +333,16 @@ pub fn eval(args: &[&str]) -> Result<()> {
                     feet_seen += d.seen().iter().filter(|s| **s).count();
                     leg_frames += 2;
                 }
-                let mut root = x.root;
-                feet.apply(&skeleton, &mut aligned, &mut root, &tp);
+                feet.apply(&skeleton, &mut aligned, x.root, &tp);
                 xrmbt_core::ik::reach_arms(
                     &skeleton,
                     &mut aligned,
-                    root,
+                    x.root,
                     &tp.left,
                     &tp.right,
                     None,
                 );
-                outs.push((aligned, root));
+                outs.push((aligned, x.root));
                 if !extras.is_empty() {
                     // Sum the members' joint rotations (signs aligned), normalise, and hang the
                     // average under the first member's head.
@@ -513,8 +512,6 @@ pub fn foot_lock_config(spec: Option<&str>) -> Result<FootLockConfig> {
             "swing_release_frames" => &mut c.swing_release_frames,
             "walk_speed" => &mut c.gait.walk_speed,
             "swing_speed" => &mut c.gait.swing_speed,
-            "max_pelvis_drop" => &mut c.max_pelvis_drop,
-            "pelvis_drop_rate" => &mut c.pelvis_drop_rate,
             _ => return Err(format!("--foot-lock: no field `{name}`").into()),
         };
         *field = v;
