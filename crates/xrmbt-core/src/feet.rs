@@ -75,6 +75,16 @@ const LEGS: [[Joint; 4]; 2] = [
     [Joint::RHip, Joint::RKnee, Joint::RAnkle, Joint::RFoot],
 ];
 
+/// A foot stepping back to the prediction after it lifted.
+#[derive(Clone, Copy, Debug)]
+struct Step {
+    /// Where it was shown minus the prediction when it lifted, and the rotation it was held at.
+    offset: Vec3,
+    held: Quat,
+    /// How much of the step is left (1 → 0).
+    left: f32,
+}
+
 /// A locked foot.
 #[derive(Clone, Copy, Debug)]
 struct Plant {
@@ -99,9 +109,8 @@ struct Foot {
     planted: Option<Plant>,
     /// The predicted ankle of the previous frame (for its speed).
     last: Option<Vec3>,
-    /// Output minus prediction when the foot lifted, the rotation it was held at, and how
-    /// much of the step is left (1 → 0).
-    release: Option<(Vec3, Quat, f32)>,
+    /// The step back to the prediction after the foot lifted.
+    release: Option<Step>,
 }
 
 /// Foot contact and locking for one tracking session.
@@ -222,16 +231,14 @@ impl FootLock {
             let within = |p: Vec3, legs: f32| pose.positions[hip.index()].distance(p) <= legs * leg;
             // Where a stepping foot is this frame: on its way from where it lifted to the
             // prediction, on an arc.
-            let step = |release: Option<(Vec3, Quat, f32)>| {
-                release.map(|(offset, held, left)| {
-                    let arc = (std::f32::consts::PI * left).sin() * c.step_height;
-                    (
-                        predicted + offset * left + Vec3::Y * arc,
-                        rotation.slerp(held, left),
-                    )
-                })
+            let step = |s: &Step| {
+                let arc = (std::f32::consts::PI * s.left).sin() * c.step_height;
+                (
+                    predicted + s.offset * s.left + Vec3::Y * arc,
+                    rotation.slerp(s.held, s.left),
+                )
             };
-            let stepping = step(foot.release);
+            let stepping = foot.release.as_ref().map(step);
             if let Some(plant) = &mut foot.planted {
                 let p = plant.at;
                 let away = Vec3::new(predicted.x - p.x, 0.0, predicted.z - p.z).length();
@@ -255,7 +262,11 @@ impl FootLock {
                 let arms_lift = plant.swinging >= c.swing_release_frames;
                 if networks_lift || arms_lift || out_of_reach || turned {
                     let (ankle, held) = plant.shown;
-                    foot.release = Some((ankle - predicted, held, 1.0));
+                    foot.release = Some(Step {
+                        offset: ankle - predicted,
+                        held,
+                        left: 1.0,
+                    });
                     foot.planted = None;
                 }
             } else {
@@ -293,9 +304,9 @@ impl FootLock {
                     plant.shown
                 }
                 (None, Some(release)) => {
-                    let now = step(Some(*release)).unwrap_or((predicted, rotation));
-                    release.2 -= 1.0 / c.step_frames.max(1.0);
-                    if release.2 <= 0.0 {
+                    let now = step(release);
+                    release.left -= 1.0 / c.step_frames.max(1.0);
+                    if release.left <= 0.0 {
                         foot.release = None;
                     }
                     now
