@@ -187,7 +187,7 @@ impl FootLock {
         Self {
             config,
             feet: Default::default(),
-            gait: GaitPhase::new(config.gait),
+            gait: GaitPhase::default(),
         }
     }
 
@@ -211,8 +211,7 @@ impl FootLock {
         root: Vec3,
         three_point: &ThreePoint,
     ) {
-        self.gait.config = self.config.gait;
-        let stance = self.gait.update(three_point);
+        let stance = self.gait.update(three_point, &self.config.gait);
         let c = self.config;
         let pose = skeleton.forward(root, local);
         for (k, (foot, [hip, knee, ankle, toe])) in self.feet.iter_mut().zip(LEGS).enumerate() {

@@ -38,10 +38,10 @@ impl Default for GaitConfig {
     }
 }
 
-/// The arms' gait cue over one tracking session.
+/// The arms' gait cue over one tracking session (its thresholds are the caller's
+/// [`GaitConfig`], given each frame).
 #[derive(Clone, Debug, Default)]
 pub struct GaitPhase {
-    pub config: GaitConfig,
     /// Recent frames' head, left and right wrist positions, newest last.
     history: VecDeque<[Vec3; 3]>,
     /// The last foot named, and how many frames ago.
@@ -49,14 +49,6 @@ pub struct GaitPhase {
 }
 
 impl GaitPhase {
-    pub fn new(config: GaitConfig) -> Self {
-        Self {
-            config,
-            history: VecDeque::new(),
-            last: None,
-        }
-    }
-
     pub fn reset(&mut self) {
         self.history.clear();
         self.last = None;
@@ -64,18 +56,17 @@ impl GaitPhase {
 
     /// Add this frame's 3 points; the standing foot (0 = left, 1 = right) when the user walks
     /// and swings the arms, `None` otherwise.
-    pub fn update(&mut self, tp: &ThreePoint) -> Option<usize> {
-        let c = self.config;
+    pub fn update(&mut self, tp: &ThreePoint, c: &GaitConfig) -> Option<usize> {
         let keep = c.heading_frames.max(c.swing_frames) + 1;
         self.history
             .push_back([tp.head.position, tp.left.position, tp.right.position]);
         while self.history.len() > keep {
             self.history.pop_front();
         }
-        let cue = self.swing_cue();
+        let cue = self.swing_cue(c);
         self.last = match (cue, self.last) {
             (Some(foot), _) => Some((foot, 0)),
-            (None, Some((foot, ago))) if ago < c.hold_frames && self.walking().is_some() => {
+            (None, Some((foot, ago))) if ago < c.hold_frames && self.walking(c).is_some() => {
                 Some((foot, ago + 1))
             }
             _ => None,
@@ -84,8 +75,7 @@ impl GaitPhase {
     }
 
     /// The walking direction (horizontal, unit) when the head moves fast enough along it.
-    fn walking(&self) -> Option<Vec3> {
-        let c = self.config;
+    fn walking(&self, c: &GaitConfig) -> Option<Vec3> {
         let n = self.history.len();
         if c.heading_frames == 0 || n <= c.heading_frames {
             return None;
@@ -97,13 +87,12 @@ impl GaitPhase {
     }
 
     /// The foot the arms' swing names in this frame alone.
-    fn swing_cue(&self) -> Option<usize> {
-        let c = self.config;
+    fn swing_cue(&self, c: &GaitConfig) -> Option<usize> {
         let n = self.history.len();
         if c.swing_frames == 0 || n <= c.swing_frames {
             return None;
         }
-        let forward = self.walking()?;
+        let forward = self.walking(c)?;
         let [_, left, right] = self.history[n - 1];
         let [_, left0, right0] = self.history[n - 1 - c.swing_frames];
         // How fast the right hand moves forward against the left one, along the walk.
@@ -144,7 +133,7 @@ pub(crate) mod tests {
     fn the_arms_name_the_standing_foot_of_a_walk() {
         let mut gait = GaitPhase::default();
         let cues: Vec<Option<usize>> = (0..120)
-            .map(|t| gait.update(&walking(t, 1.2, 0.25)))
+            .map(|t| gait.update(&walking(t, 1.2, 0.25), &GaitConfig::default()))
             .collect();
         // No cue until the window is full.
         assert!(cues[..10].iter().all(Option::is_none));
@@ -164,11 +153,12 @@ pub(crate) mod tests {
         for t in 0..60 {
             let mut tp = walking(t, 1.2, 0.25);
             tp.head.position.z = 0.0; // the arms swing, the user does not walk
-            assert_eq!(gait.update(&tp), None, "frame {t}");
+            assert_eq!(gait.update(&tp, &GaitConfig::default()), None, "frame {t}");
         }
         let mut gait = GaitPhase::default();
         for t in 0..60 {
-            assert_eq!(gait.update(&walking(t, 1.2, 0.0)), None, "frame {t}");
+            let tp = walking(t, 1.2, 0.0);
+            assert_eq!(gait.update(&tp, &GaitConfig::default()), None, "frame {t}");
         }
     }
 }

@@ -355,12 +355,12 @@ impl Pipeline {
         self.posed_size.filter(|_| self.estimate_size)
     }
 
-    /// Whether each foot (left, right) was locked in the last frame.
     /// The foot lock's thresholds (its state is kept).
     pub fn set_foot_lock(&mut self, config: xrmbt_core::feet::FootLockConfig) {
         self.feet.config = config;
     }
 
+    /// Whether each foot (left, right) was locked in the last frame.
     pub fn planted_feet(&self) -> [bool; 2] {
         self.feet.planted()
     }

@@ -1,5 +1,5 @@
-//! `xrmbt track SEQUENCE_DIR --weights DIR --out FILE.json [--no-depth] [--foot-lock name=value,…]`: runs the SDK's
-//! tracker natively over a sequence from `xrmbt data sequence`, exactly as the npm package
+//! `xrmbt track SEQUENCE_DIR --weights DIR --out FILE.json [--no-depth]
+//! [--foot-lock name=value,…]`: runs the SDK's tracker natively over a sequence from `xrmbt data sequence`, exactly as the npm package
 //! does in wasm (same code, same inputs): the reference the package's parity test compares
 //! against, and the native per-stage timings.
 
