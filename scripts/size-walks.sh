@@ -4,17 +4,19 @@
 # (`xrmbt track`: estimated skeleton, foot lock), one summary line per walk and height (the
 # estimated height, the lower foot's median height, floor penetration, skating) — the table
 # in docs/RESULTS.md ("The user's size and planted feet").
-# Usage: scripts/size-walks.sh [MOCAP_DIR] [OUT_DIR]
+# Usage: scripts/size-walks.sh [MOCAP_DIR] [OUT_DIR] [TRACK_OPTION…] (e.g. `--size true`:
+# the body's own size, as an app that sets it)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 mocap=${1:-${XRMBT_MOCAP_DIR:-../shared/data/mocap}}
 out=${2:-out/size-walks}
+shift $(($# < 2 ? $# : 2))
 cargo build --release -p xrmbt-train > /dev/null 2>&1
 for clip in cmu_asfamc/02/02_01.amc cmu_bvh_iclone/007/007_02.bvh cmu_bvh_iclone/007/007_04.bvh cmu_bvh_iclone/007/007_08.bvh; do
   for height in 1.45 1.65 1.85 2.0; do
     dir="$out/$(basename "$clip" | cut -d. -f1)_$height"
     ./target/release/xrmbt data sequence "$mocap/$clip" --out "$dir" --height "$height" > /dev/null 2>&1
-    echo "$(basename "$dir"): $(./target/release/xrmbt track "$dir" --out "$dir/track.json" 2>&1 | tail -n 1)"
+    echo "$(basename "$dir"): $(./target/release/xrmbt track "$dir" --out "$dir/track.json" "$@" 2>&1 | tail -n 1)"
     rm -f "$dir/depth.f32"
   done
 done

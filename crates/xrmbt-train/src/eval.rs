@@ -408,8 +408,8 @@ pub fn eval(args: &[&str]) -> Result<()> {
                 .get("xrmbt")
                 .and_then(|v| v.last())
                 .map_or(String::new(), |r| format!(
-                    ", xrmbt lower {:.1} cm",
-                    r.metrics.lower_pe_cm
+                    ", xrmbt lower {:.1} cm, skating {:.1} cm/s",
+                    r.metrics.lower_pe_cm, r.metrics.foot_skating_cms
                 ))
         );
     }

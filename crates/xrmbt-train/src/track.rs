@@ -1,5 +1,5 @@
 //! `xrmbt track SEQUENCE_DIR --weights DIR --out FILE.json [--no-depth]
-//! [--foot-lock name=value,…]`: runs the SDK's tracker natively over a sequence from `xrmbt data sequence`, exactly as the npm package
+//! [--foot-lock name=value,…] [--size true|HEIGHT,ARM_SPAN]`: runs the SDK's tracker natively over a sequence from `xrmbt data sequence`, exactly as the npm package
 //! does in wasm (same code, same inputs): the reference the package's parity test compares
 //! against, and the native per-stage timings.
 
@@ -68,6 +68,28 @@ pub fn track(args: &[&str]) -> Result<()> {
     let nets = load_networks_dir(Path::new(weights), with_depth)?;
     let mut tracker = Tracker::new(nets, 1, xrmbt_web::clock_ms);
     tracker.set_foot_lock(crate::eval::foot_lock_config(flag(args, "--foot-lock"))?);
+    // As an app that knows the user's size (`createBodyTracker({ height, armSpan })`):
+    // the body's own (`true`), or given.
+    if let Some(size) = flag(args, "--size") {
+        let size = if size == "true" {
+            let field = |k: &str| seq[k].as_f64().map(|v| v as f32);
+            field("bodyHeight")
+                .zip(field("bodyArmSpan"))
+                .ok_or("--size true: the sequence names no bodyHeight and bodyArmSpan")?
+        } else {
+            size.split_once(',')
+                .and_then(|(h, a)| Some((h.parse().ok()?, a.parse().ok()?)))
+                .ok_or(format!(
+                    "--size {size}: expected true or HEIGHT,ARM_SPAN in metres"
+                ))?
+        };
+        tracker
+            .set_body_size(Some(xrmbt_core::proportions::BodySize {
+                height: size.0,
+                arm_span: size.1,
+            }))
+            .map_err(|e| e.0)?;
+    }
     let (mut joints, mut stage_ms, mut planted) = (Vec::new(), Vec::new(), Vec::new());
     for (t, f) in frames.iter().enumerate() {
         let input = TrackInput {
