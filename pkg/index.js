@@ -95,8 +95,21 @@ function bodySizeOption(options) {
   return { height, armSpan: armSpan ?? height };
 }
 
-function withSize(tracker, size) {
+/** `options.footLock` checked: `{ enabled, armsCue }`, each true unless given false. */
+function footLockOption(footLock = {}, where = 'options.footLock') {
+  if (footLock === null || typeof footLock !== 'object') {
+    throw new Error(`xr-mbt: ${where} is ${show(footLock)}, expected { enabled?, armsCue? }`);
+  }
+  const { enabled = true, armsCue = true } = footLock;
+  for (const [name, value] of [['enabled', enabled], ['armsCue', armsCue]]) {
+    if (typeof value !== 'boolean') throw new Error(`xr-mbt: ${where}.${name} is ${show(value)}, expected true or false`);
+  }
+  return { enabled, armsCue };
+}
+
+function configured(tracker, size, footLock) {
   if (size) tracker.setBodySize(size);
+  tracker.setFootLock(footLock);
   return tracker;
 }
 
@@ -107,6 +120,7 @@ function withSize(tracker, size) {
 export async function createBodyTracker(options = {}) {
   const { backend = 'auto', model = DEFAULT_MODEL, seed = 1, depth = true } = options;
   const size = bodySizeOption(options);
+  const footLock = footLockOption(options.footLock);
   if (!['auto', 'webgpu', 'cpu'].includes(backend)) {
     throw new Error(`xr-mbt: options.backend is '${show(backend)}', expected 'auto', 'webgpu' or 'cpu'`);
   }
@@ -136,7 +150,7 @@ export async function createBodyTracker(options = {}) {
       try {
         // Takes ownership of the files.
         const tracker = await createWebGpuTracker(await load(), depth, seed);
-        return withSize(new BodyTracker(wasm, tracker, 'webgpu', null), size);
+        return configured(new BodyTracker(wasm, tracker, 'webgpu', null), size, footLock);
       } catch (e) {
         const message = `xr-mbt: the WebGPU backend could not start: ${e.message ?? e}`;
         if (backend === 'webgpu') throw new Error(message);
@@ -150,7 +164,7 @@ export async function createBodyTracker(options = {}) {
   }
   const files = await load();
   try {
-    return withSize(new BodyTracker(wasm, new WasmTracker(files, depth, seed), 'cpu', fallbackReason), size);
+    return configured(new BodyTracker(wasm, new WasmTracker(files, depth, seed), 'cpu', fallbackReason), size, footLock);
   } catch (e) {
     throw new Error(`xr-mbt: could not load the model from ${dir}: ${e.message ?? e}`);
   } finally {
@@ -241,8 +255,8 @@ class BodyTracker {
   #inflight = null;
   #waiting = null;
   #resetRequested = false;
-  /** A setBodySize/calibrate call waiting for the frame on the GPU. */
-  #pendingSize = null;
+  /** setBodySize/calibrate/setFootLock calls waiting for the frame on the GPU, in order. */
+  #pending = [];
   /** Why the last frame had no depth, or 'ok' (see xr-mbt.d.ts `DepthStatus`). */
   #depthStatus = 'no-depth-given';
   #depthStatusDetail = 'no frame tracked yet';
@@ -331,8 +345,9 @@ class BodyTracker {
         this.#inflight = null;
         if (this.#resetRequested && !this.#disposed) this.#tracker.reset();
         this.#resetRequested = false;
-        if (this.#pendingSize && !this.#disposed) this.#pendingSize();
-        this.#pendingSize = null;
+        const pending = this.#pending;
+        this.#pending = [];
+        if (!this.#disposed) for (const apply of pending) apply();
         const next = this.#waiting;
         this.#waiting = null;
         if (next && !this.#disposed) this.#trackGpu(next.input).then(next.resolve, next.reject);
@@ -538,6 +553,18 @@ class BodyTracker {
     this.#whenIdle(() => this.#tracker.calibrate(seconds), () => checkCalibration(seconds));
   }
 
+  /**
+   * Planted feet from the next frame: `enabled` false lets the legs keep the networks' pose
+   * (lifted out of the floor only); `armsCue` false stops the arms' swing from saying which
+   * foot stands while walking (for users who carry something or hold their arms still).
+   * Omitted fields are true.
+   */
+  setFootLock(footLock) {
+    if (this.#disposed) throw new Error('xr-mbt: the tracker was disposed');
+    const { enabled, armsCue } = footLockOption(footLock, 'setFootLock');
+    this.#whenIdle(() => this.#tracker.setFootLock(enabled, armsCue));
+  }
+
   /** The user's size as the last frame was posed on it: `{ height, armSpan, confidence,
    * armSpanSeen }` (confidence 0: a first guess, 1: settled, calibrated or set). */
   get bodySize() {
@@ -569,7 +596,7 @@ class BodyTracker {
       throw new Error(`xr-mbt: ${e.message ?? e}`);
     }
     if (this.#inflight) {
-      this.#pendingSize = apply;
+      this.#pending.push(apply);
     } else {
       apply();
     }

@@ -139,6 +139,16 @@ export interface TrackerOptions {
   height?: number;
   /** The user's arm span in metres (0.9–2.6; default: the height). Needs `height`. */
   armSpan?: number;
+  /** Planted feet (default: both true); see `BodyTracker.setFootLock`. */
+  footLock?: FootLockOptions;
+}
+
+export interface FootLockOptions {
+  /** false: no foot is locked; the legs keep the networks' pose, lifted out of the floor. */
+  enabled?: boolean;
+  /** false: the arms' swing does not say which foot stands while walking (users who carry
+   * something or hold their arms still would get the wrong foot planted). */
+  armsCue?: boolean;
 }
 
 export interface XRFrameOptions {
@@ -180,6 +190,8 @@ export interface BodyTracker {
   /** Take the next `seconds` (0.2–10, default 1.5) as the user standing straight, arms out
    * to the sides for the arm span, and fix the size from them. */
   calibrate(seconds?: number): void;
+  /** Planted feet from the next frame (omitted fields: true). Throws on a non-boolean. */
+  setFootLock(footLock: FootLockOptions): void;
   /** The size the last frame was posed on (null on WebGPU before the first frame is back). */
   readonly bodySize: BodySize | null;
   /** The skeleton the last frame was posed on: 22 × (x, y, z) rest offsets. */

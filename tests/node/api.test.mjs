@@ -174,6 +174,39 @@ test('tracker.depthStatus says why a frame had no depth, for every reason', asyn
   assert.equal(threePoint.track(frame(0, { depth: image(64, 64, floor) })).depthStatus, 'model-without-depth');
 });
 
+test('planted feet can be turned off, or told not to read the arms', async () => {
+  const standing = (time, x) => frame(time, {
+    head: pose([x, 1.6, 0]), left: pose([x - 0.25, 1.0, -0.2]), right: pose([x + 0.25, 1.0, -0.2]),
+  });
+  const run = async (options, change) => {
+    const tracker = await createBodyTracker({ backend: 'cpu', depth: false, ...options });
+    const planted = [];
+    for (let k = 0; k < 90; k++) {
+      if (k === 45 && change) tracker.setFootLock(change);
+      planted.push(tracker.track(standing(k / 60, 0)).planted);
+    }
+    tracker.dispose();
+    return planted;
+  };
+  // A user standing still: the feet are planted, unless the lock is off (from the start, or
+  // from the frame the app turns it off).
+  const on = await run({});
+  assert.ok(on.slice(30).every(([l, r]) => l && r), 'standing still, both feet planted');
+  const off = await run({ footLock: { enabled: false } });
+  assert.ok(off.every(([l, r]) => !l && !r), 'footLock.enabled false: nothing planted');
+  const turnedOff = await run({}, { enabled: false });
+  assert.ok(turnedOff[44][0] && turnedOff.slice(45).every(([l, r]) => !l && !r), 'setFootLock({ enabled: false })');
+  const back = await run({ footLock: { enabled: false } }, {});
+  assert.ok(back.slice(60).every(([l, r]) => l && r), 'setFootLock({}) turns it back on');
+  assert.deepEqual(await run({ footLock: { armsCue: false } }), on, 'no arm swing: the arms cue changes nothing');
+  const tracker = await createBodyTracker({ backend: 'cpu', depth: false });
+  for (const bad of [null, 1, 'off', { enabled: 'no' }, { armsCue: 0 }]) {
+    assert.throws(() => tracker.setFootLock(bad), /xr-mbt: setFootLock/, JSON.stringify(bad));
+    await assert.rejects(createBodyTracker({ backend: 'cpu', footLock: bad }), /xr-mbt: options\.footLock/);
+  }
+  tracker.dispose();
+});
+
 test("the avatar takes the user's size: estimated from the headset, set, or calibrated", async () => {
   const tracker = await createBodyTracker({ backend: 'cpu' });
   const standing = (time, y) => frame(time, {

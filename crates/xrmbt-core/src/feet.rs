@@ -15,6 +15,12 @@ use glam::{Quat, Vec3};
 /// When a foot is in contact, when it lifts and how it steps (metres, m/s, model frames).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct FootLockConfig {
+    /// false: no foot is locked, the legs keep the networks' pose (only lifted out of the
+    /// floor).
+    pub enabled: bool,
+    /// false: the arms' swing does not say which foot stands (a user who carries something,
+    /// or holds the arms still while walking, would plant the wrong foot).
+    pub arms_cue: bool,
     /// A foot is in contact when its sole is within this of the floor…
     pub contact_height: f32,
     /// …and its ankle moves slower than this (horizontally; the networks' planted feet drift).
@@ -52,6 +58,8 @@ pub struct FootLockConfig {
 impl Default for FootLockConfig {
     fn default() -> Self {
         Self {
+            enabled: true,
+            arms_cue: true,
             contact_height: 0.05,
             contact_speed: 1.0,
             still_speed: 0.15,
@@ -211,8 +219,15 @@ impl FootLock {
         root: Vec3,
         three_point: &ThreePoint,
     ) {
-        let stance = self.gait.update(three_point, &self.config.gait);
+        // (Kept up to date while off, so it is ready when turned on.)
+        let stance = self
+            .gait
+            .update(three_point, &self.config.gait)
+            .filter(|_| self.config.arms_cue);
         let c = self.config;
+        if !c.enabled {
+            self.feet = Default::default();
+        }
         let pose = skeleton.forward(root, local);
         for (k, (foot, [hip, knee, ankle, toe])) in self.feet.iter_mut().zip(LEGS).enumerate() {
             // What the arms say of this foot: Some(true) it stands, Some(false) it swings.
@@ -268,7 +283,7 @@ impl FootLock {
                     });
                     foot.planted = None;
                 }
-            } else {
+            } else if c.enabled {
                 let (now, turn) = stepping.unwrap_or((predicted, rotation));
                 let now_sole = sole_height(skeleton, now, turn, toe) - FOOT_CLEARANCE;
                 // (A foot still stepping lands once it is back on the prediction.)
@@ -462,6 +477,45 @@ mod tests {
             lock.apply(&s, &mut l, high, &no_cue());
             assert_eq!(lock.planted(), [false, false]);
             assert!(l.iter().all(|q| q.angle_between(Quat::IDENTITY) < 1e-4));
+        }
+    }
+
+    #[test]
+    fn turned_off_no_foot_is_locked_and_without_the_arms_cue_both_feet_follow_one_rule() {
+        let s = Skeleton::default();
+        let stand = s.leg_length() + FOOT_CLEARANCE - 0.03;
+        let mut lock = FootLock::default();
+        let root = Vec3::new(0.0, stand + 0.03, 0.0);
+        lock.apply(&s, &mut standing(), root, &no_cue());
+        assert_eq!(lock.planted(), [true, true]);
+        // Off: the standing feet are let go at once and the body drifting 1 cm a frame takes
+        // them along; a body hanging low still has its feet lifted out of the floor.
+        lock.config.enabled = false;
+        for k in 1..=10 {
+            let r = root + Vec3::new(0.01 * k as f32, 0.0, 0.0);
+            let mut l = standing();
+            lock.apply(&s, &mut l, r, &no_cue());
+            assert_eq!(lock.planted(), [false, false], "frame {k}");
+            assert!(l.iter().all(|q| q.angle_between(Quat::IDENTITY) < 1e-4));
+        }
+        let low = Vec3::new(0.0, stand - 0.05, 0.0);
+        let mut l = standing();
+        lock.apply(&s, &mut l, low, &no_cue());
+        for y in foot_y(&s, &l, low) {
+            assert!(y >= FOOT_CLEARANCE - 1e-3, "foot at {y}");
+        }
+        // Without the arms cue, a walk swinging the arms is treated as one with the arms still
+        // (the networks' rule, both sliding feet alike), though the cue is there.
+        let mut lock = FootLock::new(FootLockConfig {
+            arms_cue: false,
+            ..Default::default()
+        });
+        for t in 0..120 {
+            let tp = crate::gait::tests::walking(t, 0.6, 0.25);
+            let root = Vec3::new(0.0, stand, tp.head.position.z);
+            lock.apply(&s, &mut standing(), root, &tp);
+            let [left, right] = lock.planted();
+            assert_eq!(left, right, "frame {t}");
         }
     }
 

@@ -360,6 +360,10 @@ impl Pipeline {
         self.feet.config = config;
     }
 
+    pub fn foot_lock(&self) -> &xrmbt_core::feet::FootLockConfig {
+        &self.feet.config
+    }
+
     /// Whether each foot (left, right) was locked in the last frame.
     pub fn planted_feet(&self) -> [bool; 2] {
         self.feet.planted()

@@ -293,6 +293,19 @@ impl WasmTracker {
             .map_err(|e| JsError::new(&e.0))
     }
 
+    /// Lock planted feet (`enabled`), the arms' swing naming the standing foot (`arms_cue`).
+    #[wasm_bindgen(js_name = setFootLock)]
+    pub fn set_foot_lock(&mut self, enabled: bool, arms_cue: bool) -> Result<(), JsError> {
+        let mut s = self.state.try_borrow_mut().map_err(|_| busy())?;
+        let config = xrmbt_core::feet::FootLockConfig {
+            enabled,
+            arms_cue,
+            ..*s.tracker.foot_lock()
+        };
+        s.tracker.set_foot_lock(config);
+        Ok(())
+    }
+
     /// Take the next `seconds` as the user standing straight (arms out for the arm span).
     pub fn calibrate(&mut self, seconds: f64) -> Result<(), JsError> {
         let mut s = self.state.try_borrow_mut().map_err(|_| busy())?;

@@ -364,6 +364,10 @@ impl Tracker {
         self.pipeline.set_foot_lock(config);
     }
 
+    pub fn foot_lock(&self) -> &xrmbt_core::feet::FootLockConfig {
+        self.pipeline.foot_lock()
+    }
+
     pub fn skeleton(&self) -> &xrmbt_core::Skeleton {
         &self.pipeline.skeleton
     }
