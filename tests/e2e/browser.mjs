@@ -23,17 +23,28 @@ export async function launch(args) {
   }
 }
 
-export async function withPage(path, flags, body) {
+/** Resolves once the server prints its first line; rejects if it exits before. */
+function serving(server) {
+  return new Promise((ok, fail) => {
+    server.stdout.once('data', ok);
+    server.once('exit', (code) => fail(new Error(`scripts/serve.mjs exited (${code}) before serving`)));
+  });
+}
+
+/** `options.viewport` sizes the page; `options.before(page, problems, port)` runs before it
+ * loads (init scripts, more listeners). The server and browser are closed whatever fails. */
+export async function withPage(path, flags, body, { viewport, before } = {}) {
   const port = 9000 + Math.floor(Math.random() * 900);
   const server = spawn('node', [resolve(root, 'scripts/serve.mjs'), '--port', String(port)], { stdio: 'pipe' });
   let browser = null;
   try {
-    await new Promise((ok) => server.stdout.once('data', ok));
+    await serving(server);
     browser = await launch([...FLAGS, ...flags]);
-    const page = await browser.newPage();
+    const page = await browser.newPage(viewport ? { viewport } : {});
     const problems = [];
     page.on('pageerror', (e) => problems.push(String(e)));
     page.on('console', (m) => { if (m.type() === 'error') problems.push(m.text()); });
+    await before?.(page, problems, port);
     await page.goto(`http://127.0.0.1:${port}/${path}`);
     return await body(page, problems);
   } finally {

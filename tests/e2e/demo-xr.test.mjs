@@ -4,29 +4,20 @@
 // within 3 cm, and the recorder records. Needs `scripts/demo.sh --build-only` first.
 import { test } from 'node:test';
 import assert from 'node:assert/strict';
-import { execFileSync, spawn } from 'node:child_process';
+import { execFileSync } from 'node:child_process';
 import { existsSync, mkdirSync } from 'node:fs';
 import { resolve } from 'node:path';
-import { browserPath, launch } from './browser.mjs';
+import { browserPath, SWIFTSHADER_GL, withPage } from './browser.mjs';
 
 const root = resolve(import.meta.dirname, '../..');
 const iwer = resolve(root, 'tests/node_modules/iwer/build/iwer.js');
 const sem = resolve(root, 'tests/node_modules/@iwer/sem/build/iwer-sem.js');
 const ready = existsSync(browserPath) && existsSync(iwer) && existsSync(resolve(root, 'web/assets/sequences/index.json'));
-const flags = ['--headless', '--no-sandbox', '--disable-quic', '--no-first-run', '--disable-background-networking', '--disable-component-update', '--disable-sync', '--use-gl=angle', '--use-angle=swiftshader'];
 
 test('the demo page in WebXR mode under IWER', { skip: !ready && 'needs /usr/bin/chromium, tests/node_modules and scripts/demo.sh --build-only', timeout: 300_000 }, async () => {
-  const port = 9000 + Math.floor(Math.random() * 900);
-  const server = spawn('node', [resolve(root, 'scripts/serve.mjs'), '--port', String(port)], { stdio: 'pipe' });
-  await new Promise((ok) => server.stdout.once('data', ok));
-  const browser = await launch(flags);
-  try {
-    const page = await browser.newPage({ viewport: { width: 1024, height: 640 } });
-    const problems = [];
-    page.on('pageerror', (e) => problems.push(String(e)));
-    page.on('console', (m) => { if (m.type() === 'error') problems.push(m.text()); });
-    // The emulated headset is installed before the page's own scripts run, as the browser's
-    // WebXR runtime would be.
+  // The emulated headset is installed before the page's own scripts run, as the browser's
+  // WebXR runtime would be.
+  const installHeadset = async (page) => {
     await page.addInitScript({ path: iwer });
     await page.addInitScript({ path: sem });
     await page.addInitScript(() => {
@@ -40,7 +31,8 @@ test('the demo page in WebXR mode under IWER', { skip: !ready && 'needs /usr/bin
       window.__iwerRoom = fetch('/tests/node_modules/@iwer/sem/captures/living_room.json')
         .then((r) => r.json()).then((room) => device.sem.loadEnvironment(room));
     });
-    await page.goto(`http://127.0.0.1:${port}/?clip=kick&backend=cpu&paused`);
+  };
+  await withPage('?clip=kick&backend=cpu&paused', SWIFTSHADER_GL, async (page, problems) => {
     await page.evaluate(() => window.__iwerRoom);
     await page.waitForFunction(() => !document.getElementById('enter-ar').disabled, null, { timeout: 120_000 });
     await page.click('#enter-ar');
@@ -102,8 +94,5 @@ test('the demo page in WebXR mode under IWER', { skip: !ready && 'needs /usr/bin
     } else {
       console.log('recording file not read back: target/release/xrmbt is not built');
     }
-  } finally {
-    await browser.close();
-    server.kill();
-  }
+  }, { viewport: { width: 1024, height: 640 }, before: installHeadset });
 });

@@ -5,40 +5,29 @@
 // Needs `scripts/demo.sh --build-only` first (the package, the clips, three.js).
 import { test } from 'node:test';
 import assert from 'node:assert/strict';
-import { spawn } from 'node:child_process';
 import { existsSync, mkdirSync } from 'node:fs';
 import { resolve } from 'node:path';
-import { browserPath, launch } from './browser.mjs';
+import { browserPath, withPage } from './browser.mjs';
 
 const root = resolve(import.meta.dirname, '../..');
 const artifacts = resolve(root, 'out/e2e');
-const port = 8000 + Math.floor(Math.random() * 900);
 const ready = existsSync(browserPath) && existsSync(resolve(root, 'web/assets/sequences/index.json'));
 let walk = null;
-const flags = ['--headless', '--no-sandbox', '--disable-gpu', '--disable-quic', '--no-first-run', '--disable-background-networking', '--disable-component-update', '--disable-sync'];
 
-async function withPage(extraFlags, url, body) {
-  const server = spawn('node', [resolve(root, 'scripts/serve.mjs'), '--port', String(port)], { stdio: 'pipe' });
-  await new Promise((ok) => server.stdout.once('data', ok));
-  const browser = await launch([...flags, ...extraFlags]);
-  try {
-    const page = await browser.newPage({ viewport: { width: 1280, height: 800 } });
-    const problems = [];
-    page.on('console', (m) => { if (m.type() === 'error') problems.push(m.text()); });
-    page.on('pageerror', (e) => problems.push(String(e)));
-    page.on('response', (r) => { if (r.status() >= 400) problems.push(`HTTP ${r.status()}: ${r.url()}`); });
-    page.on('request', (r) => { if (!r.url().startsWith(`http://127.0.0.1:${port}/`)) problems.push(`network request: ${r.url()}`); });
-    await page.goto(`http://127.0.0.1:${port}/${url}`);
-    await body(page, problems);
-  } finally {
-    await browser.close();
-    server.kill();
-  }
+/** The demo page, failing on any HTTP error or request that leaves the local server. */
+function withDemo(extraFlags, query, body) {
+  return withPage(query, ['--disable-gpu', ...extraFlags], body, {
+    viewport: { width: 1280, height: 800 },
+    before: (page, problems, port) => {
+      page.on('response', (r) => { if (r.status() >= 400) problems.push(`HTTP ${r.status()}: ${r.url()}`); });
+      page.on('request', (r) => { if (!r.url().startsWith(`http://127.0.0.1:${port}/`)) problems.push(`network request: ${r.url()}`); });
+    },
+  });
 }
 
 for (const [mode, extra] of [['cpu', []], ['webgpu', ['--enable-unsafe-webgpu']]]) {
   test(`demo page plays the simulator (${mode})`, { skip: !ready && 'needs /usr/bin/chromium and scripts/demo.sh --build-only', timeout: 600_000 }, async () => {
-    await withPage(extra, `?clip=kick&backend=${mode === 'cpu' ? 'cpu' : 'auto'}`, async (page, problems) => {
+    await withDemo(extra, `?clip=kick&backend=${mode === 'cpu' ? 'cpu' : 'auto'}`, async (page, problems) => {
       await page.waitForFunction(() => (window.__xrmbtDemo?.steps ?? 0) >= 20, null, { timeout: 300_000 });
       const early = await page.evaluate(() => ({ frame: window.__xrmbtDemo.frame, bones: window.__xrmbtDemo.bones }));
       // Each loop of the clip restarts the session and replays the same poses, so the check
