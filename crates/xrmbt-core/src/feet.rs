@@ -483,9 +483,9 @@ mod tests {
     #[test]
     fn turned_off_no_foot_is_locked_and_without_the_arms_cue_both_feet_follow_one_rule() {
         let s = Skeleton::default();
-        let stand = s.leg_length() + FOOT_CLEARANCE - 0.03;
+        let stand = s.leg_length() + FOOT_CLEARANCE;
         let mut lock = FootLock::default();
-        let root = Vec3::new(0.0, stand + 0.03, 0.0);
+        let root = Vec3::new(0.0, stand, 0.0);
         lock.apply(&s, &mut standing(), root, &no_cue());
         assert_eq!(lock.planted(), [true, true]);
         // Off: the standing feet are let go at once and the body drifting 1 cm a frame takes
@@ -498,7 +498,7 @@ mod tests {
             assert_eq!(lock.planted(), [false, false], "frame {k}");
             assert!(l.iter().all(|q| q.angle_between(Quat::IDENTITY) < 1e-4));
         }
-        let low = Vec3::new(0.0, stand - 0.05, 0.0);
+        let low = Vec3::new(0.0, stand - 0.08, 0.0);
         let mut l = standing();
         lock.apply(&s, &mut l, low, &no_cue());
         for y in foot_y(&s, &l, low) {
@@ -512,7 +512,7 @@ mod tests {
         });
         for t in 0..120 {
             let tp = crate::gait::tests::walking(t, 0.6, 0.25);
-            let root = Vec3::new(0.0, stand, tp.head.position.z);
+            let root = Vec3::new(0.0, stand - 0.03, tp.head.position.z);
             lock.apply(&s, &mut standing(), root, &tp);
             let [left, right] = lock.planted();
             assert_eq!(left, right, "frame {t}");
