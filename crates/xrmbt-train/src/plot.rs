@@ -103,16 +103,38 @@ impl Axes {
         img.text_vertical(8, t as i32 + (h as i32 - y_len) / 2, y_title, BLACK);
     }
 
-    /// A legend box in the top-right corner of the plotting area.
-    pub fn legend(&self, img: &mut Image, entries: &[(&str, [u8; 3])]) {
+    /// A legend box in the corner of the plotting area where it hides the least of what is
+    /// drawn there already (the top-right on a tie); returns its top-left pixel.
+    pub fn legend(&self, img: &mut Image, entries: &[(&str, [u8; 3])]) -> (i32, i32) {
         let longest = entries
             .iter()
             .map(|e| e.0.chars().count())
             .max()
             .unwrap_or(0);
         let (bw, bh) = (34 + 8 * longest as i32, 6 + 14 * entries.len() as i32);
-        let x0 = (self.left + self.width) as i32 - bw - 6;
-        let y0 = self.top as i32 + 6;
+        let (right, left) = (
+            (self.left + self.width) as i32 - bw - 6,
+            self.left as i32 + 6,
+        );
+        let (top, bottom) = (
+            self.top as i32 + 6,
+            (self.top + self.height) as i32 - bh - 6,
+        );
+        // Data pixels: neither the background, the grid nor the frame and labels.
+        let hidden = |(x0, y0): (i32, i32)| {
+            (y0.max(0)..(y0 + bh).min(img.height as i32))
+                .flat_map(|y| (x0.max(0)..(x0 + bw).min(img.width as i32)).map(move |x| (x, y)))
+                .filter(|&(x, y)| {
+                    let c = img.rgb[y as usize * img.width + x as usize];
+                    c != [255, 255, 255] && c != GREY && c != BLACK
+                })
+                .count()
+        };
+        let corners = [(right, top), (left, top), (right, bottom), (left, bottom)];
+        let (x0, y0) = corners
+            .into_iter()
+            .min_by_key(|&c| hidden(c))
+            .expect("four corners");
         for y in y0..y0 + bh {
             for x in x0..x0 + bw {
                 img.put(x, y, [255, 255, 255]);
@@ -129,6 +151,7 @@ impl Axes {
             }
             img.text(x0 + 30, y - 4, name, 1, BLACK);
         }
+        (x0, y0)
     }
 }
 
@@ -210,5 +233,34 @@ mod tests {
         }];
         let with_gap = line_chart(400, 300, ["title", "step", "cm"], false, &gap);
         assert_eq!(with_gap.rgb, img.rgb);
+    }
+
+    /// The legend goes where it hides no curve: top-right over a falling loss curve, another
+    /// corner over a curve that rises into the top right.
+    #[test]
+    fn the_legend_keeps_off_the_curves() {
+        let entries = [("validation lower body", [200, 60, 40])];
+        for (rising, top_right) in [(false, true), (true, false)] {
+            let mut img = Image::new(600, 400, [255, 255, 255]);
+            let axes = Axes::in_image(&img, (0.0, 100.0), (0.0, 10.0), false);
+            let (a, b) = if rising { (0.0, 10.0) } else { (10.0, 0.0) };
+            img.line(axes.px(0.0, a), axes.px(100.0, b), [200, 60, 40]);
+            let before = img.rgb.clone();
+            let (x0, y0) = axes.legend(&mut img, &entries);
+            let right = (axes.left + axes.width) as i32 - x0 < x0 - axes.left as i32;
+            let top = y0 - (axes.top as i32) < 20;
+            assert_eq!(
+                right && top,
+                top_right,
+                "rising {rising}: box at ({x0}, {y0})"
+            );
+            // Nothing of the curve is painted over.
+            let covered = before
+                .iter()
+                .zip(&img.rgb)
+                .filter(|(b, a)| **b == [200, 60, 40] && **a != [200, 60, 40])
+                .count();
+            assert_eq!(covered, 0, "rising {rising}");
+        }
     }
 }
