@@ -186,7 +186,16 @@ function copyInput(input) {
 const FORMATS = ['float32', 'luminance-alpha', 'unsigned-short'];
 
 /** A caller's value in an error message (a Symbol or BigInt cannot be interpolated). */
-const show = (v) => (typeof v === 'string' ? v : typeof v === 'bigint' ? `${v}n` : String(v));
+// String() throws for an object without a prototype (Object.create(null)): name its kind.
+const show = (v) => {
+  if (typeof v === 'string') return v;
+  if (typeof v === 'bigint') return `${v}n`;
+  try {
+    return String(v);
+  } catch {
+    return Object.prototype.toString.call(v);
+  }
+};
 
 function vector(value, length, field) {
   if (value == null || typeof value.length !== 'number') {

@@ -96,6 +96,9 @@ test('malformed input throws an Error naming the field; the tracker goes on', as
   assert.ok(finite(tracker.track(frame(0)))); // after reset time starts over
   await assert.rejects(createBodyTracker({ backend: 'tpu' }), /options\.backend is 'tpu'/);
   await assert.rejects(createBodyTracker({ backend: 'webgpu' }), /WebGPU/);
+  // A value String() cannot print is still named, not a TypeError from the message itself.
+  await assert.rejects(createBodyTracker({ backend: Object.create(null) }), /options\.backend is '\[object Object\]'/);
+  await assert.rejects(createBodyTracker({ seed: Object.create(null) }), /options\.seed is \[object Object\]/);
   await assert.rejects(createBodyTracker({ model: new URL('file:///nonexistent/') }), /synthesis/);
 });
 
