@@ -8,6 +8,20 @@ use glam::{Quat, Vec3};
 
 pub const FEATURE_DIM: usize = 54;
 
+/// The position and position-delta values of a frame's features: the ones that grow with the
+/// body's size (rotations do not).
+pub const POSITION_FEATURES: std::ops::Range<usize> = 36..54;
+
+/// Scales the positions and position deltas of every frame in `frames` (`[N × 54]`) by
+/// `factor`.
+pub fn scale_positions(frames: &mut [f32], factor: f32) {
+    for frame in frames.chunks_exact_mut(FEATURE_DIM) {
+        for v in &mut frame[POSITION_FEATURES] {
+            *v *= factor;
+        }
+    }
+}
+
 /// A rigid pose (position + orientation) in world space.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct RigidPose {

@@ -24,6 +24,11 @@ pub struct SynthesisConfig {
     pub sampling_steps: usize,
     /// `false`: AGRoL's deterministic regression "MLP" (one pass, no noisy motion input).
     pub diffusion: bool,
+    /// Where set, the input's positions are scaled by this over the user's standing head
+    /// height (metres), so people of every size look one size to the network; `None`: the
+    /// positions as measured.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reference_head_height: Option<f32>,
 }
 
 impl SynthesisConfig {
@@ -36,6 +41,7 @@ impl SynthesisConfig {
             diffusion_steps: 1000,
             sampling_steps: 5,
             diffusion: true,
+            reference_head_height: None,
         }
     }
 
@@ -45,6 +51,15 @@ impl SynthesisConfig {
             diffusion: false,
             sampling_steps: 1,
             ..Self::paper()
+        }
+    }
+
+    /// The factor the input's positions are scaled by for a user whose standing head height
+    /// is `head_height` metres (1 where the network reads them as measured).
+    pub fn input_scale(&self, head_height: f32) -> f32 {
+        match self.reference_head_height {
+            Some(reference) if head_height > 0.0 => reference / head_height,
+            _ => 1.0,
         }
     }
 
@@ -63,6 +78,13 @@ impl SynthesisConfig {
             return Err(format!(
                 "synthesis config needs latent, blocks > 0 and window ≥ 2: {self:?}"
             ));
+        }
+        if let Some(h) = self.reference_head_height {
+            if !(h.is_finite() && h > 0.0) {
+                return Err(format!(
+                    "synthesis reference_head_height must be positive: {h}"
+                ));
+            }
         }
         if self.diffusion
             && (self.sampling_steps == 0 || self.sampling_steps > self.diffusion_steps)

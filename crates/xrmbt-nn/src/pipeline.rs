@@ -10,13 +10,13 @@ use crate::spc::{softmax_rows, SpcScratch};
 use crate::synthesis::SynthesisScratch;
 use std::collections::VecDeque;
 use xrmbt_core::depth_feet::DepthFeet;
-use xrmbt_core::features::{three_point_features, ThreePoint, FEATURE_DIM};
+use xrmbt_core::features::{scale_positions, three_point_features, ThreePoint, FEATURE_DIM};
 use xrmbt_core::feet::FootLock;
 use xrmbt_core::glam::{Quat, Vec3};
 use xrmbt_core::heading::HeadingFrame;
 use xrmbt_core::ik::{leg_features, IkBaseline, LEG_FEATURE_DIM};
 use xrmbt_core::points::NUM_POINTS;
-use xrmbt_core::proportions::{BodySize, SizeEstimate, SizeEstimator};
+use xrmbt_core::proportions::{standing_head_height, BodySize, SizeEstimate, SizeEstimator};
 use xrmbt_core::rotation::quat_from_6d;
 use xrmbt_core::skeleton::{Skeleton, NUM_JOINTS};
 use xrmbt_core::{Rng, MODEL_RATE_HZ};
@@ -183,6 +183,9 @@ pub struct Pipeline {
     spc_scratch: Option<SpcScratch>,
     mpe_scratch: Option<MpeScratch>,
     sparse: Vec<f32>,
+    /// The synthesis's own copy of `sparse`, its positions scaled to the network's reference
+    /// size (empty where the synthesis reads them as measured).
+    synthesis_sparse: Vec<f32>,
     y: Vec<f32>,
     z: Vec<f32>,
     mpe_input: Vec<f32>,
@@ -224,6 +227,10 @@ impl Pipeline {
             spc_scratch,
             mpe_scratch,
             sparse: vec![0.0; w * FEATURE_DIM],
+            synthesis_sparse: match nets.synthesis.config.reference_head_height {
+                Some(_) => vec![0.0; w * FEATURE_DIM],
+                None => Vec::new(),
+            },
             y: vec![0.0; w * MOTION_DIM],
             z: vec![0.0; MOTION_DIM],
             mpe_input: vec![0.0; w * in_dim],
@@ -431,6 +438,8 @@ impl Pipeline {
         let result = gpu
             .run(&crate::gpu::GpuFrame {
                 sparse: &self.sparse,
+                synthesis_sparse: (!self.synthesis_sparse.is_empty())
+                    .then_some(&self.synthesis_sparse[..]),
                 measured: self.mpe_reads_ik_legs().then_some(&self.measured[..]),
                 points: frame.has_points.then_some(&self.points_rel[..]),
                 slot: frame.slot,
@@ -480,6 +489,12 @@ impl Pipeline {
         for k in 0..w {
             let f = three_point_features(&self.history[k], &self.history[k + 1], &heading);
             self.sparse[k * FEATURE_DIM..(k + 1) * FEATURE_DIM].copy_from_slice(&f);
+        }
+        if !self.synthesis_sparse.is_empty() {
+            self.synthesis_sparse.copy_from_slice(&self.sparse);
+            let head_height = standing_head_height(&self.skeleton);
+            let scale = self.nets.synthesis.config.input_scale(head_height);
+            scale_positions(&mut self.synthesis_sparse, scale);
         }
         if self.mpe_reads_ik_legs() {
             self.step_ik(&cur, session_start);
@@ -543,9 +558,13 @@ impl Pipeline {
         let clock = self.clock.unwrap_or(|| 0.0);
         let t1 = clock();
         let w = self.window();
+        let sparse = match self.synthesis_sparse.is_empty() {
+            true => &self.sparse,
+            false => &self.synthesis_sparse,
+        };
         self.nets
             .synthesis
-            .sample_from(&self.sparse, &self.noise, &mut self.synth, &mut self.y);
+            .sample_from(sparse, &self.noise, &mut self.synth, &mut self.y);
         let t2 = clock();
         self.labels_valid = false;
         self.last
@@ -727,6 +746,10 @@ mod tests {
     }
 
     fn nets_with(depth: bool, ik_legs: bool) -> Networks {
+        nets_sized(depth, ik_legs, None)
+    }
+
+    fn nets_sized(depth: bool, ik_legs: bool, reference_head_height: Option<f32>) -> Networks {
         let mut rng = Rng::new(1);
         let sc = SynthesisConfig {
             latent: 32,
@@ -735,6 +758,7 @@ mod tests {
             diffusion_steps: 1000,
             sampling_steps: 2,
             diffusion: true,
+            reference_head_height,
         };
         let synthesis = Synthesis::load(
             &sc,
@@ -790,6 +814,53 @@ mod tests {
             left: RigidPose::new(Vec3::new(x - 0.3, 1.0, -2.1), Quat::IDENTITY),
             right: RigidPose::new(Vec3::new(x + 0.3, 1.0, -2.1), Quat::IDENTITY),
         }
+    }
+
+    /// A size-invariant synthesis sees a user and the same user k times larger (their
+    /// skeleton and their every position about the floor) alike; one that reads positions as
+    /// measured does not.
+    #[test]
+    fn a_size_invariant_synthesis_sees_every_size_alike() {
+        let synthesis_pose = |reference: Option<f32>, k_times: bool| -> Vec<f32> {
+            let small = Skeleton::default();
+            let large = Skeleton {
+                offsets: small.offsets.map(|o| o * 1.2),
+            };
+            let k = standing_head_height(&large) / standing_head_height(&small);
+            let (skeleton, k) = if k_times { (large, k) } else { (small, 1.0) };
+            let mut p = Pipeline::new(nets_sized(false, false, reference), skeleton, 7);
+            p.estimate_size = false;
+            for t in 0..15 {
+                let mut f = frame(t);
+                for pose in [&mut f.head, &mut f.left, &mut f.right] {
+                    pose.position *= k;
+                }
+                p.step(&FrameInput {
+                    three_point: f,
+                    depth: None,
+                });
+            }
+            p.last.to_vec()
+        };
+        let largest_difference = |a: Vec<f32>, b: Vec<f32>| {
+            a.iter()
+                .zip(&b)
+                .map(|(x, y)| (x - y).abs())
+                .fold(0.0f32, f32::max)
+        };
+        let invariant = largest_difference(
+            synthesis_pose(Some(1.5), false),
+            synthesis_pose(Some(1.5), true),
+        );
+        assert!(
+            invariant < 1e-4,
+            "size-invariant synthesis moved by {invariant}"
+        );
+        let measured = largest_difference(synthesis_pose(None, false), synthesis_pose(None, true));
+        assert!(
+            measured > 1e-2,
+            "the as-measured synthesis moved by only {measured}"
+        );
     }
 
     /// The headset filter: a still user's 2 mm headset noise mostly gone from the body, a

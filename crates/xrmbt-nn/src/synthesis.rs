@@ -277,6 +277,7 @@ mod tests {
             diffusion_steps: 1000,
             sampling_steps: 5,
             diffusion: true,
+            reference_head_height: None,
         }
     }
 

@@ -17,7 +17,12 @@ use xrmbt_nn::{MpeConfig, SpcConfig, SynthesisConfig, Weights};
 
 const TOLERANCE: f32 = 1e-3;
 
-fn random_networks(seed: u64, depth: bool, diffusion: bool) -> Networks {
+fn random_networks(
+    seed: u64,
+    depth: bool,
+    diffusion: bool,
+    reference_head_height: Option<f32>,
+) -> Networks {
     let mut rng = Rng::new(seed);
     let sc = SynthesisConfig {
         latent: 48,
@@ -26,6 +31,7 @@ fn random_networks(seed: u64, depth: bool, diffusion: bool) -> Networks {
         diffusion_steps: 1000,
         sampling_steps: 3,
         diffusion,
+        reference_head_height,
     };
     let synthesis = Synthesis::load(
         &sc,
@@ -152,9 +158,16 @@ fn compare(make: impl Fn() -> Networks, frames: usize) -> f32 {
 
 #[test]
 fn gpu_matches_cpu_on_random_networks() {
-    for (depth, diffusion) in [(true, true), (false, true), (true, false)] {
-        let worst = compare(|| random_networks(11, depth, diffusion), 30);
-        println!("depth {depth}, diffusion {diffusion}: max difference {worst:e}");
+    // The last: a size-invariant synthesis, reading its own scaled copy of the features
+    // while SPC and MPE read them as measured.
+    for (depth, diffusion, reference) in [
+        (true, true, None),
+        (false, true, None),
+        (true, false, None),
+        (true, false, Some(1.5)),
+    ] {
+        let worst = compare(|| random_networks(11, depth, diffusion, reference), 30);
+        println!("depth {depth}, diffusion {diffusion}, reference {reference:?}: max difference {worst:e}");
     }
 }
 

@@ -9,7 +9,7 @@ use xrmbt_core::features::FEATURE_DIM;
 use xrmbt_core::glam::{Quat, Vec3};
 use xrmbt_core::metrics::{evaluate_sequence, SequenceMetrics};
 use xrmbt_core::rotation::quat_from_6d;
-use xrmbt_core::skeleton::{Skeleton, NUM_JOINTS};
+use xrmbt_core::skeleton::NUM_JOINTS;
 use xrmbt_core::{Rng, MODEL_RATE_HZ};
 use xrmbt_nn::config::MOTION_DIM;
 use xrmbt_nn::synthesis::Synthesis;
@@ -64,11 +64,7 @@ pub fn last_frame_errors(net: &Synthesis, batch: &Batch) -> SequenceMetrics {
         let sparse = &batch.sparse[b * w * FEATURE_DIM..(b + 1) * w * FEATURE_DIM];
         net.sample_from(sparse, &noise, &mut scratch, &mut out);
         let local = rotations(&out[(w - 1) * MOTION_DIM..]);
-        let body = Skeleton {
-            offsets: std::array::from_fn(|j| {
-                Vec3::from_slice(&batch.offsets[(b * NUM_JOINTS + j) * 3..])
-            }),
-        };
+        let body = batch.skeleton(b);
         let pose = body.forward(Vec3::ZERO, &local);
         let row = b * w + w - 1;
         let shift = Vec3::from_slice(&batch.head[row * 3..]) - pose.positions[15];

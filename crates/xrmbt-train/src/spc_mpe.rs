@@ -31,10 +31,10 @@ use burn::tensor::activation::softmax;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use xrmbt_core::devices::DeviceConfig;
-use xrmbt_core::features::FEATURE_DIM;
+use xrmbt_core::features::{scale_positions, FEATURE_DIM};
 use xrmbt_core::ik::LEG_FEATURE_DIM;
 use xrmbt_core::points::NUM_POINTS;
-use xrmbt_core::proportions::ProportionMap;
+use xrmbt_core::proportions::{standing_head_height, ProportionMap};
 use xrmbt_core::skeleton::NUM_JOINTS;
 use xrmbt_core::Rng;
 use xrmbt_nn::config::{MOTION_DIM, NUM_CLASSES};
@@ -170,15 +170,19 @@ impl Terms {
     }
 }
 
-/// Fresh synthesis samples `[B × W × 132]` for the batch's sparse windows.
+/// Fresh synthesis samples `[B × W × 132]` for the batch's sparse windows (scaled to the
+/// network's reference size where it reads them so).
 pub fn synthesis_samples(net: &Synthesis, batch: &DepthBatch, rng: &mut Rng) -> Vec<f32> {
     let w = batch.base.window;
     let mut scratch = net.scratch();
     let mut out = vec![0.0f32; batch.base.size * w * MOTION_DIM];
+    let mut sparse = vec![0.0f32; w * FEATURE_DIM];
     for b in 0..batch.base.size {
-        let sparse = &batch.base.sparse[b * w * FEATURE_DIM..(b + 1) * w * FEATURE_DIM];
+        sparse.copy_from_slice(&batch.base.sparse[b * w * FEATURE_DIM..(b + 1) * w * FEATURE_DIM]);
+        let head_height = standing_head_height(&batch.base.skeleton(b));
+        scale_positions(&mut sparse, net.config.input_scale(head_height));
         net.sample(
-            sparse,
+            &sparse,
             rng,
             &mut scratch,
             &mut out[b * w * MOTION_DIM..(b + 1) * w * MOTION_DIM],

@@ -19,7 +19,8 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 use xrmbt_core::features::FEATURE_DIM;
 use xrmbt_core::metrics::SequenceMetrics;
-use xrmbt_core::skeleton::{HANDS, NUM_JOINTS};
+use xrmbt_core::proportions::standing_head_height;
+use xrmbt_core::skeleton::{Skeleton, HANDS, NUM_JOINTS};
 use xrmbt_core::Rng;
 use xrmbt_core::MODEL_RATE_HZ;
 use xrmbt_nn::config::MOTION_DIM;
@@ -643,6 +644,11 @@ fn configure_synthesis(args: &[&str], out: &Path) -> Result<RunConfig> {
         model.blocks = number(args, "--blocks", model.blocks)?;
         model.window = number(args, "--window", model.window)?;
         model.sampling_steps = number(args, "--sampling-steps", model.sampling_steps)?;
+        model.reference_head_height = match flag(args, "--size-invariant").unwrap_or("off") {
+            "on" => Some(standing_head_height(&Skeleton::default())),
+            "off" => None,
+            other => return Err(format!("--size-invariant: `{other}` is not on or off").into()),
+        };
         model.validate()?;
         RunConfig {
             model,
@@ -682,8 +688,10 @@ struct SynthesisData {
 impl SynthesisData {
     fn open(config: &RunConfig) -> Result<Self> {
         let window = config.model.window;
-        let train = Split::open(&config.data.join("train.bin"))?;
-        let val = Split::open(&config.data.join("val.bin"))?;
+        let mut train = Split::open(&config.data.join("train.bin"))?;
+        let mut val = Split::open(&config.data.join("val.bin"))?;
+        train.scale_positions_to(config.model.reference_head_height);
+        val.scale_positions_to(config.model.reference_head_height);
         let starts = train.window_starts(window);
         let val_starts = spread(&val.window_starts(window), 256);
         if starts.is_empty() || val_starts.is_empty() {
@@ -902,6 +910,7 @@ mod tests {
             diffusion_steps: 1000,
             sampling_steps: 1,
             diffusion: true,
+            reference_head_height: None,
         };
         let mut rng = Rng::new(3);
         let (b, w) = (8, c.window);

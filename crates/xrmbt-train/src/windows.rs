@@ -4,12 +4,14 @@
 use crate::error::Result;
 use crate::recording::Recording;
 use xrmbt_core::devices::{DeviceConfig, DevicePoses};
-use xrmbt_core::features::{three_point_features, RigidPose, ThreePoint, FEATURE_DIM};
+use xrmbt_core::features::{
+    scale_positions, three_point_features, RigidPose, ThreePoint, FEATURE_DIM,
+};
 use xrmbt_core::glam::{Quat, Vec3};
 use xrmbt_core::heading::HeadingFrame;
 use xrmbt_core::ik::{leg_features, IkBaseline, LEG_FEATURE_DIM};
 use xrmbt_core::points::NUM_POINTS;
-use xrmbt_core::proportions::{ProportionMap, SizeEstimator};
+use xrmbt_core::proportions::{standing_head_height, ProportionMap, SizeEstimator};
 use xrmbt_core::rotation::{quat_from_6d, quat_to_6d};
 use xrmbt_core::skeleton::{Skeleton, NUM_JOINTS};
 use xrmbt_core::{Rng, MODEL_RATE_HZ};
@@ -25,6 +27,9 @@ pub struct Split {
     /// The 3-point IK baseline's legs per frame (`LEG_FEATURE_DIM` each), run over each
     /// sequence from its first frame as the runtime runs it over a session.
     ik_legs: Vec<f32>,
+    /// Where set, every batch's 3-point positions are scaled to this standing head height
+    /// ([`Batch::scale_positions_to`]): what a size-invariant synthesis reads.
+    position_reference: Option<f32>,
 }
 
 fn offset_of(name: &str) -> usize {
@@ -140,6 +145,30 @@ pub struct Batch {
     pub head: Vec<f32>,
 }
 
+impl Batch {
+    /// Each window's body as a skeleton.
+    pub fn skeleton(&self, b: usize) -> Skeleton {
+        Skeleton {
+            offsets: std::array::from_fn(|j| {
+                Vec3::from_slice(&self.offsets[(b * NUM_JOINTS + j) * 3..])
+            }),
+        }
+    }
+
+    /// Scales every window's 3-point positions and deltas by `reference` over its body's
+    /// standing head height, as the runtime scales a size-invariant synthesis's input.
+    pub fn scale_positions_to(&mut self, reference: f32) {
+        let per_window = self.window * FEATURE_DIM;
+        for b in 0..self.size {
+            let factor = reference / standing_head_height(&self.skeleton(b));
+            scale_positions(
+                &mut self.sparse[b * per_window..(b + 1) * per_window],
+                factor,
+            );
+        }
+    }
+}
+
 impl Split {
     pub fn open(path: &std::path::Path) -> Result<Self> {
         let (header, values) = read_split(path)?;
@@ -158,6 +187,7 @@ impl Split {
             ranges,
             skeletons,
             ik_legs: Vec::new(),
+            position_reference: None,
         };
         split.ik_legs = split.run_ik();
         Ok(split)
@@ -179,6 +209,7 @@ impl Split {
             ranges: Vec::new(),
             skeletons: Vec::new(),
             ik_legs: Vec::new(),
+            position_reference: None,
         };
         let (feat, tp_at) = (offset_of("features"), offset_of("three_point_world"));
         let (sen, pts, cnt) = (
@@ -334,6 +365,12 @@ impl Split {
         }
     }
 
+    /// Batches from now on have their 3-point positions scaled to a body of this standing
+    /// head height (`None`: as measured).
+    pub fn scale_positions_to(&mut self, reference: Option<f32>) {
+        self.position_reference = reference;
+    }
+
     pub fn batch(&self, starts: &[usize], w: usize) -> Batch {
         let n = starts.len();
         let mut out = Batch {
@@ -349,6 +386,9 @@ impl Split {
             out.offsets
                 .extend_from_slice(&self.skeletons[self.sequence_of(s)]);
             self.fill(s, w, b, &mut out);
+        }
+        if let Some(reference) = self.position_reference {
+            out.scale_positions_to(reference);
         }
         out
     }
@@ -422,6 +462,7 @@ impl Split {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use xrmbt_core::features::POSITION_FEATURES;
     use xrmbt_sim::body::{BodyModel, BodyShape};
     use xrmbt_sim::dataset::{simulate_sequence, write_split};
 
@@ -530,7 +571,7 @@ mod tests {
         // frame on the sequence's body, as the runtime runs it over a session.
         let mid = starts[starts.len() / 2];
         let d = split.depth_batch(&[mid], w);
-        let mut ik = IkBaseline::new(skeleton);
+        let mut ik = IkBaseline::new(skeleton.clone());
         let legs: Vec<_> = (0..mid + w)
             .map(|i| leg_features(&ik.solve(&split.three_point(i)).0))
             .collect();
@@ -541,5 +582,23 @@ mod tests {
             );
         }
         assert_ne!(legs[mid], legs[mid + w / 2], "the walk moves the IK legs");
+        // A size-invariant synthesis's batches: positions and deltas scaled to the reference
+        // head height over the body's, rotations as they were.
+        let mut scaled_split = split;
+        scaled_split.scale_positions_to(Some(1.2));
+        let scaled = scaled_split.batch(&[starts[0], starts[starts.len() / 2]], w);
+        let factor = 1.2 / standing_head_height(&skeleton);
+        assert!(
+            (factor - 1.0).abs() > 0.1,
+            "the test body is not the reference size"
+        );
+        for (i, (a, s)) in b.sparse.iter().zip(&scaled.sparse).enumerate() {
+            let want = match POSITION_FEATURES.contains(&(i % FEATURE_DIM)) {
+                true => a * factor,
+                false => *a,
+            };
+            assert!((s - want).abs() < 1e-5, "feature {i}: {s} against {want}");
+        }
+        assert_eq!(scaled.motion, b.motion);
     }
 }

@@ -48,6 +48,9 @@ pub struct GpuNetworks {
     pub adapter: String,
     window: usize,
     synthesis: SynthesisProgram,
+    /// The 3-point features as measured, for SPC and MPE, where the synthesis reads its own
+    /// size-scaled copy (`SynthesisConfig::reference_head_height`); else they share its input.
+    measured_sparse: Option<wgpu::Buffer>,
     /// SPC + MPE, for a model with depth networks.
     depth: Option<(SpcProgram, MpeProgram)>,
     /// Read back: synthesis pose (newest frame) ‖ MPE pose ‖ logits.
@@ -61,6 +64,9 @@ pub struct GpuNetworks {
 pub struct GpuFrame<'a> {
     /// `[W × 54]` 3-point features, oldest first.
     pub sparse: &'a [f32],
+    /// The same with the positions scaled to the synthesis's reference size, required when
+    /// the synthesis is size-invariant (`SynthesisConfig::reference_head_height`).
+    pub synthesis_sparse: Option<&'a [f32]>,
     /// `[W × measured_dim]` MPE's measured input (3-point features ‖ IK legs), required when
     /// the MPE reads the IK legs (`MpeConfig::ik_legs`), ignored otherwise.
     pub measured: Option<&'a [f32]>,
@@ -153,11 +159,16 @@ impl GpuNetworks {
         let pipelines = g.pipelines();
         let window = nets.synthesis.config.window;
         let synthesis = SynthesisProgram::record(&g, &nets.synthesis);
+        let measured_sparse = nets
+            .synthesis
+            .config
+            .reference_head_height
+            .map(|_| g.storage(window * FEATURE_DIM));
+        let sparse = measured_sparse.as_ref().unwrap_or(&synthesis.sparse);
         let depth = match (&nets.spc, &nets.mpe) {
             (Some(spc), Some(mpe)) => {
-                let spc = SpcProgram::record(&g, spc, &synthesis.sparse, window);
-                let mpe =
-                    MpeProgram::record(&g, mpe, &synthesis.sparse, &synthesis.pose, &spc, window);
+                let spc = SpcProgram::record(&g, spc, sparse, window);
+                let mpe = MpeProgram::record(&g, mpe, sparse, &synthesis.pose, &spc, window);
                 Some((spc, mpe))
             }
             _ => None,
@@ -196,6 +207,7 @@ impl GpuNetworks {
             adapter,
             window,
             synthesis,
+            measured_sparse,
             depth,
             staging,
             readback,
@@ -214,7 +226,19 @@ impl GpuNetworks {
             )));
         }
         let queue = &self.queue;
-        queue.write_buffer(&self.synthesis.sparse, 0, &f32_bytes(frame.sparse));
+        match (&self.measured_sparse, frame.synthesis_sparse) {
+            (None, _) => queue.write_buffer(&self.synthesis.sparse, 0, &f32_bytes(frame.sparse)),
+            (Some(measured), Some(scaled)) if scaled.len() == w * FEATURE_DIM => {
+                queue.write_buffer(measured, 0, &f32_bytes(frame.sparse));
+                queue.write_buffer(&self.synthesis.sparse, 0, &f32_bytes(scaled));
+            }
+            (Some(_), _) => {
+                return Err(GpuError(format!(
+                    "this synthesis is size-invariant: a frame needs its {} scaled values",
+                    w * FEATURE_DIM
+                )))
+            }
+        }
         if let Some((buffer, width)) = self.depth.as_ref().and_then(|(_, m)| m.measured.as_ref()) {
             match frame.measured {
                 Some(m) if m.len() == w * width => {

@@ -86,6 +86,7 @@ mod tests {
             diffusion_steps: 1000,
             sampling_steps: 5,
             diffusion: true,
+            reference_head_height: None,
         };
         let net = SynthesisNet::new(&c, &device);
         let w = net.to_weights();
