@@ -77,11 +77,12 @@ fn one_euro_alpha(cutoff_hz: f32) -> f32 {
 /// avatar grows and shrinks smoothly as the estimate settles.
 const SIZE_SMOOTHING: f32 = 1.0 / MODEL_RATE_HZ;
 
-/// α of the output pose's exponential smoothing at 60 Hz (1 = none). Off: 0.7 took the
-/// validation jitter from 2.41 to 1.73 × the ground truth's for 0.04 cm MPJPE, but on the
-/// demo's walk it helped 3-point only more than XR-MBT, leaving depth no gain there
-/// (docs/RESULTS.md, "Eleventh round"; `xrmbt eval --output-smoothing A` measures it).
-pub const DEFAULT_OUTPUT_SMOOTHING: f32 = 1.0;
+/// α of the output pose's exponential smoothing at 60 Hz (1 = none): about 0.4 frames of lag.
+/// With the thirteenth round's weights 0.7 takes the validation jitter from 2.19 to 1.60 × the
+/// ground truth's for 0.05 cm MPJPE, and the demo's walk still shows depth's gain (with the
+/// eleventh round's it did not; docs/RESULTS.md, "Thirteenth round"; `xrmbt eval
+/// --output-smoothing A` measures it).
+pub const DEFAULT_OUTPUT_SMOOTHING: f32 = 0.7;
 
 /// One step of `state`'s exponential smoothing towards `target` with factor `alpha` (clamped
 /// to 0–1; 1 = none). Before a session's first frame (`!started`) it takes `target` exactly:
