@@ -10,7 +10,7 @@ use crate::model::normalization::Normalization;
 use crate::model::synthesis::SynthesisNet;
 use crate::plot::{line_chart, Series};
 use crate::render::Image;
-use crate::windows::{Batch, Split};
+use crate::windows::{Batch, Split, WindowSampler};
 use burn::module::Module;
 use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
 use burn::prelude::*;
@@ -46,6 +46,10 @@ pub struct RunConfig {
     /// `--lr` at `--iters` (constant by default, and in older runs).
     #[serde(default)]
     pub cosine_lr: bool,
+    /// `--balance`: how training windows weight the sequences, 0 every window alike (as
+    /// before the option), 1 every sequence alike ([`WindowSampler`]).
+    #[serde(default)]
+    pub balance: f32,
 }
 
 impl RunConfig {
@@ -533,9 +537,10 @@ pub fn synthesis(args: &[&str]) -> Result<()> {
     while state.step < config.iterations {
         // Each step draws from its own stream, so a resumed run sees the batches it would have.
         let mut rng = step_rng(config.seed, state.step);
-        let batch = data
-            .train
-            .random_batch(&data.starts, config.batch, c.window, &mut rng);
+        let picks: Vec<usize> = (0..config.batch)
+            .map(|_| data.sampler.draw(&mut rng))
+            .collect();
+        let batch = data.train.batch(&picks, c.window);
         let (x_t, sparse, target, emb) = diffusion_inputs(&batch, c, &alphas, &mut rng, &device);
         let pred = predict(&model, data.norm.as_ref(), x_t, sparse, emb);
         let loss = config.loss.of(pred, target, &batch);
@@ -662,8 +667,10 @@ fn configure_synthesis(args: &[&str], out: &Path) -> Result<RunConfig> {
             loss: SynthesisLoss::from_args(args)?,
             normalize: normalize_flag(args)?,
             cosine_lr: cosine_schedule(args)?,
+            balance: number(args, "--balance", 0.0)?,
         }
     };
+    WindowSampler::check_balance(config.balance)?;
     let lr = config.learning_rate;
     if lr.is_nan() || lr <= 0.0 || lr.is_infinite() {
         return Err(format!("--lr must be a positive number, got {lr}").into());
@@ -677,6 +684,8 @@ struct SynthesisData {
     train: Split,
     val: Split,
     starts: Vec<usize>,
+    /// Draws the training windows by `--balance`.
+    sampler: WindowSampler,
     /// Up to 256 validation windows spread over the split.
     val_starts: Vec<usize>,
     /// 256 windows of each split, measured in cm at every evaluation.
@@ -698,6 +707,7 @@ impl SynthesisData {
             let data = config.data.display();
             return Err(format!("no windows of {window} frames in {data}").into());
         }
+        let sampler = train.sampler(window, config.balance)?;
         let probe = FitProbe::new(&train, &spread(&starts, 256), &val, &val_starts, window);
         let norm = config.normalize.then(|| {
             let sample = train.batch(&spread(&starts, 512), window);
@@ -707,6 +717,7 @@ impl SynthesisData {
             train,
             val,
             starts,
+            sampler,
             val_starts,
             probe,
             norm,

@@ -452,11 +452,6 @@ impl Split {
         }
         d
     }
-
-    pub fn random_batch(&self, starts: &[usize], size: usize, w: usize, rng: &mut Rng) -> Batch {
-        let picks: Vec<usize> = (0..size).map(|_| starts[rng.below(starts.len())]).collect();
-        self.batch(&picks, w)
-    }
 }
 
 #[cfg(test)]
