@@ -11,6 +11,32 @@ pub const NUM_POINTS: usize = 100;
 /// Classes of a point's label: the 22 joints (its closest), then background.
 pub const NUM_CLASSES: usize = crate::skeleton::NUM_JOINTS + 1;
 
+/// Width of [`label_centroids`]' output: per joint a support gate and a gated centroid.
+pub const CENTROID_DIM: usize = crate::skeleton::NUM_JOINTS * 4;
+
+/// Where the point labels put each joint, as an input the pose network can read: for joint j
+/// with support s_j = Σ_i p_ij over `probs` `[P × 23]` (softmaxed labels) and `points`
+/// `[P × 3]`, writes `[s_j / (s_j + 1), Σ_i p_ij x_i / (s_j + 1)]` into `out` `[22 × 4]`:
+/// the gate goes from 0 (no point) towards 1 (many), and the gated centroid fades to the
+/// origin with it, so a joint the depth does not see reads as zeros, not as a wild guess.
+pub fn label_centroids(probs: &[f32], points: &[f32], out: &mut [f32]) {
+    let joints = crate::skeleton::NUM_JOINTS;
+    out[..CENTROID_DIM].fill(0.0);
+    for (row, x) in probs.chunks_exact(NUM_CLASSES).zip(points.chunks_exact(3)) {
+        for (j, p) in row[..joints].iter().enumerate() {
+            let o = &mut out[4 * j..4 * j + 4];
+            o[0] += p;
+            o[1] += p * x[0];
+            o[2] += p * x[1];
+            o[3] += p * x[2];
+        }
+    }
+    for o in out[..CENTROID_DIM].chunks_exact_mut(4) {
+        let inv = 1.0 / (o[0] + 1.0);
+        o.iter_mut().for_each(|v| *v *= inv);
+    }
+}
+
 /// Pinhole intrinsics in pixels. Camera looks down −Z with +Y up (OpenGL/WebXR view space);
 /// image rows go down.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -587,5 +613,28 @@ mod tests {
             &mut got,
         );
         assert!(got.len() <= 10_000 && got.len() > 5_000, "{}", got.len());
+    }
+
+    #[test]
+    fn label_centroids_gate_and_place_each_joint() {
+        // Two points fully labelled joint 4 at x = 1 and x = 3, one background point.
+        let mut probs = vec![0.0; 3 * NUM_CLASSES];
+        probs[4] = 1.0;
+        probs[NUM_CLASSES + 4] = 1.0;
+        probs[2 * NUM_CLASSES + NUM_CLASSES - 1] = 1.0;
+        let points = [1.0, 0.0, 0.0, 3.0, 2.0, 0.0, 9.0, 9.0, 9.0];
+        let mut out = vec![f32::NAN; CENTROID_DIM];
+        label_centroids(&probs, &points, &mut out);
+        // Support 2: gate 2/3, centroid (2, 1, 0) × 2/3.
+        let expect = [2.0 / 3.0, 4.0 / 3.0, 2.0 / 3.0, 0.0];
+        for (g, e) in out[16..20].iter().zip(expect) {
+            assert!((g - e).abs() < 1e-6, "{:?}", &out[16..20]);
+        }
+        // Every other joint, and the background point, leave zeros.
+        let mut others = out
+            .iter()
+            .enumerate()
+            .filter(|(k, _)| !(16..20).contains(k));
+        assert!(others.all(|(_, v)| *v == 0.0));
     }
 }

@@ -4,7 +4,7 @@ use serde::{Deserialize, Serialize};
 use xrmbt_core::features::FEATURE_DIM;
 use xrmbt_core::ik::LEG_FEATURE_DIM;
 pub use xrmbt_core::points::NUM_CLASSES;
-use xrmbt_core::points::NUM_POINTS;
+use xrmbt_core::points::{CENTROID_DIM, NUM_POINTS};
 use xrmbt_core::skeleton::NUM_JOINTS;
 
 /// 22 joints × 6D.
@@ -164,6 +164,11 @@ pub struct MpeConfig {
     /// 3-point features. Absent from models made before it (false).
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub ik_legs: bool,
+    /// Also read, per frame, where the SPC's labels put each joint
+    /// (`xrmbt_core::points::label_centroids`) after the SPC feature: the global feature alone
+    /// told the MPE little about the legs. Absent from models made before it (false).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub label_centroids: bool,
 }
 
 impl Default for MpeConfig {
@@ -174,6 +179,7 @@ impl Default for MpeConfig {
             window: 41,
             feature: 128,
             ik_legs: false,
+            label_centroids: false,
         }
     }
 }
@@ -185,9 +191,20 @@ impl MpeConfig {
         FEATURE_DIM + if self.ik_legs { LEG_FEATURE_DIM } else { 0 }
     }
 
-    /// Per-frame input: the measured part, synthesis pose, SPC feature, depth-present flag.
+    /// Width of the per-frame depth part before the flag: the SPC feature, then the label
+    /// centroids when `label_centroids`.
+    pub fn depth_dim(&self) -> usize {
+        self.feature
+            + if self.label_centroids {
+                CENTROID_DIM
+            } else {
+                0
+            }
+    }
+
+    /// Per-frame input: the measured part, synthesis pose, the depth part, depth-present flag.
     pub fn input_dim(&self) -> usize {
-        self.measured_dim() + MOTION_DIM + self.feature + 1
+        self.measured_dim() + MOTION_DIM + self.depth_dim() + 1
     }
 
     pub fn validate(&self) -> Result<(), String> {

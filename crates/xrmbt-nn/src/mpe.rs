@@ -122,6 +122,7 @@ mod tests {
             window: 5,
             feature: 8,
             ik_legs: false,
+            label_centroids: false,
         };
         let mut w = Weights::random(&Mpe::parameter_shapes(&c), &mut Rng::new(1));
         // With a zero output layer, z = y exactly: the network is a residual on the synthesis.
@@ -157,6 +158,7 @@ mod tests {
             window: 7,
             feature: 8,
             ik_legs: false,
+            label_centroids: false,
         };
         let net = Mpe::load(
             &c,

@@ -15,7 +15,7 @@ use xrmbt_core::feet::FootLock;
 use xrmbt_core::glam::{Quat, Vec3};
 use xrmbt_core::heading::HeadingFrame;
 use xrmbt_core::ik::{leg_features, IkBaseline, LEG_FEATURE_DIM};
-use xrmbt_core::points::NUM_POINTS;
+use xrmbt_core::points::{label_centroids, NUM_POINTS};
 use xrmbt_core::proportions::{standing_head_height, BodySize, SizeEstimate, SizeEstimator};
 use xrmbt_core::rotation::quat_from_6d;
 use xrmbt_core::skeleton::{Skeleton, NUM_JOINTS};
@@ -195,6 +195,8 @@ pub struct Pipeline {
     points_world: Vec<Vec3>,
     sensor: Vec3,
     logits: Vec<f32>,
+    /// The newest frame's label probabilities, for the MPE's label centroids.
+    label_probs: Vec<f32>,
     zero_global: Vec<f32>,
 }
 
@@ -215,9 +217,13 @@ impl Pipeline {
             .spc
             .as_ref()
             .map(|s| {
+                let depth_dim = nets
+                    .mpe
+                    .as_ref()
+                    .map_or(s.config.feature, |m| m.config.depth_dim());
                 let frame = SpcFrame {
                     global: vec![0.0; s.config.global_dim()],
-                    feature: vec![0.0; s.config.feature],
+                    feature: vec![0.0; depth_dim],
                     has_depth: false,
                 };
                 vec![frame; w]
@@ -239,6 +245,7 @@ impl Pipeline {
             points_world: vec![Vec3::ZERO; NUM_POINTS],
             sensor: Vec3::ZERO,
             logits: vec![0.0; NUM_POINTS * NUM_CLASSES],
+            label_probs: Vec::new(),
             zero_global: Vec::new(),
             history: VecDeque::with_capacity(w + 1),
             ik: IkBaseline::new(skeleton.clone()),
@@ -585,7 +592,7 @@ impl Pipeline {
         if frame.has_points {
             slot.global
                 .copy_from_slice(spc.encode(&self.points_rel[..p * 3], ss));
-            spc.feature(&slot.global, &mut slot.feature);
+            spc.feature(&slot.global, &mut slot.feature[..spc.config.feature]);
         } else {
             ss.global.copy_from_slice(&self.zero_global);
             slot.global.copy_from_slice(&self.zero_global);
@@ -620,6 +627,19 @@ impl Pipeline {
                 &mut self.logits[..p * NUM_CLASSES],
             );
             self.labels_valid = true;
+            if mpe.config.label_centroids {
+                self.label_probs.clear();
+                self.label_probs
+                    .extend_from_slice(&self.logits[..p * NUM_CLASSES]);
+                softmax_rows(&mut self.label_probs);
+                let f = spc.config.feature;
+                let slot = &mut self.spc_ring[newest];
+                label_centroids(
+                    &self.label_probs,
+                    &self.points_rel[..p * 3],
+                    &mut slot.feature[f..],
+                );
+            }
         }
         let t3 = clock();
         let in_dim = mpe.config.input_dim();
@@ -741,6 +761,7 @@ mod tests {
     use crate::{mpe::Mpe, spc::Spc, synthesis::Synthesis};
     use crate::{MpeConfig, SpcConfig, SynthesisConfig, Weights};
     use xrmbt_core::features::RigidPose;
+    use xrmbt_core::points::CENTROID_DIM;
 
     fn nets(depth: bool) -> Networks {
         nets_with(depth, false)
@@ -751,6 +772,15 @@ mod tests {
     }
 
     fn nets_sized(depth: bool, ik_legs: bool, reference_head_height: Option<f32>) -> Networks {
+        nets_reading(depth, ik_legs, false, reference_head_height)
+    }
+
+    fn nets_reading(
+        depth: bool,
+        ik_legs: bool,
+        label_centroids: bool,
+        reference_head_height: Option<f32>,
+    ) -> Networks {
         let mut rng = Rng::new(1);
         let sc = SynthesisConfig {
             latent: 32,
@@ -787,6 +817,7 @@ mod tests {
             window: 10,
             feature: 8,
             ik_legs,
+            label_centroids,
         };
         Networks {
             synthesis,
@@ -980,6 +1011,50 @@ mod tests {
             assert_ne!(legs[0], legs[24], "the legs moved");
             p.reset();
             ik.reset();
+        }
+    }
+
+    /// An MPE that reads the label centroids gets, for each frame of its window, where that
+    /// frame's labels put each joint (zeros for a frame without depth), after the SPC feature.
+    #[test]
+    fn mpe_reads_the_label_centroids_of_each_frame() {
+        let mut p = Pipeline::new(
+            nets_reading(true, false, true, None),
+            Skeleton::default(),
+            7,
+        );
+        let sensor = Vec3::new(0.0, 1.6, -2.0);
+        let mut centroids = Vec::new();
+        for t in 0..14 {
+            let points: Vec<Vec3> = (0..NUM_POINTS)
+                .map(|i| Vec3::new(0.1 + 0.001 * t as f32, 0.015 * i as f32, -2.4))
+                .collect();
+            let depth = (t % 4 != 1).then_some((points.as_slice(), sensor));
+            p.step(&FrameInput {
+                three_point: frame(t),
+                depth,
+            });
+            let mut c = vec![0.0; CENTROID_DIM];
+            if depth.is_some() {
+                let probs = p.point_labels().unwrap().to_vec();
+                assert!(probs.iter().all(|v| (0.0..=1.0).contains(v)), "softmaxed");
+                let rel = p.points_rel.clone();
+                label_centroids(&probs, &rel, &mut c);
+                assert!(c.iter().any(|v| v.abs() > 1e-3));
+            }
+            centroids.push(c);
+        }
+        let mpe = &p.nets.mpe.as_ref().unwrap().config;
+        let (in_dim, w) = (mpe.input_dim(), mpe.window);
+        let from = mpe.measured_dim() + MOTION_DIM + mpe.feature;
+        for k in 0..w {
+            let row = &p.mpe_input[k * in_dim..(k + 1) * in_dim];
+            let want = &centroids[centroids.len() - w + k];
+            for (a, b) in row[from..from + CENTROID_DIM].iter().zip(want) {
+                assert!((a - b).abs() < 1e-6, "frame {k}: {a} against {b}");
+            }
+            let seen = want.iter().any(|v| *v != 0.0);
+            assert_eq!(row[in_dim - 1], if seen { 1.0 } else { 0.0 });
         }
     }
 

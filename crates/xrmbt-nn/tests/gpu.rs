@@ -22,6 +22,7 @@ fn random_networks(
     depth: bool,
     diffusion: bool,
     reference_head_height: Option<f32>,
+    label_centroids: bool,
 ) -> Networks {
     let mut rng = Rng::new(seed);
     let sc = SynthesisConfig {
@@ -59,6 +60,7 @@ fn random_networks(
         window: 12,
         feature: 8,
         ik_legs: true,
+        label_centroids,
     };
     Networks {
         synthesis,
@@ -158,16 +160,21 @@ fn compare(make: impl Fn() -> Networks, frames: usize) -> f32 {
 
 #[test]
 fn gpu_matches_cpu_on_random_networks() {
-    // The last: a size-invariant synthesis, reading its own scaled copy of the features
-    // while SPC and MPE read them as measured.
-    for (depth, diffusion, reference) in [
-        (true, true, None),
-        (false, true, None),
-        (true, false, None),
-        (true, false, Some(1.5)),
+    // A size-invariant synthesis reads its own scaled copy of the features while SPC and MPE
+    // read them as measured; the last MPE also reads the label centroids.
+    for (depth, diffusion, reference, centroids) in [
+        (true, true, None, false),
+        (false, true, None, false),
+        (true, false, None, false),
+        (true, false, Some(1.5), false),
+        (true, false, Some(1.5), true),
     ] {
-        let worst = compare(|| random_networks(11, depth, diffusion, reference), 30);
-        println!("depth {depth}, diffusion {diffusion}, reference {reference:?}: max difference {worst:e}");
+        let make = || random_networks(11, depth, diffusion, reference, centroids);
+        let worst = compare(make, 30);
+        println!(
+            "depth {depth}, diffusion {diffusion}, reference {reference:?}, label centroids \
+             {centroids}: max difference {worst:e}"
+        );
     }
 }
 

@@ -13,7 +13,7 @@ use crate::model::losses::{
 };
 use crate::model::mpe::MpeNet;
 use crate::model::normalization::DepthNormalization;
-use crate::model::spc::SpcNet;
+use crate::model::spc::{label_centroids, SpcNet};
 use crate::recording::Recording;
 use crate::train::{
     cosine_schedule, export_network, normalize_flag, number, open_log, plot, run_dir,
@@ -33,7 +33,7 @@ use std::path::{Path, PathBuf};
 use xrmbt_core::devices::DeviceConfig;
 use xrmbt_core::features::{scale_positions, FEATURE_DIM};
 use xrmbt_core::ik::LEG_FEATURE_DIM;
-use xrmbt_core::points::NUM_POINTS;
+use xrmbt_core::points::{CENTROID_DIM, NUM_POINTS};
 use xrmbt_core::proportions::{standing_head_height, ProportionMap};
 use xrmbt_core::skeleton::NUM_JOINTS;
 use xrmbt_core::Rng;
@@ -236,9 +236,19 @@ fn forward(
         Some(n) => n.three_point.apply(frame_features),
         None => frame_features,
     };
-    let out = model.spc.forward(spc, points_rel, three_point);
-    let f = out.feature * mask3.clone();
-    let input = Tensor::cat(vec![measured, y.clone(), f, mask3], 2);
+    let out = model.spc.forward(spc, points_rel.clone(), three_point);
+    let mut depth = out.feature * mask3.clone();
+    if mpe.label_centroids {
+        let c = label_centroids(
+            out.logits.clone().reshape([n, p, NUM_CLASSES]),
+            points_rel.reshape([n, p, 3]),
+        );
+        depth = Tensor::cat(
+            vec![depth, c.reshape([b, w, CENTROID_DIM]) * mask3.clone()],
+            2,
+        );
+    }
+    let input = Tensor::cat(vec![measured, y.clone(), depth, mask3], 2);
     let input = match setup.norm {
         Some(n) => n.mpe_input.apply(input),
         None => input,
@@ -548,6 +558,7 @@ fn configure(args: &[&str], out: &Path) -> Result<SpcMpeRun> {
                     window: sc.window,
                     feature: spc.feature,
                     ik_legs: args.contains(&"--ik-legs"),
+                    label_centroids: args.contains(&"--label-centroids"),
                 };
                 (spc, mpe)
             }
@@ -991,6 +1002,7 @@ mod tests {
             window: 4,
             feature: 8,
             ik_legs,
+            label_centroids: ik_legs,
         };
         (spc, mpe)
     }

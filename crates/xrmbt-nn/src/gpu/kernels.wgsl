@@ -139,7 +139,8 @@ fn ring_mean(@builtin(global_invocation_id) id: vec3<u32>) {
 }
 
 // MPE's input rows for `rows` frames: [measured (3-point features [‖ IK legs], `inp` wide) ‖
-// synthesis pose (`out` wide) ‖ ring slot (SPC feature ‖ depth flag, `ring_width` wide)];
+// synthesis pose (`out` wide) ‖ ring slot (SPC feature [‖ label centroids] ‖ depth flag,
+// `ring_width` wide)];
 // frame k reads ring slot (ring_slot + k) % rows.
 @compute @workgroup_size(WORKGROUP_SIZE)
 fn mpe_input(@builtin(global_invocation_id) id: vec3<u32>) {
@@ -160,4 +161,36 @@ fn mpe_input(@builtin(global_invocation_id) id: vec3<u32>) {
         let slot = (p.ring_slot + k) % p.rows;
         y[i] = bias[slot * p.ring_width + c - measured - pose];
     }
+}
+
+// Where the point labels put each joint (`xrmbt_core::points::label_centroids`): for joint j,
+// from `rows` points' logits in `x` (`out` = 23 classes wide) and the points in `w`
+// ([rows × 3]), p the softmaxed label and s = Σ p, writes [s, Σ p·point] / (s + 1) into ring
+// slot `ring_slot` of `y` (slots `ring_width` wide) from column `inp` + 4j.
+@compute @workgroup_size(WORKGROUP_SIZE)
+fn label_centroids(@builtin(global_invocation_id) id: vec3<u32>) {
+    let j = id.x;
+    if j + 1u >= p.out {
+        return;
+    }
+    var acc = vec4<f32>(0.0);
+    for (var k = 0u; k < p.rows; k++) {
+        let base = k * p.out;
+        var m = x[base];
+        for (var c = 1u; c < p.out; c++) {
+            m = max(m, x[base + c]);
+        }
+        var sum = 0.0;
+        for (var c = 0u; c < p.out; c++) {
+            sum += exp(x[base + c] - m);
+        }
+        let prob = exp(x[base + j] - m) / sum;
+        acc += prob * vec4<f32>(1.0, w[3u * k], w[3u * k + 1u], w[3u * k + 2u]);
+    }
+    let placed = acc / (acc.x + 1.0);
+    let at = p.ring_slot * p.ring_width + p.inp + 4u * j;
+    y[at] = placed.x;
+    y[at + 1u] = placed.y;
+    y[at + 2u] = placed.z;
+    y[at + 3u] = placed.w;
 }

@@ -167,7 +167,7 @@ impl GpuNetworks {
         let sparse = measured_sparse.as_ref().unwrap_or(&synthesis.sparse);
         let depth = match (&nets.spc, &nets.mpe) {
             (Some(spc), Some(mpe)) => {
-                let spc = SpcProgram::record(&g, spc, sparse, window);
+                let spc = SpcProgram::record(&g, spc, sparse, window, mpe.config.label_centroids);
                 let mpe = MpeProgram::record(&g, mpe, sparse, &synthesis.pose, &spc, window);
                 Some((spc, mpe))
             }

@@ -61,10 +61,11 @@ uniform_struct! {
         x_offset: u32,
         w_offset: u32,
         y_offset: u32,
-        /// The ring slot of the newest frame (`ring_mean`) or of the window's oldest
-        /// (`mpe_input`); rewritten per frame.
+        /// The ring slot of the newest frame (`ring_mean`, `label_centroids`) or of the
+        /// window's oldest (`mpe_input`); rewritten per frame.
         ring_slot: u32,
-        /// `mpe_input`: the width of one ring slot (SPC feature ‖ depth flag).
+        /// `mpe_input`, `label_centroids`: the width of one ring slot (SPC feature [‖ label
+        /// centroids] ‖ depth flag).
         ring_width: u32,
         padding0: u32,
         padding1: u32,
@@ -129,10 +130,11 @@ pub(super) enum Kernel {
     MaxPool,
     RingMean,
     MpeInput,
+    LabelCentroids,
 }
 
 impl Kernel {
-    pub(super) const ALL: [Kernel; 8] = [
+    pub(super) const ALL: [Kernel; 9] = [
         Kernel::Linear,
         Kernel::TimeMix,
         Kernel::LayerNorm,
@@ -141,6 +143,7 @@ impl Kernel {
         Kernel::MaxPool,
         Kernel::RingMean,
         Kernel::MpeInput,
+        Kernel::LabelCentroids,
     ];
 
     pub(super) fn entry_point(self) -> &'static str {
@@ -153,6 +156,7 @@ impl Kernel {
             Kernel::MaxPool => "max_pool",
             Kernel::RingMean => "ring_mean",
             Kernel::MpeInput => "mpe_input",
+            Kernel::LabelCentroids => "label_centroids",
         }
     }
 }

@@ -6,6 +6,8 @@ use super::program::{Builder, Command, FrameRecorder, GpuLinear, Kernel, Params}
 use crate::config::NUM_CLASSES;
 use crate::spc::Spc;
 use xrmbt_core::features::FEATURE_DIM;
+use xrmbt_core::points::CENTROID_DIM;
+use xrmbt_core::skeleton::NUM_JOINTS;
 
 /// The SPC's buffers and recorded commands, and the ring MPE reads.
 pub(super) struct SpcProgram {
@@ -16,7 +18,8 @@ pub(super) struct SpcProgram {
     /// `[W × global]` the ring of global features.
     ring_global: wgpu::Buffer,
     global_tmp: wgpu::Buffer,
-    /// `[W × ring_width]` the ring of SPC features ‖ depth flag (MPE's input).
+    /// `[W × ring_width]` the ring of SPC features [‖ label centroids] ‖ depth flag (MPE's
+    /// input).
     pub(super) ring_feature: wgpu::Buffer,
     /// Width of one ring slot of `ring_feature`.
     pub(super) ring_width: usize,
@@ -28,17 +31,25 @@ pub(super) struct SpcProgram {
     encode: Vec<Vec<Command>>,
     decode: Vec<Command>,
     ring_mean_uniform: wgpu::Buffer,
+    /// The label centroids' uniform, where the MPE reads them.
+    centroids_uniform: Option<wgpu::Buffer>,
 }
 
 impl SpcProgram {
     /// `sparse` is the synthesis's `[W × 54]` 3-point features (the decoder reads the newest
-    /// frame's).
-    pub(super) fn record(g: &Builder, spc: &Spc, sparse: &wgpu::Buffer, window: usize) -> Self {
+    /// frame's); with `centroids` each ring slot also holds the frame's label centroids.
+    pub(super) fn record(
+        g: &Builder,
+        spc: &Spc,
+        sparse: &wgpu::Buffer,
+        window: usize,
+        centroids: bool,
+    ) -> Self {
         let w = window;
         let c = &spc.config;
         let global_dim = c.global_dim();
         let feature = c.feature;
-        let ring_width = feature + 1;
+        let ring_width = feature + if centroids { CENTROID_DIM } else { 0 } + 1;
         let points = g.storage(c.points * 3);
         let ring_global = g.storage(w * global_dim);
         let ring_feature = g.storage(w * ring_width);
@@ -181,6 +192,18 @@ impl SpcProgram {
             &logits,
             NO_ACTIVATION,
         );
+        let centroids_uniform = centroids.then(|| {
+            let p = Params {
+                rows: c.points as u32,
+                inp: feature as u32,
+                out: NUM_CLASSES as u32,
+                ring_width: ring_width as u32,
+                ..Default::default()
+            };
+            let e = &g.empty;
+            let buffers = [&logits, &points, e, &ring_feature];
+            g.dispatch(&mut decode, Kernel::LabelCentroids, p, buffers, NUM_JOINTS)
+        });
         Self {
             window,
             global_dim,
@@ -194,6 +217,7 @@ impl SpcProgram {
             encode,
             decode,
             ring_mean_uniform,
+            centroids_uniform,
         }
     }
 
@@ -247,6 +271,9 @@ impl SpcProgram {
         if points.is_some() {
             let slot = (slot as u32).to_le_bytes();
             queue.write_buffer(&self.ring_mean_uniform, RING_SLOT_OFFSET, &slot);
+            if let Some(uniform) = &self.centroids_uniform {
+                queue.write_buffer(uniform, RING_SLOT_OFFSET, &slot);
+            }
             frame.record(&self.decode);
         }
     }

@@ -75,6 +75,7 @@ mod tests {
             window: 6,
             feature: 8,
             ik_legs: true,
+            label_centroids: true,
         };
         let mut net = MpeNet::new(&c, &device);
         // The output starts at zero; give it random weights so the parity covers it.
@@ -114,6 +115,7 @@ mod tests {
             window: 4,
             feature: 8,
             ik_legs: false,
+            label_centroids: false,
         };
         let mut trained = MpeNet::new(&c, &device);
         trained.output = LinearConfig::new(c.latent, MOTION_DIM).init(&device);

@@ -181,8 +181,8 @@ impl Normalization {
 }
 
 /// The SPC + MPE run's standardisation: SPC's 3-point input, and the MPE's measured part
-/// (3-point features, IK legs) and synthesis pose. The MPE's SPC feature is learned and its
-/// depth flag is 0 or 1: both stay as they are.
+/// (3-point features, IK legs) and synthesis pose. The MPE's SPC feature is learned, its label
+/// centroids are gated metres and its depth flag is 0 or 1: they stay as they are.
 #[derive(Clone, Debug, PartialEq)]
 pub struct DepthNormalization {
     pub three_point: Standardization,
@@ -202,7 +202,7 @@ impl DepthNormalization {
             three_point: Standardization::fit(frame_features, FEATURE_DIM),
             mpe_input: Standardization::fit(measured, mpe.measured_dim())
                 .then(Standardization::fit(synthesis, MOTION_DIM))
-                .then(Standardization::identity(mpe.feature + 1)),
+                .then(Standardization::identity(mpe.depth_dim() + 1)),
         }
     }
 
@@ -297,6 +297,7 @@ mod tests {
             window: 5,
             feature: 8,
             ik_legs: true,
+            label_centroids: true,
         };
         let spc = SpcNet::new(&spc_c, &device);
         let mut mpe = MpeNet::new(&mpe_c, &device);

@@ -4,8 +4,10 @@ use super::layers::{export_linear, import_linear};
 use burn::module::Module;
 use burn::nn::{Linear, LinearConfig};
 use burn::prelude::*;
-use burn::tensor::activation::relu;
+use burn::tensor::activation::{relu, softmax};
 use xrmbt_core::features::FEATURE_DIM;
+use xrmbt_core::points::CENTROID_DIM;
+use xrmbt_core::skeleton::NUM_JOINTS;
 use xrmbt_nn::config::NUM_CLASSES;
 use xrmbt_nn::{SpcConfig, Weights};
 
@@ -124,6 +126,21 @@ impl SpcNet {
     }
 }
 
+/// Where the labels `logits` `[N, P, 23]` put each joint among `points` `[N, P, 3]`, as the
+/// MPE reads it: `[N, 22 × 4]` (the twin of `xrmbt_core::points::label_centroids`). Its
+/// gradient reaches the labels, so the SPC learns labels that place the pose too.
+pub fn label_centroids(logits: Tensor<3>, points: Tensor<3>) -> Tensor<2> {
+    let [n, p, _] = logits.dims();
+    let probs = softmax(logits, 2).narrow(2, 0, NUM_JOINTS);
+    let ones = Tensor::ones([n, p, 1], &points.device());
+    // [N, 22, 4]: support, then the label-weighted sums of x, y, z.
+    let sums = probs
+        .swap_dims(1, 2)
+        .matmul(Tensor::cat(vec![ones, points], 2));
+    let support = sums.clone().narrow(2, 0, 1);
+    (sums / (support + 1.0)).reshape([n, CENTROID_DIM])
+}
+
 /// A small SPC for tests: 10 points, three encoder and two decoder layers.
 #[cfg(test)]
 pub fn small_config() -> SpcConfig {
@@ -209,5 +226,39 @@ mod tests {
             fresh.to_weights().to_safetensors().unwrap(),
             shipped.to_safetensors().unwrap()
         );
+    }
+
+    /// The MPE's label centroids in training are the runtime's (`xrmbt_core::points`).
+    #[test]
+    fn label_centroids_match_the_runtime() {
+        let device = Device::flex();
+        let (n, p) = (3, 7);
+        let mut rng = Rng::new(5);
+        let logits: Vec<f32> = (0..n * p * NUM_CLASSES)
+            .map(|_| 3.0 * rng.normal())
+            .collect();
+        let points: Vec<f32> = (0..n * p * 3).map(|_| rng.normal()).collect();
+        let got = values(label_centroids(
+            Tensor::from_data(
+                TensorData::new(logits.clone(), [n, p, NUM_CLASSES]),
+                &device,
+            ),
+            Tensor::from_data(TensorData::new(points.clone(), [n, p, 3]), &device),
+        ));
+        let mut probs = logits.clone();
+        xrmbt_nn::spc::softmax_rows(&mut probs);
+        for k in 0..n {
+            let mut expect = vec![0.0; CENTROID_DIM];
+            xrmbt_core::points::label_centroids(
+                &probs[k * p * NUM_CLASSES..(k + 1) * p * NUM_CLASSES],
+                &points[k * p * 3..(k + 1) * p * 3],
+                &mut expect,
+            );
+            let row = &got[k * CENTROID_DIM..(k + 1) * CENTROID_DIM];
+            for (a, b) in row.iter().zip(&expect) {
+                assert!((a - b).abs() < 1e-5, "frame {k}: {a} against {b}");
+            }
+            assert!(expect.iter().any(|v| v.abs() > 0.01));
+        }
     }
 }
