@@ -173,7 +173,7 @@ pub struct Pipeline {
     spc_ring: Vec<SpcFrame>,
     spc_oldest: usize,
     /// The temporal mean of the global features, the last frame's pose (6D), and whether the
-    /// last frame's `logits` hold point labels.
+    /// last frame's `labels` are valid.
     mean: Vec<f32>,
     last: Vec<f32>,
     labels_valid: bool,
@@ -194,9 +194,8 @@ pub struct Pipeline {
     /// The frame's points in world space and the sensor's position (for `depth_feet`).
     points_world: Vec<Vec3>,
     sensor: Vec3,
-    logits: Vec<f32>,
-    /// The newest frame's label probabilities, for the MPE's label centroids.
-    label_probs: Vec<f32>,
+    /// The newest frame's point labels `[P × 23]`: the SPC's logits, softmaxed once decoded.
+    labels: Vec<f32>,
     zero_global: Vec<f32>,
 }
 
@@ -244,8 +243,7 @@ impl Pipeline {
             points_rel: vec![0.0; NUM_POINTS * 3],
             points_world: vec![Vec3::ZERO; NUM_POINTS],
             sensor: Vec3::ZERO,
-            logits: vec![0.0; NUM_POINTS * NUM_CLASSES],
-            label_probs: Vec::new(),
+            labels: vec![0.0; NUM_POINTS * NUM_CLASSES],
             zero_global: Vec::new(),
             history: VecDeque::with_capacity(w + 1),
             ik: IkBaseline::new(skeleton.clone()),
@@ -309,7 +307,7 @@ impl Pipeline {
     /// Soft SPC labels `[P × 23]` of the last frame's points; `None` when it had no depth.
     pub fn point_labels(&self) -> Option<&[f32]> {
         let p = self.nets.spc.as_ref()?.config.points;
-        self.labels_valid.then(|| &self.logits[..p * NUM_CLASSES])
+        self.labels_valid.then(|| &self.labels[..p * NUM_CLASSES])
     }
 
     pub fn has_depth_networks(&self) -> bool {
@@ -461,8 +459,9 @@ impl Pipeline {
         }
         self.labels_valid = false;
         if let Some(logits) = result.logits {
-            let n = logits.len().min(self.logits.len());
-            self.logits[..n].copy_from_slice(&logits[..n]);
+            let n = logits.len().min(self.labels.len());
+            self.labels[..n].copy_from_slice(&logits[..n]);
+            softmax_rows(&mut self.labels[..n]);
             self.labels_valid = true;
         }
         self.timings = StageTimes {
@@ -560,7 +559,7 @@ impl Pipeline {
     }
 
     /// The networks on the CPU: the synthesis pose of the newest frame in `last`, and with
-    /// SPC + MPE the frame's ring slot, point logits and MPE pose `z`. Returns milliseconds of
+    /// SPC + MPE the frame's ring slot, point labels and MPE pose `z`. Returns milliseconds of
     /// synthesis, SPC and MPE.
     fn run_networks(&mut self, frame: &PreparedFrame) -> [f64; 3] {
         let clock = self.clock.unwrap_or(|| 0.0);
@@ -624,18 +623,15 @@ impl Pipeline {
                 &self.mean,
                 frame_features,
                 ss,
-                &mut self.logits[..p * NUM_CLASSES],
+                &mut self.labels[..p * NUM_CLASSES],
             );
+            softmax_rows(&mut self.labels[..p * NUM_CLASSES]);
             self.labels_valid = true;
             if mpe.config.label_centroids {
-                self.label_probs.clear();
-                self.label_probs
-                    .extend_from_slice(&self.logits[..p * NUM_CLASSES]);
-                softmax_rows(&mut self.label_probs);
                 let f = spc.config.feature;
                 let slot = &mut self.spc_ring[newest];
                 label_centroids(
-                    &self.label_probs,
+                    &self.labels[..p * NUM_CLASSES],
                     &self.points_rel[..p * 3],
                     &mut slot.feature[f..],
                 );
@@ -683,8 +679,7 @@ impl Pipeline {
         }
         if self.labels_valid {
             let p = self.nets.spc.as_ref().map_or(0, |s| s.config.points);
-            softmax_rows(&mut self.logits[..p * NUM_CLASSES]);
-            for row in self.logits[..p * NUM_CLASSES].chunks_exact(NUM_CLASSES) {
+            for row in self.labels[..p * NUM_CLASSES].chunks_exact(NUM_CLASSES) {
                 for j in 0..NUM_JOINTS {
                     evidence[j] += row[j];
                 }
