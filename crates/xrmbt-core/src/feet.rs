@@ -7,7 +7,7 @@
 use crate::features::{RigidPose, ThreePoint};
 use crate::gait::{GaitConfig, GaitPhase};
 use crate::ik::reach;
-use crate::rotation::rotation_between;
+use crate::rotation::{rotation_between, yaw_of};
 use crate::skeleton::{Joint, Skeleton, FOOT_CLEARANCE, NUM_JOINTS};
 use crate::MODEL_RATE_HZ;
 use glam::{Quat, Vec3};
@@ -46,6 +46,10 @@ pub struct FootLockConfig {
     /// down over as many.
     pub step_frames: f32,
     pub step_height: f32,
+    /// A locked foot turns flat on the floor over this many model frames, about its ankle,
+    /// the sole kept on the floor (heel strike, then the foot flat; 0: held as it landed —
+    /// the networks land a walker's foot toes up, so its toes hovered through the stance).
+    pub flatten_frames: f32,
     /// The foot the arms say stands is locked when its sole is within this of the floor…
     pub stance_contact_height: f32,
     /// …and a locked foot the arms say swings lifts after this many model frames (both feet
@@ -71,6 +75,7 @@ impl Default for FootLockConfig {
             release_turn: 0.5,
             step_frames: 8.0,
             step_height: 0.04,
+            flatten_frames: 6.0,
             stance_contact_height: 0.3,
             swing_release_frames: 6.0,
             gait: GaitConfig::default(),
@@ -98,8 +103,12 @@ struct Step {
 struct Plant {
     /// Where the ankle is locked, on the floor.
     at: Vec3,
-    /// Its global rotation, held so the toes do not swing round the ankle with the networks'.
+    /// Its global rotation, held so the toes do not swing round the ankle with the networks';
+    /// it turns from `landed` to flat (`landed`'s heading) over `flatten_frames`.
     rotation: Quat,
+    landed: Quat,
+    /// Model frames since it was locked.
+    frames: f32,
     /// The predicted sole height when it was locked.
     sole: f32,
     /// How high above `at` the ankle still is, and how much it comes down per frame.
@@ -300,6 +309,8 @@ impl FootLock {
                     foot.planted = Some(Plant {
                         at: landing,
                         rotation: turn,
+                        landed: turn,
+                        frames: 0.0,
                         sole,
                         drop,
                         drop_rate: drop / c.step_frames.max(1.0),
@@ -311,9 +322,30 @@ impl FootLock {
             }
             let (mut target, turn) = match (&mut foot.planted, &mut foot.release) {
                 (Some(plant), _) => {
+                    let hip = pose.positions[hip.index()];
+                    if c.flatten_frames > 0.0 {
+                        let flat = Quat::from_rotation_y(yaw_of(plant.landed));
+                        let s = ((plant.frames + 1.0) / c.flatten_frames).min(1.0);
+                        let rotation = plant.landed.slerp(flat, s);
+                        // The foot turns about the point it stands on: the heel (under the
+                        // ankle) after a heel strike, the toes after landing on them; the sole
+                        // stays on the floor…
+                        let to_toe = skeleton.offsets[toe.index()];
+                        let mut at = plant.at;
+                        if (plant.rotation * to_toe).y < to_toe.y {
+                            at += plant.rotation * to_toe - rotation * to_toe;
+                        }
+                        at.y = FOOT_CLEARANCE - (rotation * to_toe).y.min(to_toe.y);
+                        // …as far as the leg reaches its toes (a foot the body has left behind
+                        // stays as it is and goes up on its toes).
+                        if hip.distance(at + rotation * to_toe) <= leg + to_toe.length() {
+                            plant.frames += 1.0;
+                            plant.rotation = rotation;
+                            plant.at = at;
+                        }
+                    }
                     let t = plant.at + Vec3::Y * plant.drop;
                     plant.drop = (plant.drop - plant.drop_rate).max(0.0);
-                    let hip = pose.positions[hip.index()];
                     plant.shown = heel_off(skeleton, hip, leg, t, plant.rotation, toe);
                     plant.shown
                 }
@@ -404,6 +436,51 @@ mod tests {
         let now = s.forward(far, &l).positions;
         let d = now[Joint::LAnkle.index()] - rest[Joint::LAnkle.index()];
         assert!(Vec3::new(d.x, 0.0, d.z).length() < 0.01, "{d}");
+    }
+
+    #[test]
+    fn a_foot_that_lands_toes_up_turns_flat_on_the_floor_about_its_ankle() {
+        let s = Skeleton::default();
+        // The networks hold both feet toes up (as they land a walker's heel) under a pelvis
+        // 3 cm low, frame after frame.
+        let root = Vec3::new(0.0, s.leg_length() + FOOT_CLEARANCE - 0.03, 0.0);
+        let mut toes_up = standing();
+        toes_up[Joint::LAnkle.index()] = Quat::from_rotation_x(0.4);
+        toes_up[Joint::RAnkle.index()] = Quat::from_rotation_x(0.4);
+        let track = |config: FootLockConfig| {
+            let mut lock = FootLock::new(config);
+            let mut out = Vec::new();
+            for _ in 0..12 {
+                let mut l = toes_up;
+                lock.apply(&s, &mut l, root, &no_cue());
+                assert_eq!(lock.planted(), [true, true]);
+                let p = s.forward(root, &l).positions;
+                out.push((p[Joint::LAnkle.index()], p[Joint::LFoot.index()]));
+            }
+            out
+        };
+        // Held as it landed, the toes hover all through the stance.
+        let held = track(FootLockConfig {
+            flatten_frames: 0.0,
+            ..Default::default()
+        });
+        let (_, toe) = held[11];
+        assert!(toe.y > FOOT_CLEARANCE + 0.03, "toe at {toe}");
+        // Flattened: down on the floor after `flatten_frames`, the ankle where it was locked.
+        let flat = track(FootLockConfig::default());
+        let (ankle0, toe0) = flat[0];
+        assert!(toe0.y > FOOT_CLEARANCE + 0.02, "first frame: toe at {toe0}");
+        let (ankle, toe) = flat[11];
+        assert!((toe.y - FOOT_CLEARANCE).abs() < 2e-3, "toe at {toe}");
+        let moved = ankle - ankle0;
+        assert!(Vec3::new(moved.x, 0.0, moved.z).length() < 2e-3, "{moved}");
+        // (The heel stays on the floor: the ankle at its standing height.)
+        let rest = s.forward(root, &standing()).positions;
+        let stand = rest[Joint::LAnkle.index()].y - rest[Joint::LFoot.index()].y + FOOT_CLEARANCE;
+        assert!(
+            (ankle.y - stand).abs() < 2e-3,
+            "ankle at {ankle}, standing {stand}"
+        );
     }
 
     #[test]

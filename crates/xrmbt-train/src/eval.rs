@@ -508,6 +508,7 @@ pub fn foot_lock_config(spec: Option<&str>) -> Result<FootLockConfig> {
             "release_turn" => &mut c.release_turn,
             "step_frames" => &mut c.step_frames,
             "step_height" => &mut c.step_height,
+            "flatten_frames" => &mut c.flatten_frames,
             "stance_contact_height" => &mut c.stance_contact_height,
             "swing_release_frames" => &mut c.swing_release_frames,
             "walk_speed" => &mut c.gait.walk_speed,
