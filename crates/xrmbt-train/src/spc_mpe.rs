@@ -108,6 +108,11 @@ pub struct SpcMpeRun {
     /// run's), their configurations taken from DIR's `spc.json` and `mpe.json`.
     #[serde(default)]
     pub init: Option<PathBuf>,
+    /// `--label-balance A`: the labels' cross-entropy weights each class by its frequency in
+    /// the training points to the power −A ([`label_weights`]; 0: every point alike, as the
+    /// paper — the lower legs are 2 % of the points and were labelled right 10 % of the time).
+    #[serde(default)]
+    pub label_balance: f32,
 }
 
 /// The loss an unlabeled batch trains with (it has no ground truth, so one of the two that
@@ -138,6 +143,8 @@ pub struct TermsSetup<'a> {
     pub surface: Option<&'a RigidSurface>,
     /// The inputs' standardisation when the run has one.
     pub norm: Option<&'a DepthNormalization>,
+    /// Each label class's weight in the cross-entropy (`--label-balance`); `None`: all 1.
+    pub label_weights: Option<&'a [f32; NUM_CLASSES]>,
 }
 
 /// The loss terms of one batch (tensors, so the total can be back-propagated).
@@ -340,9 +347,18 @@ pub fn terms(
     let gt_pos = tensor(batch.base.positions.clone(), [n, NUM_JOINTS, 3], device);
     let pos = position_loss(out.rel.clone(), head.clone(), gt_pos.clone());
     let pos_lower = lower_position_loss(out.rel.clone(), head.clone(), gt_pos);
+    // (A class weight on the one-hot target weights each point's negative log-likelihood.)
+    let one_hot = match setup.label_weights {
+        Some(weights) => batch
+            .one_hot
+            .chunks(NUM_CLASSES)
+            .flat_map(|row| row.iter().zip(weights).map(|(o, w)| o * w))
+            .collect(),
+        None => batch.one_hot.clone(),
+    };
     let ce = cross_entropy(
         out.logits.clone(),
-        tensor(batch.one_hot.clone(), [n, p, NUM_CLASSES], device),
+        tensor(one_hot, [n, p, NUM_CLASSES], device),
         mask.clone(),
     );
     let spc_term = spc_term(&out, batch, device);
@@ -359,6 +375,27 @@ pub fn terms(
         pc,
     }
 }
+
+/// Each label class's cross-entropy weight, its frequency among the labelled points of
+/// `one_hot` (`[… × NUM_CLASSES]`) to the power −`exponent`, scaled so the points' mean
+/// weight is 1 (the term keeps its size), and at most `MAX_LABEL_WEIGHT` (a class almost
+/// never seen — the head, from the headset — cannot take the term over; a class absent from
+/// `one_hot` counts as one point).
+pub fn label_weights(one_hot: &[f32], exponent: f32) -> [f32; NUM_CLASSES] {
+    let mut counts = [0.0f64; NUM_CLASSES];
+    for row in one_hot.chunks(NUM_CLASSES) {
+        for (c, o) in counts.iter_mut().zip(row) {
+            *c += *o as f64;
+        }
+    }
+    let counts = counts.map(|c| c.max(1.0));
+    let total: f64 = counts.iter().sum();
+    let raw = counts.map(|c| (c / total).powf(-exponent as f64));
+    let mean: f64 = counts.iter().zip(&raw).map(|(c, w)| c * w).sum::<f64>() / total;
+    raw.map(|w| ((w / mean) as f32).min(MAX_LABEL_WEIGHT))
+}
+
+pub const MAX_LABEL_WEIGHT: f32 = 10.0;
 
 fn scalar(t: Tensor<1>) -> f32 {
     values(t)[0]
@@ -583,6 +620,7 @@ fn configure(args: &[&str], out: &Path) -> Result<SpcMpeRun> {
             ema: number(args, "--ema", 0.0)?,
             balance: number(args, "--balance", 0.0)?,
             synthesis_noise: number(args, "--synthesis-noise", 0.0)?,
+            label_balance: number(args, "--label-balance", 0.0)?,
             cosine: cosine_schedule(args)?,
             normalize: normalize_flag(args)?,
             weights: LossWeights {
@@ -597,6 +635,13 @@ fn configure(args: &[&str], out: &Path) -> Result<SpcMpeRun> {
     };
     run.spc.validate()?;
     run.mpe.validate()?;
+    if !(0.0..=2.0).contains(&run.label_balance) {
+        return Err(format!(
+            "--label-balance {}: expected an exponent from 0 to 2",
+            run.label_balance
+        )
+        .into());
+    }
     if run.batch == 0 || run.learning_rate.is_nan() || run.learning_rate <= 0.0 {
         return Err("--batch must be ≥ 1 and --lr positive".into());
     }
@@ -626,6 +671,8 @@ struct SpcMpeData {
     surface: Option<RigidSurface>,
     /// The inputs' standardisation, when the run has one (from 512 training windows).
     norm: Option<DepthNormalization>,
+    /// The labels' class weights, when the run balances them (from the same windows).
+    label_weights: Option<[f32; NUM_CLASSES]>,
     unlabeled: Option<Unlabeled>,
 }
 
@@ -743,13 +790,23 @@ impl SpcMpeData {
             }
             None => None,
         };
-        let norm = run.normalize.then(|| {
-            let starts = spread(&train_windows, 512);
-            let batch = train.depth_batch(&starts, w);
-            let y = synthesis_samples(&synthesis, &batch, &mut Rng::new(999));
-            let measured = measured_rows(&batch, &run.mpe);
+        let fitted = (run.normalize || run.label_balance != 0.0)
+            .then(|| train.depth_batch(&spread(&train_windows, 512), w));
+        let norm = fitted.as_ref().filter(|_| run.normalize).map(|batch| {
+            let y = synthesis_samples(&synthesis, batch, &mut Rng::new(999));
+            let measured = measured_rows(batch, &run.mpe);
             DepthNormalization::fit(&batch.frame_features, &measured, &y, &run.mpe)
         });
+        let label_weights = fitted
+            .as_ref()
+            .filter(|_| run.label_balance != 0.0)
+            .map(|batch| label_weights(&batch.one_hot, run.label_balance));
+        if let Some(weights) = &label_weights {
+            eprintln!(
+                "label weights (--label-balance {}): {weights:.2?}",
+                run.label_balance
+            );
+        }
         Ok(Self {
             synthesis,
             train,
@@ -759,6 +816,7 @@ impl SpcMpeData {
             train_starts,
             surface: pc_surface(run)?,
             norm,
+            label_weights,
             unlabeled,
         })
     }
@@ -769,6 +827,7 @@ impl SpcMpeData {
             mpe: &run.mpe,
             surface: self.surface.as_ref(),
             norm: self.norm.as_ref(),
+            label_weights: self.label_weights.as_ref(),
         }
     }
 }
@@ -987,6 +1046,37 @@ mod tests {
         assert!(untouched.iter().all(|v| *v == 0.5));
     }
 
+    /// Balanced by frequency, each class weighs the same in all; the points' mean weight is 1.
+    #[test]
+    fn label_weights_balance_the_classes_and_keep_the_mean() {
+        let point = |class: usize| {
+            let mut row = [0.0f32; NUM_CLASSES];
+            row[class] = 1.0;
+            row
+        };
+        // 90 torso points, 10 foot points, and a frame without depth (all zeros).
+        let mut one_hot: Vec<f32> = (0..90).flat_map(|_| point(0)).collect();
+        one_hot.extend((0..10).flat_map(|_| point(10)));
+        one_hot.extend([0.0; NUM_CLASSES]);
+        let w = label_weights(&one_hot, 1.0);
+        assert!((90.0 * w[0] - 10.0 * w[10]).abs() < 1e-3, "{w:?}");
+        let mean = (90.0 * w[0] + 10.0 * w[10] + 21.0 * w[5]) / 121.0;
+        assert!((mean - 1.0).abs() < 1e-4, "mean {mean}");
+        // Half-way: the rare class up, less than in proportion.
+        let half = label_weights(&one_hot, 0.5);
+        assert!(
+            half[10] > half[0] && half[10] / half[0] < w[10] / w[0],
+            "{half:?}"
+        );
+        assert!(label_weights(&one_hot, 0.0)
+            .iter()
+            .all(|w| (w - 1.0).abs() < 1e-6));
+        // A class seen once in 10,000 points is held at the cap.
+        let mut rare: Vec<f32> = (0..9999).flat_map(|_| point(0)).collect();
+        rare.extend(point(15));
+        assert_eq!(label_weights(&rare, 1.0)[15], MAX_LABEL_WEIGHT);
+    }
+
     /// An SPC and an MPE small enough for a test step, over windows of 4 frames.
     fn tiny_networks(ik_legs: bool) -> (SpcConfig, MpeConfig) {
         let spc = SpcConfig {
@@ -1054,6 +1144,7 @@ mod tests {
             mpe: &mpe,
             surface: Some(&surface),
             norm: None,
+            label_weights: None,
         };
         let t = terms(&model, &setup, &batch, y.clone(), &device);
         assert_eq!(scalar(t.ce), 0.0);
@@ -1163,6 +1254,7 @@ mod tests {
             mpe: &mpe,
             surface: Some(&surface),
             norm: None,
+            label_weights: None,
         };
         let weights = LossWeights {
             rot: 1.0,
@@ -1240,6 +1332,7 @@ mod tests {
                 mpe: &mpe,
                 surface: Some(&surface),
                 norm: None,
+                label_weights: None,
             };
             let loss = |m: &SpcMpe| unlabeled_loss(m, &setup, &batch, rest.clone(), kind, &device);
             let before = scalar(loss(&model));
