@@ -50,6 +50,9 @@ pub struct FootLockConfig {
     /// the sole kept on the floor (heel strike, then the foot flat; 0: held as it landed —
     /// the networks land a walker's foot toes up, so its toes hovered through the stance).
     pub flatten_frames: f32,
+    /// A locked foot walks (horizontally) towards the networks' foot at up to this speed
+    /// (m/s; 0: it stays where it landed).
+    pub drift_speed: f32,
     /// The foot the arms say stands is locked when its sole is within this of the floor…
     pub stance_contact_height: f32,
     /// …and a locked foot the arms say swings lifts after this many model frames (both feet
@@ -76,6 +79,7 @@ impl Default for FootLockConfig {
             step_frames: 8.0,
             step_height: 0.04,
             flatten_frames: 6.0,
+            drift_speed: 0.0,
             stance_contact_height: 0.3,
             swing_release_frames: 6.0,
             gait: GaitConfig::default(),
@@ -344,6 +348,10 @@ impl FootLock {
                             plant.at = at;
                         }
                     }
+                    if c.drift_speed > 0.0 {
+                        let to = Vec3::new(predicted.x - plant.at.x, 0.0, predicted.z - plant.at.z);
+                        plant.at += to.clamp_length_max(c.drift_speed / MODEL_RATE_HZ);
+                    }
                     let t = plant.at + Vec3::Y * plant.drop;
                     plant.drop = (plant.drop - plant.drop_rate).max(0.0);
                     plant.shown = heel_off(skeleton, hip, leg, t, plant.rotation, toe);
@@ -481,6 +489,39 @@ mod tests {
             (ankle.y - stand).abs() < 2e-3,
             "ankle at {ankle}, standing {stand}"
         );
+    }
+
+    #[test]
+    fn a_drifting_lock_walks_the_foot_to_the_prediction_no_faster_than_its_speed() {
+        let s = Skeleton::default();
+        let mut lock = FootLock::new(FootLockConfig {
+            drift_speed: 0.3,
+            ..Default::default()
+        });
+        let root = Vec3::new(0.0, s.leg_length() + FOOT_CLEARANCE - 0.03, 0.0);
+        let ankle = |root: Vec3, local: &[Quat; NUM_JOINTS]| {
+            s.forward(root, local).positions[Joint::LAnkle.index()]
+        };
+        let mut l = standing();
+        lock.apply(&s, &mut l, root, &no_cue());
+        assert_eq!(lock.planted(), [true, true]);
+        // The networks put the body 6 cm to the side from now on (too little to lift a foot).
+        let moved = root + Vec3::new(0.06, 0.0, 0.0);
+        let mut last = ankle(root, &l);
+        for k in 1..=30 {
+            let mut l = standing();
+            lock.apply(&s, &mut l, moved, &no_cue());
+            assert_eq!(lock.planted(), [true, true], "frame {k}");
+            let now = ankle(moved, &l);
+            let step = Vec3::new(now.x - last.x, 0.0, now.z - last.z).length();
+            assert!(step <= 0.3 / MODEL_RATE_HZ + 1e-4, "frame {k}: {step}");
+            last = now;
+        }
+        // 0.5 s at 0.3 m/s is room for 15 cm: the locked foot is over the prediction (on the
+        // floor; the prediction is 3 cm in it).
+        let target = ankle(moved, &standing());
+        let off = Vec3::new(last.x - target.x, 0.0, last.z - target.z).length();
+        assert!(off < 1e-3, "{last} vs {target}");
     }
 
     #[test]

@@ -509,6 +509,7 @@ pub fn foot_lock_config(spec: Option<&str>) -> Result<FootLockConfig> {
             "step_frames" => &mut c.step_frames,
             "step_height" => &mut c.step_height,
             "flatten_frames" => &mut c.flatten_frames,
+            "drift_speed" => &mut c.drift_speed,
             "stance_contact_height" => &mut c.stance_contact_height,
             "swing_release_frames" => &mut c.swing_release_frames,
             "walk_speed" => &mut c.gait.walk_speed,
