@@ -46,9 +46,10 @@ pub struct FootLockConfig {
     /// down over as many.
     pub step_frames: f32,
     pub step_height: f32,
-    /// A locked foot turns flat on the floor over this many model frames, about its ankle,
-    /// the sole kept on the floor (heel strike, then the foot flat; 0: held as it landed —
-    /// the networks land a walker's foot toes up, so its toes hovered through the stance).
+    /// A locked foot turns flat on the floor over this many model frames, about the heel or
+    /// the toes it landed on, the sole kept on the floor (heel strike, then the foot flat; 0:
+    /// held as it landed — the networks land a walker's foot toes up, so its toes hovered
+    /// through the stance).
     pub flatten_frames: f32,
     /// A locked foot walks (horizontally) towards the networks' foot at up to this speed
     /// (m/s; 0: it stays where it landed).
@@ -111,7 +112,7 @@ struct Plant {
     /// it turns from `landed` to flat (`landed`'s heading) over `flatten_frames`.
     rotation: Quat,
     landed: Quat,
-    /// Model frames since it was locked.
+    /// Model frames it has turned towards flat (it waits while the leg cannot reach).
     frames: f32,
     /// The predicted sole height when it was locked.
     sole: f32,
