@@ -5,14 +5,21 @@
 # estimated height, the lower foot's median height, floor penetration, skating) — the table
 # in docs/RESULTS.md ("The user's size and planted feet").
 # Usage: scripts/size-walks.sh [MOCAP_DIR] [OUT_DIR] [TRACK_OPTION…] (e.g. `--size true`:
-# the body's own size, as an app that sets it)
+# the body's own size, as an app that sets it). WALKS=validation: the validation subjects'
+# walks instead (cmu_08, cmu_10), where the foot lock's settings are chosen; the test walks
+# are reported only.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 mocap=${1:-${XRMBT_MOCAP_DIR:-../shared/data/mocap}}
 out=${2:-out/size-walks}
 shift $(($# < 2 ? $# : 2))
 cargo build --release -p xrmbt-train > /dev/null 2>&1
-for clip in cmu_asfamc/02/02_01.amc cmu_bvh_iclone/007/007_02.bvh cmu_bvh_iclone/007/007_04.bvh cmu_bvh_iclone/007/007_08.bvh; do
+case ${WALKS:-test} in
+  test) clips="cmu_asfamc/02/02_01.amc cmu_bvh_iclone/007/007_02.bvh cmu_bvh_iclone/007/007_04.bvh cmu_bvh_iclone/007/007_08.bvh" ;;
+  validation) clips="$(printf 'cmu_bvh_daz/08/08_%02d.bvh ' $(seq 1 11)) cmu_bvh_daz/10/10_04.bvh" ;;
+  *) echo "WALKS must be test or validation, not '$WALKS'" >&2; exit 2 ;;
+esac
+for clip in $clips; do
   for height in 1.45 1.65 1.85 2.0; do
     dir="$out/$(basename "$clip" | cut -d. -f1)_$height"
     ./target/release/xrmbt data sequence "$mocap/$clip" --out "$dir" --height "$height" > /dev/null 2>&1
