@@ -54,6 +54,10 @@ pub struct FootLockConfig {
     /// A locked foot walks (horizontally) towards the networks' foot at up to this speed
     /// (m/s; 0: it stays where it landed).
     pub drift_speed: f32,
+    /// A foot the arms say stands that the body walks out of its reach slides after the hip,
+    /// still locked (false: it lifts and, the arms still saying it stands, lands again a frame
+    /// later an eighth of a step on, over and over — a stutter).
+    pub stance_drag: bool,
     /// The foot the arms say stands is locked when its sole is within this of the floor…
     pub stance_contact_height: f32,
     /// …and a locked foot the arms say swings lifts after this many model frames (both feet
@@ -81,6 +85,7 @@ impl Default for FootLockConfig {
             step_height: 0.04,
             flatten_frames: 6.0,
             drift_speed: 0.0,
+            stance_drag: true,
             stance_contact_height: 0.3,
             swing_release_frames: 6.0,
             gait: GaitConfig::default(),
@@ -273,8 +278,19 @@ impl FootLock {
                 // (The heel may lift: the leg reaches as far as the toes, pivoting on them.)
                 let toes = p + plant.rotation * skeleton.offsets[toe.index()];
                 let heel_lift = skeleton.offsets[toe.index()].length();
-                let out_of_reach =
-                    pose.positions[hip.index()].distance(toes) > c.release_reach * leg + heel_lift;
+                let hip_at = pose.positions[hip.index()];
+                let limit = c.release_reach * leg + heel_lift;
+                let mut out_of_reach = hip_at.distance(toes) > limit;
+                if out_of_reach && arms == Some(true) && c.stance_drag {
+                    // Just far enough towards the hip that the toes are back in reach.
+                    let d = hip_at - toes;
+                    let flat = Vec3::new(d.x, 0.0, d.z);
+                    let keep = (limit * limit - d.y * d.y).max(0.0).sqrt();
+                    if let Some(dir) = flat.try_normalize() {
+                        plant.at += dir * (flat.length() - keep).max(0.0);
+                    }
+                    out_of_reach = false;
+                }
                 let lifted = sole > c.release_height.max(plant.sole + c.release_rise);
                 // (A walker's stance lasts half a second: the networks' foot turning then is
                 // the networks', not the user's.)
@@ -684,5 +700,61 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn a_standing_foot_the_body_walks_out_of_reach_of_slides_after_it_still_locked() {
+        let s = Skeleton::default();
+        // A fast walk (2 m/s) with the arms swinging: the left foot stands from about frame 48
+        // to 78, and the body walks a metre in that time, out of the leg's reach.
+        let stand = s.leg_length() + FOOT_CLEARANCE - 0.03;
+        let track = |stance_drag: bool| {
+            let mut lock = FootLock::new(FootLockConfig {
+                stance_drag,
+                ..Default::default()
+            });
+            let mut out = Vec::new();
+            for t in 0..78 {
+                let tp = crate::gait::tests::walking(t, 2.0, 0.25);
+                let root = Vec3::new(0.0, stand, tp.head.position.z);
+                let mut l = standing();
+                lock.apply(&s, &mut l, root, &tp);
+                let p = s.forward(root, &l).positions;
+                out.push((
+                    lock.planted()[0],
+                    p[Joint::LHip.index()],
+                    p[Joint::LFoot.index()],
+                ));
+            }
+            out
+        };
+        let dragged = track(true);
+        // (Where the left foot lands as the arms name it: it stands at the start too.)
+        let first = (40..78)
+            .find(|&t| dragged[t].0 && !dragged[t - 1].0)
+            .expect("the left foot is locked");
+        assert!((44..56).contains(&first), "locked at frame {first}");
+        let leg =
+            s.offsets[Joint::LKnee.index()].length() + s.offsets[Joint::LAnkle.index()].length();
+        let limit = FootLockConfig::default().release_reach * leg
+            + s.offsets[Joint::LFoot.index()].length();
+        let mut slid = false;
+        for t in first + 1..78 {
+            let (planted, hip, toes) = dragged[t];
+            assert!(planted, "frame {t}: the standing foot lifted");
+            // No faster than the body walks (2 m/s), and never further than the leg reaches.
+            let d = toes - dragged[t - 1].2;
+            let step = Vec3::new(d.x, 0.0, d.z).length();
+            assert!(step <= 2.0 / MODEL_RATE_HZ + 1e-3, "frame {t}: {step} m");
+            slid |= step > 1e-3;
+            assert!(
+                hip.distance(toes) <= limit + 0.02,
+                "frame {t}: out of reach"
+            );
+        }
+        assert!(slid, "the body never left the foot behind");
+        // Not dragged: the foot lifts and lands again, frame after frame.
+        let stutter = track(false);
+        assert!((first..78).any(|t| !stutter[t].0), "it never lifted");
     }
 }

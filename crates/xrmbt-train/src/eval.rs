@@ -496,6 +496,10 @@ pub fn eval(args: &[&str]) -> Result<()> {
 pub fn foot_lock_config(spec: Option<&str>) -> Result<FootLockConfig> {
     let mut c = FootLockConfig::default();
     for (name, v) in name_values("--foot-lock", spec)? {
+        if name == "stance_drag" {
+            c.stance_drag = v != 0.0; // (1: on, 0: off)
+            continue;
+        }
         let field = match name {
             "contact_height" => &mut c.contact_height,
             "contact_speed" => &mut c.contact_speed,
