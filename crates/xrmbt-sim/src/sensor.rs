@@ -137,6 +137,9 @@ pub struct SensorFrame {
     /// The P sampled points (world) and their labels; empty when there was not enough body.
     pub points: Vec<Vec3>,
     pub labels: Vec<u8>,
+    /// How many frames ago the scene it shows was (0 without stereo effects; with them the
+    /// latency, plus one for each frame that repeats it).
+    pub age: usize,
 }
 
 /// The room: floor at y = 0 and four walls, tessellated so that tiles crossing the near plane
@@ -304,11 +307,13 @@ impl DepthSensor {
         }
         let new_frame = self.frames.is_multiple_of(stereo.frame_interval.max(1));
         self.frames += 1;
-        if let (false, Some(held)) = (new_frame, &self.held) {
+        if let (false, Some(held)) = (new_frame, &mut self.held) {
+            held.age += 1;
             return held.clone();
         }
         let (then_skinned, then_devices) = self.past.front().cloned().expect("pushed above");
-        let frame = self.capture(body, &then_skinned, part, room, &then_devices, rng);
+        let mut frame = self.capture(body, &then_skinned, part, room, &then_devices, rng);
+        frame.age = self.past.len() - 1;
         self.held = Some(frame.clone());
         frame
     }

@@ -194,6 +194,7 @@ fn the_quest3_sensor_lags_repeats_frames_and_cuts_out_the_hands() {
         }
         // The depth frame shows the headset as it was `latency_frames` earlier.
         let shown = (t - t % stereo.frame_interval).saturating_sub(stereo.latency_frames);
+        assert_eq!(f.age, t - shown, "frame {t}: how old the scene it shows is");
         let at = f.sensor.unwrap().position.x;
         let expected = devices(shown).headset.position.x;
         assert!(
