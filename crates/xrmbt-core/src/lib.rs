@@ -13,6 +13,7 @@ pub mod feet;
 pub mod gait;
 pub mod heading;
 pub mod ik;
+pub mod lead;
 pub mod metrics;
 pub mod points;
 pub mod proportions;

@@ -15,6 +15,7 @@ use xrmbt_core::feet::FootLock;
 use xrmbt_core::glam::{Quat, Vec3};
 use xrmbt_core::heading::HeadingFrame;
 use xrmbt_core::ik::{leg_features, IkBaseline, LEG_FEATURE_DIM};
+use xrmbt_core::lead::LegLead;
 use xrmbt_core::points::{label_centroids, NUM_POINTS};
 use xrmbt_core::proportions::{standing_head_height, BodySize, SizeEstimate, SizeEstimator};
 use xrmbt_core::rotation::quat_from_6d;
@@ -47,8 +48,12 @@ struct SpcFrame {
     has_depth: bool,
 }
 
-/// α of the residual's exponential smoothing at 60 Hz (time constant ≈ 1 / (60 α) s).
-pub const DEFAULT_RESIDUAL_SMOOTHING: f32 = 0.1;
+/// α of the residual's exponential smoothing at 60 Hz (time constant ≈ 1 / (60 α) s). 0.1
+/// (chosen with the fifth round's noisy MPE) held the depth's corrections 9 frames behind:
+/// with the fourteenth round's weights, on validation, 0.1 / 0.3 / 0.5 / 1 give a lower body
+/// of 16.94 / 16.46 / 16.34 / 16.28 cm at 1.56 / 1.61 / 1.70 / 2.24 × the ground truth's
+/// jitter, and walks on the runtime path sliding 20.5 / 16.1 / 15.5 / 15.7 cm/s.
+pub const DEFAULT_RESIDUAL_SMOOTHING: f32 = 0.5;
 
 /// The One Euro filter's parameters (Casiez et al. 2012): cut-off at rest (Hz) and its growth
 /// with speed (Hz per m/s).
@@ -152,6 +157,8 @@ pub struct Pipeline {
     residual_valid: bool,
     /// Exponential smoothing of the output pose (6D per joint) over frames (1 = none).
     pub output_smoothing: f32,
+    /// The legs carried a couple of frames ahead of the networks' (which trail the real ones).
+    pub leg_lead: LegLead,
     /// A One Euro filter on the headset position the body hangs from: a low-pass whose cut-off
     /// rises with speed, so tracking noise goes and fast motion keeps up (the head joint then
     /// trails the headset by a few cm at a walk). `None`: the head joint sits on the headset
@@ -266,6 +273,7 @@ impl Pipeline {
             residual: vec![0.0; MOTION_DIM],
             residual_valid: false,
             output_smoothing: DEFAULT_OUTPUT_SMOOTHING,
+            leg_lead: LegLead::default(),
             one_euro: Some(DEFAULT_ONE_EURO),
             placed: None,
             smoothed: vec![0.0; MOTION_DIM],
@@ -319,6 +327,7 @@ impl Pipeline {
         self.history.clear();
         self.residual_valid = false;
         self.smoothed_valid = false;
+        self.leg_lead.reset();
         self.placed = None;
         self.labels_valid = false;
         self.feet.reset();
@@ -703,6 +712,7 @@ impl Pipeline {
         let last = &self.smoothed;
         let mut local: [Quat; NUM_JOINTS] =
             std::array::from_fn(|j| quat_from_6d(&last[6 * j..6 * j + 6]));
+        self.leg_lead.apply(&mut local);
         local[0] = heading.rotation_to_world(local[0]).normalize();
         let rel = self.skeleton.forward(Vec3::ZERO, &local);
         // The body hangs under the headset's position, filtered (the pose itself is not).

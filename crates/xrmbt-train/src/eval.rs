@@ -7,15 +7,16 @@ use crate::error::{self, Error, Result};
 use crate::plot::{Axes, BLACK};
 use crate::render::Image;
 use crate::train::number;
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, VecDeque};
 use std::path::{Path, PathBuf};
 use xrmbt_core::depth_feet::{DepthFeet, DepthFeetConfig};
 use xrmbt_core::feet::{FootLock, FootLockConfig};
 use xrmbt_core::glam::{Quat, Vec3};
 use xrmbt_core::ik::IkBaseline;
+use xrmbt_core::lead::{LegLead, LegLeadConfig};
 use xrmbt_core::metrics::{evaluate_sequence, foot_metrics, PointLabelScore, SequenceMetrics};
 use xrmbt_core::points::NUM_CLASSES;
-use xrmbt_core::skeleton::{Skeleton, NUM_JOINTS};
+use xrmbt_core::skeleton::{Pose, Skeleton, NUM_JOINTS};
 use xrmbt_core::Rng;
 use xrmbt_nn::model::load_networks_dir;
 use xrmbt_nn::pipeline::{FrameInput, Pipeline};
@@ -86,6 +87,10 @@ fn summarise(results: &[&ClipResult]) -> MethodMetrics {
         by_action: BTreeMap::new(),
     }
 }
+
+/// The oldest depth frame (in model frames) whose moment the PC-loss finds the pose of; the
+/// quest3 sensor's are 3–4 frames old.
+const MAX_DEPTH_AGE: usize = 8;
 
 fn pc_loss(points: &[Vec3], vertices: &[Vec3]) -> f32 {
     let total: f32 = points
@@ -169,6 +174,9 @@ pub fn eval(args: &[&str]) -> Result<()> {
         xrmbt_nn::pipeline::DEFAULT_OUTPUT_SMOOTHING,
     )?;
     synth_only.output_smoothing = output_smoothing;
+    // `--leg-lead FRAMES[,TURN_SMOOTHING]`: how far the legs are carried ahead (0: off).
+    let leg_lead = leg_lead_config(flag(args, "--leg-lead"))?;
+    synth_only.leg_lead = LegLead::new(leg_lead);
     // `--one-euro MIN_CUTOFF_HZ,BETA | off`: the root filter on both pipelines.
     let one_euro = match flag(args, "--one-euro") {
         None => Some(xrmbt_nn::pipeline::DEFAULT_ONE_EURO),
@@ -193,6 +201,7 @@ pub fn eval(args: &[&str]) -> Result<()> {
         p.follow_seen_feet = false;
         p.residual_smoothing = smoothing;
         p.output_smoothing = output_smoothing;
+        p.leg_lead = LegLead::new(leg_lead);
         p.one_euro = one_euro;
     };
     if let Some(p) = &mut full {
@@ -233,6 +242,9 @@ pub fn eval(args: &[&str]) -> Result<()> {
     let mut results: BTreeMap<&str, Vec<ClipResult>> = BTreeMap::new();
     let mut frames_total = 0;
     let (mut ground_truth_feet, mut height_errors) = (Vec::new(), Vec::new());
+    // The true body's own PC-loss per clip: what the sensor's noise, holes and bias leave
+    // however right the pose (the floor under every method's PC-loss).
+    let mut ground_truth_pcs = Vec::new();
     let mut clips_done = 0;
     // The SPC labels of the `xrmbt` pipeline's points, and how often its feet were placed on
     // them (leg-frames).
@@ -290,6 +302,12 @@ pub fn eval(args: &[&str]) -> Result<()> {
         let mut pred_pos = vec![Vec::with_capacity(n); methods.len()];
         let mut pred_rot = vec![Vec::with_capacity(n); methods.len()];
         let mut pcs = vec![Vec::new(); methods.len()];
+        let mut gt_pcs = Vec::new();
+        // The last few frames' true skin and each method's pose: the PC-loss compares a depth
+        // frame with the pose of the moment it shows (a lagging sensor's points are not where
+        // the body is now, and the current pose would be scored for lagging).
+        let mut gt_skins: VecDeque<Vec<Vec3>> = VecDeque::new();
+        let mut poses: Vec<VecDeque<Pose>> = vec![VecDeque::new(); methods.len()];
         let (mut gt_pos, mut gt_rot) = (Vec::with_capacity(n), Vec::with_capacity(n));
         let mut skinned = Vec::new();
         let mut pred_skin = Vec::new();
@@ -299,6 +317,10 @@ pub fn eval(args: &[&str]) -> Result<()> {
             let d = devices.devices(&pose, Some(&mut rng));
             let tp = devices.three_point(&d);
             let sensed = sensor.simulate(&body, &skinned, &parts, &room, &d, &mut rng);
+            gt_skins.push_back(skinned.clone());
+            while gt_skins.len() > MAX_DEPTH_AGE + 1 {
+                gt_skins.pop_front();
+            }
             let depth = (!sensed.points.is_empty()).then(|| {
                 (
                     sensed.points.as_slice(),
@@ -365,19 +387,31 @@ pub fn eval(args: &[&str]) -> Result<()> {
                     outs.push((local, root));
                 }
             }
+            // (How many frames back the depth shows, within what is kept.)
+            let age = sensed.age.min(gt_skins.len() - 1);
             for (m, (local, root)) in outs.into_iter().enumerate() {
                 let predicted = skeleton.forward(root, &local);
+                poses[m].push_back(predicted);
+                while poses[m].len() > MAX_DEPTH_AGE + 1 {
+                    poses[m].pop_front();
+                }
                 if let (Some((pts, _)), true) = (depth, t % 10 == 0) {
-                    body.skin(&predicted, &mut pred_skin);
+                    body.skin(&poses[m][poses[m].len() - 1 - age], &mut pred_skin);
                     pcs[m].push(100.0 * pc_loss(pts, &pred_skin));
                 }
                 pred_pos[m].push(predicted.positions);
                 pred_rot[m].push(local);
             }
+            if let (Some((pts, _)), true) = (depth, t % 10 == 0) {
+                gt_pcs.push(100.0 * pc_loss(pts, &gt_skins[gt_skins.len() - 1 - age]));
+            }
             gt_pos.push(pose.positions);
             gt_rot.push(clip.local[t]);
         }
         ground_truth_feet.push(foot_metrics(&gt_pos, &gt_pos, clip.fps));
+        if !gt_pcs.is_empty() {
+            ground_truth_pcs.push(gt_pcs.iter().sum::<f32>() / gt_pcs.len() as f32);
+        }
         let estimated = synth_only.size_estimate().size.height;
         height_errors.push(100.0 * (estimated - body.height).abs());
         for (m, name) in methods.iter().enumerate() {
@@ -430,6 +464,11 @@ pub fn eval(args: &[&str]) -> Result<()> {
         methods.insert(name.to_string(), m);
     }
     let gt = SequenceMetrics::mean(&ground_truth_feet);
+    let ground_truth_pc = if ground_truth_pcs.is_empty() {
+        f32::NAN
+    } else {
+        ground_truth_pcs.iter().sum::<f32>() / ground_truth_pcs.len() as f32
+    };
     let mean_height_error = height_errors.iter().sum::<f32>() / height_errors.len() as f32;
     let json = serde_json::json!({
         "split": part.map_or("all", Part::name),
@@ -454,16 +493,19 @@ pub fn eval(args: &[&str]) -> Result<()> {
             "floor_penetration_cm": gt.floor_penetration_cm,
             "foot_skating_cms": gt.foot_skating_cms,
             "lowest_foot_cm": gt.lowest_foot_cm,
+            "pc_loss_cm": ground_truth_pc,
         },
         "methods": methods,
     });
     error::write_json(&out, &json)?;
     print_tables(&methods, args.contains(&"--action-table"));
     println!(
-        "\nground truth: floor penetration {:.2} cm, foot skating {:.1} cm/s, lowest foot {:.2} cm{}",
+        "\nground truth: floor penetration {:.2} cm, foot skating {:.1} cm/s, lowest foot {:.2} cm, \
+         PC-loss {:.2} cm{}",
         gt.floor_penetration_cm,
         gt.foot_skating_cms,
         gt.lowest_foot_cm,
+        ground_truth_pc,
         if given_skeleton(skeleton_mode) {
             String::new()
         } else {
@@ -523,6 +565,31 @@ pub fn foot_lock_config(spec: Option<&str>) -> Result<FootLockConfig> {
         *field = v;
     }
     Ok(c)
+}
+
+/// `--leg-lead FRAMES[,TURN_SMOOTHING]`: [`LegLeadConfig`] (the default when not given).
+fn leg_lead_config(spec: Option<&str>) -> Result<LegLeadConfig> {
+    let Some(spec) = spec else {
+        return Ok(LegLeadConfig::default());
+    };
+    let values: Vec<f32> = spec
+        .split(',')
+        .map(|v| v.parse::<f32>().ok().filter(|v| v.is_finite()))
+        .collect::<Option<_>>()
+        .ok_or(format!(
+            "--leg-lead: `{spec}` is not FRAMES[,TURN_SMOOTHING]"
+        ))?;
+    match values[..] {
+        [frames] => Ok(LegLeadConfig {
+            frames,
+            ..Default::default()
+        }),
+        [frames, turn_smoothing] => Ok(LegLeadConfig {
+            frames,
+            turn_smoothing,
+        }),
+        _ => Err(format!("--leg-lead: `{spec}` is not FRAMES[,TURN_SMOOTHING]").into()),
+    }
 }
 
 /// `--depth-feet off | on | name=value,…`: the `xrmbt` row's feet on their labelled points
