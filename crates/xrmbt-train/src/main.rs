@@ -34,7 +34,7 @@ const USAGE: &str = "usage:
                                                SPC + MPE on the frozen synthesis (resumes RUN)
   xrmbt eval --weights DIR --mocap DIR --out results.json [--action-table] [--split train|validation|test] [--subjects a,b]
         [--max-frames N] [--seed S] [--residual-smoothing A] [--sensor default|quest3] [--hand-cutout M]
-        [--depth-feet off|name=value,…] [--foot-lock name=value,…]
+        [--depth-feet off|name=value,…] [--foot-lock name=value,…] [--leg-lead FRAMES[,SMOOTHING]]
                                                IK baseline, AGRoL and XR-MBT on simulated headsets
   xrmbt track SEQUENCE_DIR --out FILE.json [--weights DIR] [--no-depth]
                                                the SDK tracker, natively, over a sequence";
