@@ -49,7 +49,8 @@ struct SpcFrame {
 }
 
 /// α of the residual's exponential smoothing at 60 Hz (time constant ≈ 1 / (60 α) s). 0.1
-/// (chosen with the fifth round's noisy MPE) held the depth's corrections 9 frames behind:
+/// (chosen in an early round, whose MPE jittered 13.9 × the ground truth's without it) held
+/// the depth's corrections 9 frames behind:
 /// with the fourteenth round's weights, on validation, 0.1 / 0.3 / 0.5 / 1 give a lower body
 /// of 16.94 / 16.46 / 16.34 / 16.28 cm at 1.56 / 1.61 / 1.70 / 2.24 × the ground truth's
 /// jitter, and walks on the runtime path sliding 20.5 / 16.1 / 15.5 / 15.7 cm/s.
