@@ -60,6 +60,15 @@ struct ClipResult {
     pc_loss_cm: f32,
 }
 
+/// The mean, NaN when there is nothing to average (a clip or split without depth).
+fn mean_or_nan(values: &[f32]) -> f32 {
+    if values.is_empty() {
+        f32::NAN
+    } else {
+        values.iter().sum::<f32>() / values.len() as f32
+    }
+}
+
 fn summarise(results: &[&ClipResult]) -> MethodMetrics {
     let m = SequenceMetrics::mean(&results.iter().map(|r| r.metrics).collect::<Vec<_>>());
     let pcs: Vec<f32> = results
@@ -75,11 +84,7 @@ fn summarise(results: &[&ClipResult]) -> MethodMetrics {
         mpjre_deg: m.mpjre_deg,
         mpjve_cms: m.mpjve_cms,
         jitter_ratio: m.jitter_ratio(),
-        pc_loss_cm: if pcs.is_empty() {
-            f32::NAN
-        } else {
-            pcs.iter().sum::<f32>() / pcs.len() as f32
-        },
+        pc_loss_cm: mean_or_nan(&pcs),
         floor_penetration_cm: m.floor_penetration_cm,
         foot_skating_cms: m.foot_skating_cms,
         lowest_foot_cm: m.lowest_foot_cm,
@@ -303,23 +308,24 @@ pub fn eval(args: &[&str]) -> Result<()> {
         let mut pred_rot = vec![Vec::with_capacity(n); methods.len()];
         let mut pcs = vec![Vec::new(); methods.len()];
         let mut gt_pcs = Vec::new();
-        // The last few frames' true skin and each method's pose: the PC-loss compares a depth
-        // frame with the pose of the moment it shows (a lagging sensor's points are not where
-        // the body is now, and the current pose would be scored for lagging).
-        let mut gt_skins: VecDeque<Vec<Vec3>> = VecDeque::new();
+        // The last few frames' true pose and each method's: the PC-loss compares a depth frame
+        // with the pose of the moment it shows (a lagging sensor's points are not where the
+        // body is now, and the current pose would be scored for lagging).
+        let mut gt_poses: VecDeque<Pose> = VecDeque::new();
         let mut poses: Vec<VecDeque<Pose>> = vec![VecDeque::new(); methods.len()];
         let (mut gt_pos, mut gt_rot) = (Vec::with_capacity(n), Vec::with_capacity(n));
         let mut skinned = Vec::new();
-        let mut pred_skin = Vec::new();
+        // (The skin a PC-loss is scored on: a method's pose or the truth's.)
+        let mut scored_skin = Vec::new();
         for t in 0..n {
             let pose = clip.pose(t);
             body.skin(&pose, &mut skinned);
             let d = devices.devices(&pose, Some(&mut rng));
             let tp = devices.three_point(&d);
             let sensed = sensor.simulate(&body, &skinned, &parts, &room, &d, &mut rng);
-            gt_skins.push_back(skinned.clone());
-            while gt_skins.len() > MAX_DEPTH_AGE + 1 {
-                gt_skins.pop_front();
+            gt_poses.push_back(pose);
+            while gt_poses.len() > MAX_DEPTH_AGE + 1 {
+                gt_poses.pop_front();
             }
             let depth = (!sensed.points.is_empty()).then(|| {
                 (
@@ -388,7 +394,7 @@ pub fn eval(args: &[&str]) -> Result<()> {
                 }
             }
             // (How many frames back the depth shows, within what is kept.)
-            let age = sensed.age.min(gt_skins.len() - 1);
+            let age = sensed.age.min(gt_poses.len() - 1);
             for (m, (local, root)) in outs.into_iter().enumerate() {
                 let predicted = skeleton.forward(root, &local);
                 poses[m].push_back(predicted);
@@ -396,36 +402,32 @@ pub fn eval(args: &[&str]) -> Result<()> {
                     poses[m].pop_front();
                 }
                 if let (Some((pts, _)), true) = (depth, t % 10 == 0) {
-                    body.skin(&poses[m][poses[m].len() - 1 - age], &mut pred_skin);
-                    pcs[m].push(100.0 * pc_loss(pts, &pred_skin));
+                    body.skin(&poses[m][poses[m].len() - 1 - age], &mut scored_skin);
+                    pcs[m].push(100.0 * pc_loss(pts, &scored_skin));
                 }
                 pred_pos[m].push(predicted.positions);
                 pred_rot[m].push(local);
             }
             if let (Some((pts, _)), true) = (depth, t % 10 == 0) {
-                gt_pcs.push(100.0 * pc_loss(pts, &gt_skins[gt_skins.len() - 1 - age]));
+                body.skin(&gt_poses[gt_poses.len() - 1 - age], &mut scored_skin);
+                gt_pcs.push(100.0 * pc_loss(pts, &scored_skin));
             }
             gt_pos.push(pose.positions);
             gt_rot.push(clip.local[t]);
         }
         ground_truth_feet.push(foot_metrics(&gt_pos, &gt_pos, clip.fps));
         if !gt_pcs.is_empty() {
-            ground_truth_pcs.push(gt_pcs.iter().sum::<f32>() / gt_pcs.len() as f32);
+            ground_truth_pcs.push(mean_or_nan(&gt_pcs));
         }
         let estimated = synth_only.size_estimate().size.height;
         height_errors.push(100.0 * (estimated - body.height).abs());
         for (m, name) in methods.iter().enumerate() {
             let metrics = evaluate_sequence(&pred_pos[m], &gt_pos, &pred_rot[m], &gt_rot, clip.fps)
                 .map_err(|e| Error::content(path, format!("{name}: {e}")))?;
-            let pc = if pcs[m].is_empty() {
-                f32::NAN
-            } else {
-                pcs[m].iter().sum::<f32>() / pcs[m].len() as f32
-            };
             results.entry(name).or_default().push(ClipResult {
                 action: clip.action.clone(),
                 metrics,
-                pc_loss_cm: pc,
+                pc_loss_cm: mean_or_nan(&pcs[m]),
             });
         }
         frames_total += n;
@@ -464,11 +466,7 @@ pub fn eval(args: &[&str]) -> Result<()> {
         methods.insert(name.to_string(), m);
     }
     let gt = SequenceMetrics::mean(&ground_truth_feet);
-    let ground_truth_pc = if ground_truth_pcs.is_empty() {
-        f32::NAN
-    } else {
-        ground_truth_pcs.iter().sum::<f32>() / ground_truth_pcs.len() as f32
-    };
+    let ground_truth_pc = mean_or_nan(&ground_truth_pcs);
     let mean_height_error = height_errors.iter().sum::<f32>() / height_errors.len() as f32;
     let json = serde_json::json!({
         "split": part.map_or("all", Part::name),
