@@ -30,7 +30,7 @@ const USAGE: &str = "usage:
         [--lr 3e-4] [--lr-schedule constant|cosine] [--seed S] [--normalize on|off] [--ik-legs] [--label-centroids]
         [--balance 0..1] [--synthesis-noise S] [--pc-weight W] [--ema D]
         [--init WEIGHTS_DIR] [--unlabeled RECORDINGS_DIR] [--unlabeled-batch N]
-        [--unlabeled-loss spc|pc] [--backend flex|wgpu]
+        [--unlabeled-loss spc|pc] [--depth-delay FRAMES] [--backend flex|wgpu]
                                                SPC + MPE on the frozen synthesis (resumes RUN)
   xrmbt eval --weights DIR --mocap DIR --out results.json [--action-table] [--split train|validation|test] [--subjects a,b]
         [--max-frames N] [--seed S] [--residual-smoothing A] [--sensor default|quest3] [--hand-cutout M]

@@ -104,6 +104,12 @@ pub struct SpcMpeRun {
     pub unlabeled_loss: UnlabeledLoss,
     #[serde(default)]
     pub unlabeled_batch: usize,
+    /// `--depth-delay K`: how many frames older the scene a recording's depth frame shows is
+    /// than the 3 points it was recorded with (Quest 3's depth arrives late and is repeated;
+    /// the quest3 profile's frames are 3–4 frames old). The unlabeled loss pairs each depth
+    /// frame with the body of that moment. 0: the same frame.
+    #[serde(default)]
+    pub depth_delay: usize,
     /// `--init DIR`: SPC and MPE start from the exported weights in DIR (shipped weights or a
     /// run's), their configurations taken from DIR's `spc.json` and `mpe.json`.
     #[serde(default)]
@@ -273,57 +279,106 @@ fn forward(
     }
 }
 
+/// Frames `start .. start + len` of every window of a `[B·W, A, C]` tensor, as `[B·len, A, C]`.
+fn window_frames(t: Tensor<3>, b: usize, w: usize, start: usize, len: usize) -> Tensor<3> {
+    let [_, a, c] = t.dims();
+    t.reshape([b, w, a, c])
+        .narrow(1, start, len)
+        .reshape([b * len, a, c])
+}
+
 /// The SPC-loss of `batch` for the networks' outputs `out`: the placed joints against the
-/// centroids of the points each joint's labels claim (needs no ground truth).
-fn spc_term(out: &Forward, batch: &DepthBatch, device: &Device) -> Tensor<1> {
-    let n = batch.base.size * batch.base.window;
+/// centroids of the points each joint's labels claim (needs no ground truth). A depth frame
+/// shows the scene `depth_delay` frames before the 3 points it arrives with, so its points
+/// and labels meet the joints of that moment (each window's first `depth_delay` frames have
+/// none).
+fn spc_term(out: &Forward, batch: &DepthBatch, depth_delay: usize, device: &Device) -> Tensor<1> {
+    let (b, w) = (batch.base.size, batch.base.window);
+    let n = b * w;
     let head = observed_head(&batch.base, device);
-    spc_loss(
+    let joints = place_on_head(out.rel.clone(), head);
+    let points = tensor(batch.points.clone(), [n, NUM_POINTS, 3], device);
+    let mask = tensor(batch.mask.clone(), [n, 1, 1], device);
+    delayed_spc_loss(
         softmax(out.logits.clone(), 2),
-        tensor(batch.points.clone(), [n, NUM_POINTS, 3], device),
-        place_on_head(out.rel.clone(), head),
-        tensor(batch.mask.clone(), [n], device),
+        points,
+        joints,
+        mask,
+        [b, w],
+        depth_delay,
+    )
+}
+
+/// [`spc_loss`] between each window's depth frames (`probs`, `points`, `mask` `[B·W, 1, 1]`)
+/// and the joints `depth_delay` frames before them.
+fn delayed_spc_loss(
+    probs: Tensor<3>,
+    points: Tensor<3>,
+    joints: Tensor<3>,
+    mask: Tensor<3>,
+    [b, w]: [usize; 2],
+    depth_delay: usize,
+) -> Tensor<1> {
+    let (k, len) = (depth_delay, w - depth_delay);
+    spc_loss(
+        window_frames(probs, b, w, k, len),
+        window_frames(points, b, w, k, len),
+        window_frames(joints, b, w, 0, len),
+        window_frames(mask, b, w, k, len).reshape([b * len]),
     )
 }
 
 /// The PC-loss of `batch` for the networks' outputs `out`: each point's distance to the
 /// default-shape surface hung from the placed joints (needs no ground truth either). The
-/// newest `PC_FRAMES` of every window only.
-fn pc_term(out: Forward, batch: &DepthBatch, surface: &RigidSurface, device: &Device) -> Tensor<1> {
+/// newest `PC_FRAMES` depth frames of every window only, against the body `depth_delay`
+/// frames before each.
+fn pc_term(
+    out: Forward,
+    batch: &DepthBatch,
+    surface: &RigidSurface,
+    depth_delay: usize,
+    device: &Device,
+) -> Tensor<1> {
     let (b, w, p) = (batch.base.size, batch.base.window, NUM_POINTS);
     let n = b * w;
-    let k = PC_FRAMES.min(w);
-    let newest = |t: Tensor<3>| {
-        let [_, a, c] = t.dims();
-        t.reshape([b, w, a, c])
-            .narrow(1, w - k, k)
-            .reshape([b * k, a, c])
-    };
+    let k = PC_FRAMES.min(w - depth_delay);
+    let (depth_from, body_from) = (w - k, w - k - depth_delay);
     let placed = place_on_head(out.rel, observed_head(&batch.base, device));
-    let r = newest(out.rotations.reshape([n, NUM_JOINTS * 3, 3]));
-    let vertices = surface.place(newest(placed), r.reshape([b * k, NUM_JOINTS, 3, 3]));
+    let r = window_frames(
+        out.rotations.reshape([n, NUM_JOINTS * 3, 3]),
+        b,
+        w,
+        body_from,
+        k,
+    );
+    let vertices = surface.place(
+        window_frames(placed, b, w, body_from, k),
+        r.reshape([b * k, NUM_JOINTS, 3, 3]),
+    );
     let mask = tensor(batch.mask.clone(), [n, 1, 1], device);
-    let mask_k = newest(mask).reshape([b * k]);
+    let mask_k = window_frames(mask, b, w, depth_from, k).reshape([b * k]);
     let points = tensor(batch.points.clone(), [n, p, 3], device);
-    pc_loss(newest(points), vertices, mask_k)
+    pc_loss(window_frames(points, b, w, depth_from, k), vertices, mask_k)
 }
 
 /// The self-supervised loss alone on an unlabeled batch (the fine-tuning's recordings): the
-/// SPC-loss, or the PC-loss (zero without a surface).
+/// SPC-loss, or the PC-loss (zero without a surface), each depth frame against the body
+/// `depth_delay` frames before it.
 pub fn unlabeled_loss(
     model: &SpcMpe,
     setup: &TermsSetup,
     batch: &DepthBatch,
     y: Vec<f32>,
     loss: UnlabeledLoss,
+    depth_delay: usize,
     device: &Device,
 ) -> Tensor<1> {
     let (b, w) = (batch.base.size, batch.base.window);
     let y = tensor(y, [b, w, MOTION_DIM], device);
     let out = forward(model, setup, batch, y, device);
     match (loss, setup.surface) {
-        (UnlabeledLoss::Spc, _) => spc_term(&out, batch, device),
-        (UnlabeledLoss::Pc, Some(surface)) => pc_term(out, batch, surface, device),
+        (UnlabeledLoss::Spc, _) => spc_term(&out, batch, depth_delay, device),
+        (UnlabeledLoss::Pc, Some(surface)) => pc_term(out, batch, surface, depth_delay, device),
         (UnlabeledLoss::Pc, None) => Tensor::zeros([1], device),
     }
 }
@@ -361,9 +416,9 @@ pub fn terms(
         tensor(one_hot, [n, p, NUM_CLASSES], device),
         mask.clone(),
     );
-    let spc_term = spc_term(&out, batch, device);
+    let spc_term = spc_term(&out, batch, 0, device);
     let pc = match setup.surface {
-        Some(surface) => pc_term(out, batch, surface, device),
+        Some(surface) => pc_term(out, batch, surface, 0, device),
         None => Tensor::zeros([1], device),
     };
     Terms {
@@ -498,7 +553,8 @@ pub fn train(args: &[&str]) -> Result<()> {
             let batch = u.split.depth_batch(&picks, w);
             let y = synthesis_samples(&data.synthesis, &batch, &mut rng);
             let kind = run.unlabeled_loss;
-            let u = unlabeled_loss(&model, &data.setup(&run), &batch, y, kind, &device);
+            let setup = data.setup(&run);
+            let u = unlabeled_loss(&model, &setup, &batch, y, kind, run.depth_delay, &device);
             match kind {
                 UnlabeledLoss::Spc => loss.spc = (loss.spc + u) * 0.5,
                 UnlabeledLoss::Pc => loss.pc = (loss.pc + u) * 0.5,
@@ -606,6 +662,7 @@ fn configure(args: &[&str], out: &Path) -> Result<SpcMpeRun> {
             // The paper's 32 beside 128.
             unlabeled_batch: number(args, "--unlabeled-batch", batch.div_ceil(4))?,
             unlabeled_loss: UnlabeledLoss::from_flag(args)?,
+            depth_delay: number(args, "--depth-delay", 0)?,
             init,
             spc,
             mpe,
@@ -648,6 +705,14 @@ fn configure(args: &[&str], out: &Path) -> Result<SpcMpeRun> {
     WindowSampler::check_balance(run.balance)?;
     if run.unlabeled.is_some() && run.unlabeled_batch == 0 {
         return Err("--unlabeled-batch must be ≥ 1".into());
+    }
+    let window = run.mpe.window;
+    if run.depth_delay >= window {
+        return Err(format!(
+            "--depth-delay {}: expected fewer frames than the window's {window}",
+            run.depth_delay
+        )
+        .into());
     }
     if run.unlabeled_loss == UnlabeledLoss::Pc && run.weights.pc <= 0.0 {
         return Err("--unlabeled-loss pc needs --pc-weight above 0".into());
@@ -962,6 +1027,7 @@ fn validate_unlabeled(
             &batch,
             y,
             UnlabeledLoss::Spc,
+            run.depth_delay,
             device,
         );
         sum += scalar(spc) as f64;
@@ -1312,6 +1378,41 @@ mod tests {
     }
 
     #[test]
+    fn the_delayed_spc_loss_meets_each_depth_frame_with_the_body_of_its_moment() {
+        // Five joints walk 0.2 m a frame (twice the SPC-loss's 0.1 m dead zone); every depth
+        // frame shows them where they were two frames before (frames 0 and 1: at frame 0).
+        let (w, delay, seen) = (6, 2, 5);
+        let p = 2 * seen;
+        let at = |t: usize, j: usize| [0.3 * j as f32, 1.0, 0.2 * t as f32];
+        let joints: Vec<f32> = (0..w)
+            .flat_map(|t| (0..NUM_JOINTS).flat_map(move |j| at(t, j)))
+            .collect();
+        let points: Vec<f32> = (0..w)
+            .flat_map(|t| (0..p).flat_map(move |i| at(t.saturating_sub(delay), i / 2)))
+            .collect();
+        let probs: Vec<f32> = (0..w * p)
+            .flat_map(|k| (0..NUM_CLASSES).map(move |c| f32::from(c == k % p / 2)))
+            .collect();
+        let device = Device::flex();
+        let loss = |d: usize| {
+            scalar(delayed_spc_loss(
+                tensor(probs.clone(), [w, p, NUM_CLASSES], &device),
+                tensor(points.clone(), [w, p, 3], &device),
+                tensor(joints.clone(), [w, NUM_JOINTS, 3], &device),
+                tensor(vec![1.0; w], [w, 1, 1], &device),
+                [1, w],
+                d,
+            ))
+        };
+        let (aligned, one_off, now) = (loss(delay), loss(1), loss(0));
+        assert!(aligned < 1e-6, "paired with their own moment: {aligned} m");
+        assert!(
+            one_off > 0.05 && now > one_off + 0.05,
+            "{one_off} m, {now} m"
+        );
+    }
+
+    #[test]
     fn a_fine_tuning_step_lowers_either_unlabeled_loss_on_a_recording() {
         // The PC-loss's body: one vertex on every joint (enough for the gradient to exist).
         let surface = RigidSurface {
@@ -1334,7 +1435,8 @@ mod tests {
                 norm: None,
                 label_weights: None,
             };
-            let loss = |m: &SpcMpe| unlabeled_loss(m, &setup, &batch, rest.clone(), kind, &device);
+            let loss =
+                |m: &SpcMpe| unlabeled_loss(m, &setup, &batch, rest.clone(), kind, 0, &device);
             let before = scalar(loss(&model));
             assert!(before > 0.0, "{kind:?} {before}");
             // Plain gradient steps: Adam scales every gradient to about ±1, the rounding noise
