@@ -666,29 +666,36 @@ fn print_tables(methods: &BTreeMap<String, MethodMetrics>, by_action: bool) {
         );
     }
     if by_action {
-        let names: Vec<&String> = methods.keys().collect();
-        println!("\nLower-body MPJPE (cm) by action:\n");
-        println!(
-            "| action | {} |",
-            names
-                .iter()
-                .map(|s| s.as_str())
-                .collect::<Vec<_>>()
-                .join(" | ")
-        );
-        println!("|---|{}", "---|".repeat(names.len()));
-        let actions: Vec<&String> = methods
-            .values()
-            .next()
-            .map(|m| m.by_action.keys().collect())
-            .unwrap_or_default();
-        for a in actions {
-            let cells: Vec<String> = names
-                .iter()
-                .map(|n| format!("{:.2}", methods[*n].by_action[a].mpjpe_lower_cm))
-                .collect();
-            println!("| {a} | {} |", cells.join(" | "));
-        }
+        action_table("Lower-body MPJPE (cm)", methods, |m| m.mpjpe_lower_cm);
+        // The paper's Table 3 columns (— where an action's clips have no depth frame with points).
+        action_table("PC-loss (cm)", methods, |m| m.pc_loss_cm);
+    }
+}
+
+/// One row per action, one column per method, of `value`.
+fn action_table(
+    title: &str,
+    methods: &BTreeMap<String, MethodMetrics>,
+    value: impl Fn(&MethodMetrics) -> f32,
+) {
+    let names: Vec<&str> = methods.keys().map(|s| s.as_str()).collect();
+    println!("\n{title} by action:\n");
+    println!("| action | {} |", names.join(" | "));
+    println!("|---|{}", "---|".repeat(names.len()));
+    let actions: Vec<&String> = methods
+        .values()
+        .next()
+        .map(|m| m.by_action.keys().collect())
+        .unwrap_or_default();
+    for a in actions {
+        let cells: Vec<String> = names
+            .iter()
+            .map(|n| match value(&methods[*n].by_action[a]) {
+                v if v.is_nan() => "—".to_string(),
+                v => format!("{v:.2}"),
+            })
+            .collect();
+        println!("| {a} | {} |", cells.join(" | "));
     }
 }
 
