@@ -5,6 +5,12 @@
 //! standing foot in 98 % of the validation walks' frames where one foot stands (76–98 % on
 //! the training walks; docs/RESULTS.md, "Feet in step"). Users who hold their arms still give
 //! no cue, and the foot lock then keeps its own rules.
+//!
+//! How far the arms' swing runs ahead of the feet is the person's: 0–2 frames for most, 6–10
+//! for some (docs/RESULTS.md, "Sixteenth round"). The head's sideways sway toward the standing
+//! foot trails it by a lag that is nearly everyone's (10–16 frames), so how far the arms lead
+//! the sway, measured over the last seconds, says how far they lead the feet
+//! ([`CueLeadConfig`]), and the arms' cue is delayed by that much.
 
 use crate::features::ThreePoint;
 use crate::MODEL_RATE_HZ;
@@ -24,6 +30,7 @@ pub struct GaitConfig {
     /// turning points), the last named foot stands for up to `hold_frames` more.
     pub swing_speed: f32,
     pub hold_frames: usize,
+    pub lead: CueLeadConfig,
 }
 
 impl Default for GaitConfig {
@@ -34,6 +41,43 @@ impl Default for GaitConfig {
             swing_frames: 6,
             swing_speed: 0.1,
             hold_frames: 10,
+            lead: CueLeadConfig::default(),
+        }
+    }
+}
+
+/// How the arms' lead over the feet is measured: against the head's sway, whose lag behind the
+/// standing foot is taken as known (model frames unless said).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CueLeadConfig {
+    /// The frames over which the arms' cue is compared with the sway's (0: never delayed).
+    pub window: usize,
+    /// The sway is the head's sideways offset from its own moving average of this time
+    /// constant (s)…
+    pub sway_time_s: f32,
+    /// …when larger than this (m); it names the foot on the side the head is on.
+    pub sway_dead_zone: f32,
+    /// How many frames the sway trails the standing foot (13: the middle of the 10–16 of the
+    /// training and validation walks).
+    pub sway_lag: usize,
+    /// The longest lag of the sway behind the arms searched.
+    pub max_lag: usize,
+    /// The best lag counts only over this many frames where both name a foot…
+    pub min_frames: usize,
+    /// …and where they agree on this share of them (else the cue is not delayed).
+    pub min_agreement: f32,
+}
+
+impl Default for CueLeadConfig {
+    fn default() -> Self {
+        Self {
+            window: 240,
+            sway_time_s: 0.4,
+            sway_dead_zone: 0.003,
+            sway_lag: 13,
+            max_lag: 25,
+            min_frames: 60,
+            min_agreement: 0.9,
         }
     }
 }
@@ -46,12 +90,23 @@ pub struct GaitPhase {
     history: VecDeque<[Vec3; 3]>,
     /// The last foot named, and how many frames ago.
     last: Option<(usize, usize)>,
+    /// The head's moving average (the sway's centre).
+    sway_centre: Option<Vec3>,
+    /// Each recent frame's foot as the arms' swing and as the head's sway name it, newest last.
+    cues: VecDeque<[Option<usize>; 2]>,
+    /// How many frames the arms' cue is delayed by, and when it was last measured.
+    delay: usize,
+    since_measured: usize,
 }
 
 impl GaitPhase {
     pub fn reset(&mut self) {
-        self.history.clear();
-        self.last = None;
+        *self = Self::default();
+    }
+
+    /// How many frames the arms' cue is currently delayed by (0 until their lead is measured).
+    pub fn cue_delay(&self) -> usize {
+        self.delay
     }
 
     /// Add this frame's 3 points; the standing foot (0 = left, 1 = right) when the user walks
@@ -63,7 +118,9 @@ impl GaitPhase {
         while self.history.len() > keep {
             self.history.pop_front();
         }
-        let cue = self.swing_cue(c);
+        let swing = self.swing_cue(c);
+        let sway = self.sway_cue(tp.head.position, c);
+        let cue = self.delayed(swing, sway, &c.lead);
         self.last = match (cue, self.last) {
             (Some(foot), _) => Some((foot, 0)),
             (None, Some((foot, ago))) if ago < c.hold_frames && self.walking(c).is_some() => {
@@ -84,6 +141,73 @@ impl GaitPhase {
         let walked = Vec3::new(walked.x, 0.0, walked.z);
         (walked.length() >= c.walk_speed * c.heading_frames as f32 / MODEL_RATE_HZ)
             .then(|| walked.normalize())
+    }
+
+    /// The foot the head's sideways sway names in this frame: the side it is on, against its
+    /// moving average, across the walk.
+    fn sway_cue(&mut self, head: Vec3, c: &GaitConfig) -> Option<usize> {
+        let alpha = (1.0 / (c.lead.sway_time_s * MODEL_RATE_HZ)).min(1.0);
+        let centre = self.sway_centre.map_or(head, |m| m + alpha * (head - m));
+        self.sway_centre = Some(centre);
+        let forward = self.walking(c)?;
+        let left = Vec3::new(forward.z, 0.0, -forward.x); // up × forward
+        let side = (head - centre).dot(left);
+        if side > c.lead.sway_dead_zone {
+            Some(0)
+        } else if side < -c.lead.sway_dead_zone {
+            Some(1)
+        } else {
+            None
+        }
+    }
+
+    /// The arms' cue of `delay` frames ago, the delay re-measured every 10 frames as the lag
+    /// at which the sway best repeats the arms, less the sway's own lag.
+    fn delayed(
+        &mut self,
+        swing: Option<usize>,
+        sway: Option<usize>,
+        c: &CueLeadConfig,
+    ) -> Option<usize> {
+        if c.window == 0 {
+            self.cues.clear();
+            self.delay = 0;
+            return swing;
+        }
+        self.cues.push_back([swing, sway]);
+        while self.cues.len() > c.window + c.max_lag {
+            self.cues.pop_front();
+        }
+        self.since_measured += 1;
+        if self.since_measured >= 10 {
+            self.since_measured = 0;
+            self.delay = self.measured_lead(c).unwrap_or(0);
+        }
+        let n = self.cues.len();
+        (self.delay < n)
+            .then(|| self.cues[n - 1 - self.delay][0])
+            .flatten()
+    }
+
+    /// How far the arms lead the feet, when the sway repeats them clearly enough.
+    fn measured_lead(&self, c: &CueLeadConfig) -> Option<usize> {
+        let n = self.cues.len();
+        let mut best: Option<(f32, usize)> = None;
+        for lag in 0..=c.max_lag.min(n.saturating_sub(1)) {
+            let (mut both, mut agree) = (0usize, 0usize);
+            for u in lag.max(n.saturating_sub(c.window))..n {
+                if let (Some(sway), Some(arms)) = (self.cues[u][1], self.cues[u - lag][0]) {
+                    both += 1;
+                    agree += usize::from(sway == arms);
+                }
+            }
+            let share = agree as f32 / both.max(1) as f32;
+            if both >= c.min_frames && best.is_none_or(|(s, _)| share > s) {
+                best = Some((share, lag));
+            }
+        }
+        let (share, lag) = best?;
+        (share >= c.min_agreement).then(|| lag.saturating_sub(c.sway_lag))
     }
 
     /// The foot the arms' swing names in this frame alone.
@@ -144,6 +268,52 @@ pub(crate) mod tests {
         }
         for t in [25, 35, 85, 100] {
             assert_eq!(cues[t], Some(1), "frame {t}");
+        }
+    }
+
+    /// [`walking`] with the head swaying `sway` m toward the side of the foot the arms name,
+    /// `late` frames after they name it.
+    fn swaying(t: usize, sway: f32, late: usize) -> ThreePoint {
+        let mut tp = walking(t, 1.2, 0.25);
+        let s = (t as f32 - late as f32) / MODEL_RATE_HZ;
+        // The arms name the left foot while cos(2π s) > 0; walking along −Z, left is −X.
+        tp.head.position.x -= sway * (2.0 * std::f32::consts::PI * s).cos();
+        tp
+    }
+
+    #[test]
+    fn arms_that_run_ahead_of_the_sway_are_delayed_by_their_lead() {
+        let c = GaitConfig::default();
+        let undelayed = GaitConfig {
+            lead: CueLeadConfig {
+                window: 0,
+                ..c.lead
+            },
+            ..c
+        };
+        // (late, sway, the delay measured). The sway's centre trails the walk, which puts the
+        // sway as measured about 13 frames (`sway_lag`) after `late`: the arms lead by `late`.
+        // Beyond `max_lag` (late 30: half a stride, the sway opposite the arms) nothing is
+        // delayed, as without a sway.
+        for (late, sway, delays) in [
+            (0, 0.03, 0..=1),
+            (8, 0.03, 7..=9),
+            (20, 0.03, 19..=21),
+            (30, 0.03, 0..=0),
+            (8, 0.0, 0..=0),
+        ] {
+            let (mut gait, mut plain) = (GaitPhase::default(), GaitPhase::default());
+            let mut cues = Vec::new();
+            for t in 0..360 {
+                let tp = swaying(t, sway, late);
+                cues.push((gait.update(&tp, &c), plain.update(&tp, &undelayed)));
+            }
+            let d = gait.cue_delay();
+            assert!(delays.contains(&d), "late {late}, sway {sway}: delay {d}");
+            // Once measured, the cue is the undelayed one of `d` frames before.
+            for t in 300..360 {
+                assert_eq!(cues[t].0, cues[t - d].1, "late {late}: frame {t}");
+            }
         }
     }
 

@@ -540,6 +540,16 @@ pub fn foot_lock_config(spec: Option<&str>) -> Result<FootLockConfig> {
             c.stance_drag = v != 0.0; // (1: on, 0: off)
             continue;
         }
+        if name == "cue_lead_window" {
+            // Frames over which the arms' lead is measured (0: their cue is never delayed).
+            if !(0.0..=3600.0).contains(&v) {
+                return Err(
+                    format!("--foot-lock cue_lead_window={v}: expected 0–3600 frames").into(),
+                );
+            }
+            c.gait.lead.window = v as usize;
+            continue;
+        }
         let field = match name {
             "contact_height" => &mut c.contact_height,
             "contact_speed" => &mut c.contact_speed,
