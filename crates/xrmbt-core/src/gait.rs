@@ -60,7 +60,8 @@ pub struct CueLeadConfig {
     /// How many frames the sway trails the standing foot (13: the middle of the 10–16 of the
     /// training and validation walks).
     pub sway_lag: usize,
-    /// The longest lag of the sway behind the arms searched.
+    /// The longest lag of the sway behind the arms searched (25: a lead of up to 12 frames,
+    /// the most the training walks show; at 36 one of them matched at 23, spuriously).
     pub max_lag: usize,
     /// The best lag counts only over this many frames where both name a foot…
     pub min_frames: usize,
