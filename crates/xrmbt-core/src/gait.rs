@@ -95,8 +95,9 @@ pub struct GaitPhase {
     sway_centre: Option<Vec3>,
     /// Each recent frame's foot as the arms' swing and as the head's sway name it, newest last.
     cues: VecDeque<[Option<usize>; 2]>,
-    /// How many frames the arms' cue is delayed by, and when it was last measured.
+    /// How many frames the arms' cue is delayed by…
     delay: usize,
+    /// …as measured this many frames ago.
     since_measured: usize,
 }
 
@@ -147,6 +148,9 @@ impl GaitPhase {
     /// The foot the head's sideways sway names in this frame: the side it is on, against its
     /// moving average, across the walk.
     fn sway_cue(&mut self, head: Vec3, c: &GaitConfig) -> Option<usize> {
+        if !head.is_finite() {
+            return None; // (a bad frame must not poison the moving average for good)
+        }
         let alpha = (1.0 / (c.lead.sway_time_s * MODEL_RATE_HZ)).min(1.0);
         let centre = self.sway_centre.map_or(head, |m| m + alpha * (head - m));
         self.sway_centre = Some(centre);
@@ -294,12 +298,13 @@ pub(crate) mod tests {
         };
         // (late, sway, the delay measured). The sway's centre trails the walk, which puts the
         // sway as measured about 13 frames (`sway_lag`) after `late`: the arms lead by `late`.
-        // Beyond `max_lag` (late 30: half a stride, the sway opposite the arms) nothing is
-        // delayed, as without a sway.
+        // A lead beyond the 12 frames searched (`max_lag` 25) is not taken (late 20; late 30:
+        // half a stride, the sway opposite the arms), nor one without a sway.
         for (late, sway, delays) in [
             (0, 0.03, 0..=1),
             (8, 0.03, 7..=9),
-            (20, 0.03, 19..=21),
+            (12, 0.03, 11..=12),
+            (20, 0.03, 0..=0),
             (30, 0.03, 0..=0),
             (8, 0.0, 0..=0),
         ] {
@@ -316,6 +321,20 @@ pub(crate) mod tests {
                 assert_eq!(cues[t].0, cues[t - d].1, "late {late}: frame {t}");
             }
         }
+    }
+
+    #[test]
+    fn a_bad_head_pose_does_not_stop_the_lead_being_measured() {
+        let c = GaitConfig::default();
+        let mut gait = GaitPhase::default();
+        for t in 0..360 {
+            let mut tp = swaying(t, 0.03, 8);
+            if t == 100 {
+                tp.head.position = Vec3::NAN;
+            }
+            gait.update(&tp, &c);
+        }
+        assert!((7..=9).contains(&gait.cue_delay()), "{}", gait.cue_delay());
     }
 
     #[test]
