@@ -102,8 +102,14 @@ pub struct GaitPhase {
 }
 
 impl GaitPhase {
+    /// Forget the session (keeping the buffers: a warm tracker allocates nothing).
     pub fn reset(&mut self) {
-        *self = Self::default();
+        self.history.clear();
+        self.last = None;
+        self.sway_centre = None;
+        self.cues.clear();
+        self.delay = 0;
+        self.since_measured = 0;
     }
 
     /// How many frames the arms' cue is currently delayed by (0 until their lead is measured).
@@ -179,8 +185,13 @@ impl GaitPhase {
             self.delay = 0;
             return swing;
         }
+        // All of it at once, on the first frame: a warm tracker allocates nothing.
+        let keep = c.window + c.max_lag;
+        if self.cues.capacity() <= keep {
+            self.cues.reserve(keep + 1 - self.cues.len());
+        }
         self.cues.push_back([swing, sway]);
-        while self.cues.len() > c.window + c.max_lag {
+        while self.cues.len() > keep {
             self.cues.pop_front();
         }
         self.since_measured += 1;
