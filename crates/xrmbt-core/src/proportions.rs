@@ -48,6 +48,24 @@ pub fn standing_head_height(skeleton: &Skeleton) -> f32 {
         + FOOT_CLEARANCE
 }
 
+/// The farthest a wrist can get from the head joint: the rest distance from the head to the
+/// shoulder (the torso barely bends between them) and the straight arm. Over the training
+/// sequences the wrists came within 2 % of it (one-off, `docs/RESULTS.md`, eighteenth round).
+pub fn arm_reach(skeleton: &Skeleton) -> f32 {
+    let p = skeleton.rest_positions(Vec3::ZERO);
+    let head = p[Joint::Head.index()];
+    [
+        (Joint::LShoulder, Joint::LElbow, Joint::LWrist),
+        (Joint::RShoulder, Joint::RElbow, Joint::RWrist),
+    ]
+    .map(|(s, e, w)| {
+        let (s, e, w) = (p[s.index()], p[e.index()], p[w.index()]);
+        head.distance(s) + s.distance(e) + e.distance(w)
+    })
+    .into_iter()
+    .fold(0.0, f32::max)
+}
+
 /// The distance between the wrist joints in the T-pose (the widest the controllers can go).
 pub fn wrist_span(skeleton: &Skeleton) -> f32 {
     let p = skeleton.rest_positions(Vec3::ZERO);
@@ -219,6 +237,10 @@ const MAX_HEAD_TILT_COS: f32 = 0.82; // 35°
 const SPREAD_HEIGHT_TOLERANCE_M: f32 = 0.2;
 /// The standing height is fully trusted after this many model frames (3 s).
 const CONFIDENT_FRAMES: f32 = 3.0 * crate::MODEL_RATE_HZ;
+/// Wrist-to-head distances are binned at 1 cm up to 1.5 m, beyond any arm…
+const REACH_BINS: usize = 150;
+/// …and count once this many frames got at least as far, so a glitch cannot grow the body.
+const REACH_MIN_FRAMES: u32 = 15;
 
 /// The estimate and how far to trust it (0 = a guess from the first frame, 1 = settled or
 /// set by the app).
@@ -236,6 +258,8 @@ pub struct SizeEstimate {
 pub struct SizeEstimator {
     histogram: [u32; HISTOGRAM_BINS],
     frames: u32,
+    /// Frames by how far the farther wrist was from the head, in 1 cm bins.
+    reach: [u32; REACH_BINS],
     widest_spread: f32,
     /// Set by the app (or a calibration): the estimate is this, with confidence 1.
     fixed: Option<BodySize>,
@@ -256,6 +280,7 @@ impl Default for SizeEstimator {
         Self {
             histogram: [0; HISTOGRAM_BINS],
             frames: 0,
+            reach: [0; REACH_BINS],
             widest_spread: 0.0,
             fixed: None,
             calibrating: None,
@@ -329,6 +354,27 @@ impl SizeEstimator {
         if arms_out && spread.is_finite() {
             self.widest_spread = self.widest_spread.max(spread);
         }
+        let reach = tp
+            .left
+            .position
+            .distance(head)
+            .max(tp.right.position.distance(head));
+        let bin = (reach * 100.0).floor();
+        if (0.0..REACH_BINS as f32).contains(&bin) {
+            self.reach[bin as usize] += 1;
+        }
+    }
+
+    /// The farthest the wrists got from the head on at least `REACH_MIN_FRAMES` frames, m.
+    pub fn reach(&self) -> f32 {
+        let mut frames = 0;
+        for k in (0..REACH_BINS).rev() {
+            frames += self.reach[k];
+            if frames >= REACH_MIN_FRAMES {
+                return k as f32 / 100.0;
+            }
+        }
+        0.0
     }
 
     /// The head-height quantile seen so far (interpolated within its bin); the map's
@@ -369,13 +415,23 @@ impl SizeEstimator {
         let head_height = observed / map.observed_head_ratio;
         // The widest spread seen is a lower bound on the wrist span: wider than the typical
         // span, the arms are longer than typical.
-        let (typical, typical_span) = map.typical_size(head_height);
+        let (_, typical_span) = map.typical_size(head_height);
         let seen = self.widest_spread > typical_span;
-        let size = if seen {
-            map.size_for(head_height, Some(self.widest_spread))
-        } else {
-            typical
+        let size_at = |head_height: f32| {
+            if seen {
+                map.size_for(head_height, Some(self.widest_spread))
+            } else {
+                map.typical_size(head_height).0
+            }
         };
+        let mut size = size_at(head_height);
+        // No body of that size reaches as far as the wrists went: the user sits (head low and
+        // upright, arms as long as ever) and is as tall as the arms say.
+        let can_reach = arm_reach(&map.skeleton(size));
+        let reached = self.reach();
+        if reached > can_reach {
+            size = size_at(head_height * reached / can_reach);
+        }
         SizeEstimate {
             size: clamp_size(size),
             confidence: (self.frames as f32 / CONFIDENT_FRAMES).min(1.0),
@@ -498,6 +554,49 @@ mod tests {
             e.observe(&tilted, &map);
         }
         assert!((e.estimate(&map).size.height - 1.9).abs() < 0.02);
+    }
+
+    #[test]
+    fn a_seated_user_is_as_tall_as_the_arms_reach_and_a_glitch_grows_no_one() {
+        let map = ProportionMap::uniform();
+        let truth = map.typical_size(1.6).0;
+        let k = map.skeleton(truth);
+        let (seated_head, reach) = (0.7 * standing_head_height(&k), arm_reach(&k));
+        // Seated upright the whole time; the right arm now and then reaches out sideways at
+        // shoulder height, not quite straight.
+        let frame = |out: bool| {
+            let mut tp = standing(seated_head, 0.4, seated_head - 0.5);
+            if out {
+                let r = 0.97 * reach;
+                tp.right.position =
+                    Vec3::new((r * r - 0.25 * 0.25).sqrt(), seated_head - 0.25, 0.0);
+            }
+            tp
+        };
+        let mut e = SizeEstimator::default();
+        for t in 0..600 {
+            e.observe(&frame(t % 100 < 10), &map);
+        }
+        let est = e.estimate(&map).size.height;
+        assert!(
+            (est - truth.height).abs() < 0.06,
+            "{est} for {}",
+            truth.height
+        );
+        // Seen only by its head, the same user would be 30 % short.
+        let mut head_only = SizeEstimator::default();
+        for _ in 0..600 {
+            head_only.observe(&frame(false), &map);
+        }
+        assert!(head_only.estimate(&map).size.height < 0.8 * truth.height);
+        // A controller that jumps a metre from the head for 10 frames makes no one taller.
+        let mut glitched = head_only.clone();
+        let mut far = frame(false);
+        far.left.position = Vec3::new(-1.0, seated_head, 0.0);
+        for _ in 0..10 {
+            glitched.observe(&far, &map);
+        }
+        assert_eq!(glitched.estimate(&map).size, head_only.estimate(&map).size);
     }
 
     #[test]
