@@ -12,7 +12,7 @@ use crate::plot::{line_chart, Series};
 use crate::render::Image;
 use crate::windows::{Batch, Split, WindowSampler};
 use burn::module::Module;
-use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
+use burn::optim::{AdamConfig, AdamWConfig, GradientsParams, ModuleOptimizer};
 use burn::prelude::*;
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -50,6 +50,10 @@ pub struct RunConfig {
     /// before the option), 1 every sequence alike ([`WindowSampler`]).
     #[serde(default)]
     pub balance: f32,
+    /// `--weight-decay`: AdamW's decoupled weight decay (each step every weight shrinks by
+    /// learning rate × this); 0, plain Adam, as in older runs.
+    #[serde(default)]
+    pub weight_decay: f32,
 }
 
 impl RunConfig {
@@ -324,6 +328,15 @@ impl Checkpoint {
     }
 }
 
+/// Adam, or AdamW where the run decays its weights (plain Adam keeps older runs' steps).
+pub fn optimizer(weight_decay: f32) -> ModuleOptimizer {
+    if weight_decay > 0.0 {
+        AdamWConfig::new().with_weight_decay(weight_decay).init()
+    } else {
+        AdamConfig::new().init()
+    }
+}
+
 fn preset(name: &str) -> Result<SynthesisConfig> {
     match name {
         "paper" => Ok(SynthesisConfig::paper()),
@@ -526,7 +539,7 @@ pub fn synthesis(args: &[&str]) -> Result<()> {
         SynthesisNet::new(c, &initial_weights_device(config.seed)),
         &device,
     );
-    let (mut model, mut optim) = ckpt.resume(&state, fresh, AdamConfig::new().init())?;
+    let (mut model, mut optim) = ckpt.resume(&state, fresh, optimizer(config.weight_decay))?;
     let alphas = cosine_alphas_cumprod(c.diffusion_steps);
     let log_path = out.join("log.csv");
     let header = "step,train_loss,val_loss,elapsed_s,train_mpjre_deg,train_hand_cm,\
@@ -668,9 +681,13 @@ fn configure_synthesis(args: &[&str], out: &Path) -> Result<RunConfig> {
             normalize: normalize_flag(args)?,
             cosine_lr: cosine_schedule(args)?,
             balance: number(args, "--balance", 0.0)?,
+            weight_decay: number(args, "--weight-decay", 0.0)?,
         }
     };
     WindowSampler::check_balance(config.balance)?;
+    if !(config.weight_decay >= 0.0 && config.weight_decay.is_finite()) {
+        return Err(format!("--weight-decay must be ≥ 0, got {}", config.weight_decay).into());
+    }
     let lr = config.learning_rate;
     if lr.is_nan() || lr <= 0.0 || lr.is_infinite() {
         return Err(format!("--lr must be a positive number, got {lr}").into());
