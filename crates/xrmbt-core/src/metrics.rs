@@ -30,6 +30,8 @@ pub struct SequenceMetrics {
     /// absolute error per frame.
     pub lowest_foot_cm: f32,
     pub lowest_foot_error_cm: f32,
+    /// Mean position error of each joint, cm (SMPL order): where the error is.
+    pub joint_pe_cm: [f32; NUM_JOINTS],
 }
 
 impl SequenceMetrics {
@@ -60,6 +62,9 @@ impl SequenceMetrics {
             foot_skating_cms: sum(|m| m.foot_skating_cms),
             lowest_foot_cm: sum(|m| m.lowest_foot_cm),
             lowest_foot_error_cm: sum(|m| m.lowest_foot_error_cm),
+            joint_pe_cm: std::array::from_fn(|j| {
+                all.iter().map(|m| m.joint_pe_cm[j]).sum::<f32>() / n
+            }),
         }
     }
 }
@@ -185,6 +190,9 @@ pub fn evaluate_sequence(
         mpjve_cms: 100.0 * mpjve as f32,
         jitter_pred: jitter(pred_positions, fps),
         jitter_gt: jitter(gt_positions, fps),
+        joint_pe_cm: std::array::from_fn(|j| {
+            100.0 * position_error(pred_positions, gt_positions, &[j])
+        }),
     })
 }
 
@@ -328,6 +336,8 @@ mod tests {
         assert!((m.lower_pe_cm - 30.0 / 18.0).abs() < 1e-4); // 30 / (2 × 9)
         assert!((m.upper_pe_cm - 10.0 / 26.0).abs() < 1e-4); // 10 / (2 × 13)
         assert_eq!(m.root_pe_cm, 0.0);
+        assert!((m.joint_pe_cm[20] - 5.0).abs() < 1e-4 && (m.joint_pe_cm[4] - 15.0).abs() < 1e-4);
+        assert_eq!(m.joint_pe_cm.iter().filter(|&&e| e > 0.0).count(), 2);
         // Velocity: between the frames the wrist moves back 0.1 m and the knee 0.3 m, in 1/60 s.
         let expected = (0.1 * 60.0 + 0.3 * 60.0) / 22.0 * 100.0;
         assert!((m.mpjve_cms - expected).abs() < 1e-2);

@@ -112,6 +112,14 @@ pub struct SpcConfig {
     pub feature: usize,
     /// Frames whose global features are averaged for the decoder (including the current one).
     pub temporal_frames: usize,
+    /// The body filter's radius around the head column, metres, that the SPC was trained
+    /// with: the runtime keeps the same points. Models made before it used 0.8.
+    #[serde(default = "default_body_radius")]
+    pub body_radius: f32,
+}
+
+fn default_body_radius() -> f32 {
+    0.8
 }
 
 impl Default for SpcConfig {
@@ -122,6 +130,7 @@ impl Default for SpcConfig {
             decoder: vec![128, 64],
             feature: 128,
             temporal_frames: 8,
+            body_radius: default_body_radius(),
         }
     }
 }
@@ -147,6 +156,12 @@ impl SpcConfig {
         }
         if self.encoder.iter().chain(&self.decoder).any(|&w| w == 0) || self.feature == 0 {
             return Err("SPC layer widths must be positive".into());
+        }
+        if !(self.body_radius.is_finite() && self.body_radius > 0.0) {
+            return Err(format!(
+                "SPC body_radius must be a positive number of metres, not {}",
+                self.body_radius
+            ));
         }
         Ok(())
     }
@@ -237,5 +252,19 @@ mod tests {
         }
         .validate()
         .is_err());
+        assert!(SpcConfig {
+            body_radius: f32::NAN,
+            ..Default::default()
+        }
+        .validate()
+        .is_err());
+    }
+
+    #[test]
+    fn an_spc_config_from_before_the_body_radius_keeps_the_old_filter() {
+        let json = r#"{"points": 100, "encoder": [32, 64, 128], "decoder": [64, 32],
+                       "feature": 64, "temporal_frames": 8}"#;
+        let c: SpcConfig = serde_json::from_str(json).unwrap();
+        assert_eq!(c.body_radius, 0.8);
     }
 }

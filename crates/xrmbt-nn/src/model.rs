@@ -8,6 +8,7 @@ use crate::spc::Spc;
 use crate::synthesis::Synthesis;
 use crate::{MpeConfig, SpcConfig, SynthesisConfig, Weights};
 use xrmbt_core::glam::Vec3;
+use xrmbt_core::points::BodyFilter;
 use xrmbt_core::proportions::{BodySize, ProportionMap};
 use xrmbt_core::NUM_JOINTS;
 
@@ -19,6 +20,21 @@ pub struct Networks {
     /// Height and arm span → bone offsets (the canonical skeleton scaled uniformly where the
     /// model has no `proportions.json`).
     pub proportions: ProportionMap,
+}
+
+impl Networks {
+    /// The body filter the SPC was trained behind, so the runtime keeps the points it learned
+    /// from (the default filter for a 3-point-only model).
+    pub fn body_filter(&self) -> BodyFilter {
+        let default = BodyFilter::default();
+        BodyFilter {
+            radius: self
+                .spc
+                .as_ref()
+                .map_or(default.radius, |s| s.config.body_radius),
+            ..default
+        }
+    }
 }
 
 fn one() -> f32 {

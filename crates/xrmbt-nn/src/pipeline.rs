@@ -323,6 +323,11 @@ impl Pipeline {
         self.nets.spc.is_some() && self.nets.mpe.is_some()
     }
 
+    /// The body filter the depth networks expect their points behind.
+    pub fn body_filter(&self) -> xrmbt_core::points::BodyFilter {
+        self.nets.body_filter()
+    }
+
     /// Forget the session: the next frame starts a new window.
     pub fn reset(&mut self) {
         self.history.clear();

@@ -221,6 +221,7 @@ mod tests {
             decoder: vec![12, 10],
             feature: 5,
             temporal_frames: 4,
+            ..Default::default()
         };
         let w = Weights::random(&Spc::parameter_shapes(&c), &mut Rng::new(2));
         let net = Spc::load(&c, &w).unwrap();

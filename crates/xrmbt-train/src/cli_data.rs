@@ -5,6 +5,7 @@ use crate::recording::{RecordedFrame, RecordedPose, Recording};
 use crate::render::{depth_panel, third_person, Image, ViewCamera};
 use std::path::Path;
 use xrmbt_core::glam::Vec3;
+use xrmbt_core::points::BodyFilter;
 use xrmbt_core::skeleton::{Pose, Skeleton, LOWER_BODY};
 use xrmbt_core::Rng;
 use xrmbt_sim::anny::find_wheel;
@@ -79,8 +80,9 @@ pub fn table(args: &[&str]) -> Result<()> {
     Ok(())
 }
 
-/// `--sensor default|quest3` with `--hand-cutout METRES` (quest3 only): the simulated depth.
-pub fn sensor_config(args: &[&str]) -> Result<SensorConfig> {
+/// `--sensor default|quest3` with `--hand-cutout METRES` (quest3 only): the simulated depth,
+/// its points kept within `body_radius` of the head column (`--body-radius` overrides it).
+pub fn sensor_config(args: &[&str], body_radius: f32) -> Result<SensorConfig> {
     let cutout = flag(args, "--hand-cutout")
         .map(|v| {
             v.parse::<f32>()
@@ -88,7 +90,19 @@ pub fn sensor_config(args: &[&str]) -> Result<SensorConfig> {
         })
         .transpose()?;
     let name = flag(args, "--sensor").unwrap_or("default");
-    Ok(SensorConfig::profile(name, cutout).map_err(|e| format!("--sensor: {e}"))?)
+    let mut sensor = SensorConfig::profile(name, cutout).map_err(|e| format!("--sensor: {e}"))?;
+    sensor.filter.radius = body_radius_flag(args)?.unwrap_or(body_radius);
+    Ok(sensor)
+}
+
+/// `--body-radius METRES`: how far from the head column depth points still count as the user's.
+pub fn body_radius_flag(args: &[&str]) -> Result<Option<f32>> {
+    flag(args, "--body-radius")
+        .map(|v| match v.parse::<f32>() {
+            Ok(r) if r.is_finite() && r > 0.0 => Ok(r),
+            _ => Err(format!("--body-radius: `{v}` is not a positive number (metres)").into()),
+        })
+        .transpose()
 }
 
 /// Everything needed to simulate a clip on one body.
@@ -141,7 +155,7 @@ impl Scene {
             })
             .transpose()?;
         let mut scene = Scene::new(clip_path, Some(seed), height)?;
-        scene.sensor = sensor_config(args)?;
+        scene.sensor = sensor_config(args, BodyFilter::default().radius)?;
         Ok(scene)
     }
 
@@ -287,7 +301,7 @@ pub fn build(args: &[&str]) -> Result<()> {
     let threads = parse("--threads", 2)?.max(1) as usize;
     // The depth-simulation ablation: the paper's plain surface sampling instead of the
     // headset-rendered depth (same noise, body filter and P points after it).
-    let sensor = match flag(args, "--depth").unwrap_or("rendered") {
+    let mut sensor = match flag(args, "--depth").unwrap_or("rendered") {
         "rendered" => SensorConfig::default(),
         "surface" => SensorConfig {
             mode: DepthMode::Surface {
@@ -297,6 +311,9 @@ pub fn build(args: &[&str]) -> Result<()> {
         },
         other => return Err(format!("--depth: `{other}` is not rendered or surface").into()),
     };
+    if let Some(r) = body_radius_flag(args)? {
+        sensor.filter.radius = r;
+    }
     // Validation subjects go to val.bin; test subjects are left out of the dataset altogether.
     let split = match flag(args, "--split") {
         Some(file) => SubjectSplit::load(Path::new(file))?,
@@ -381,7 +398,7 @@ pub fn build(args: &[&str]) -> Result<()> {
         s.dedup();
         s
     };
-    let record = serde_json::json!({ "train": subjects(&train_seqs), "validation": subjects(&val_seqs), "test_left_out": split.test, "seed": seed, "shapes_per_clip": shapes, "speeds": speeds, "mirrored": true, "depth": format!("{:?}", sensor.mode) });
+    let record = serde_json::json!({ "train": subjects(&train_seqs), "validation": subjects(&val_seqs), "test_left_out": split.test, "seed": seed, "shapes_per_clip": shapes, "speeds": speeds, "mirrored": true, "depth": format!("{:?}", sensor.mode), "body_radius": sensor.filter.radius });
     error::write_json(&out.join("split.json"), &record)?;
     let train_frames = write_split(&out.join("train.bin"), train_seqs)?;
     let val_frames = write_split(&out.join("val.bin"), val_seqs)?;

@@ -15,8 +15,8 @@ use xrmbt_core::glam::{Quat, Vec3};
 use xrmbt_core::ik::IkBaseline;
 use xrmbt_core::lead::{LegLead, LegLeadConfig};
 use xrmbt_core::metrics::{evaluate_sequence, foot_metrics, PointLabelScore, SequenceMetrics};
-use xrmbt_core::points::NUM_CLASSES;
-use xrmbt_core::skeleton::{Pose, Skeleton, NUM_JOINTS};
+use xrmbt_core::points::{BodyFilter, NUM_CLASSES};
+use xrmbt_core::skeleton::{Pose, Skeleton, JOINT_NAMES, NUM_JOINTS};
 use xrmbt_core::Rng;
 use xrmbt_nn::model::load_networks_dir;
 use xrmbt_nn::pipeline::{FrameInput, Pipeline};
@@ -50,6 +50,8 @@ pub struct MethodMetrics {
     pub foot_skating_cms: f32,
     pub lowest_foot_cm: f32,
     pub lowest_foot_error_cm: f32,
+    /// Mean position error of each joint, cm, by name.
+    pub joint_pe_cm: BTreeMap<String, f32>,
     #[serde(skip_serializing_if = "BTreeMap::is_empty")]
     pub by_action: BTreeMap<String, MethodMetrics>,
 }
@@ -89,6 +91,11 @@ fn summarise(results: &[&ClipResult]) -> MethodMetrics {
         foot_skating_cms: m.foot_skating_cms,
         lowest_foot_cm: m.lowest_foot_cm,
         lowest_foot_error_cm: m.lowest_foot_error_cm,
+        joint_pe_cm: JOINT_NAMES
+            .iter()
+            .zip(m.joint_pe_cm)
+            .map(|(n, e)| (n.to_string(), e))
+            .collect(),
         by_action: BTreeMap::new(),
     }
 }
@@ -241,7 +248,11 @@ pub fn eval(args: &[&str]) -> Result<()> {
     let mut model = BodyModel::load(&wheel)?;
     let devices = DeviceConfig::default();
     let sensor_name = flag(args, "--sensor").unwrap_or("default");
-    let mut sensor = DepthSensor::new(crate::cli_data::sensor_config(args)?);
+    // The points are kept as the networks were trained to see them (`--body-radius` overrides).
+    let radius = full
+        .as_ref()
+        .map_or(BodyFilter::default().radius, |p| p.body_filter().radius);
+    let mut sensor = DepthSensor::new(crate::cli_data::sensor_config(args, radius)?);
 
     let mut paths = find_clips(&mocap)?;
     let mut results: BTreeMap<&str, Vec<ClipResult>> = BTreeMap::new();
@@ -433,10 +444,12 @@ pub fn eval(args: &[&str]) -> Result<()> {
         frames_total += n;
         clips_done += 1;
         eprintln!(
-            "[{clips_done}] {:<24} {:>5} frames  {:>6.1} s  synthesis lower {:.1} cm{}",
+            "[{clips_done}] {:<24} {:>5} frames  {:>6.1} s  height {:.2} m for {:.2}  synthesis lower {:.1} cm{}",
             clip.name,
             n,
             started.elapsed().as_secs_f32(),
+            estimated,
+            body.height,
             results["synthesis"]
                 .last()
                 .map_or(0.0, |r| r.metrics.lower_pe_cm),
@@ -496,7 +509,11 @@ pub fn eval(args: &[&str]) -> Result<()> {
         "methods": methods,
     });
     error::write_json(&out, &json)?;
-    print_tables(&methods, args.contains(&"--action-table"));
+    print_tables(
+        &methods,
+        args.contains(&"--action-table"),
+        args.contains(&"--joint-table"),
+    );
     println!(
         "\nground truth: floor penetration {:.2} cm, foot skating {:.1} cm/s, lowest foot {:.2} cm, \
          PC-loss {:.2} cm{}",
@@ -655,7 +672,7 @@ fn given_skeleton(mode: SkeletonMode) -> bool {
     mode != SkeletonMode::Estimated
 }
 
-fn print_tables(methods: &BTreeMap<String, MethodMetrics>, by_action: bool) {
+fn print_tables(methods: &BTreeMap<String, MethodMetrics>, by_action: bool, by_joint: bool) {
     println!("| method | MPJRE ° | MPJPE cm | MPJVE cm/s | jitter × GT | upper PE cm | lower PE cm | hand PE cm | PC-loss cm | in floor cm | skating cm/s | lowest foot cm | lowest foot err cm |");
     println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|");
     for (name, m) in methods {
@@ -675,10 +692,28 @@ fn print_tables(methods: &BTreeMap<String, MethodMetrics>, by_action: bool) {
             m.lowest_foot_error_cm
         );
     }
+    if by_joint {
+        joint_table(methods);
+    }
     if by_action {
         action_table("Lower-body MPJPE (cm)", methods, |m| m.mpjpe_lower_cm);
         // The paper's Table 3 columns (— where an action's clips have no depth frame with points).
         action_table("PC-loss (cm)", methods, |m| m.pc_loss_cm);
+    }
+}
+
+/// One row per joint, one column per method, of its mean position error (cm).
+fn joint_table(methods: &BTreeMap<String, MethodMetrics>) {
+    let names: Vec<&str> = methods.keys().map(|s| s.as_str()).collect();
+    println!("\nPosition error (cm) by joint:\n");
+    println!("| joint | {} |", names.join(" | "));
+    println!("|---|{}", "---|".repeat(names.len()));
+    for joint in JOINT_NAMES {
+        let cells: Vec<String> = names
+            .iter()
+            .map(|n| format!("{:.2}", methods[*n].joint_pe_cm[joint]))
+            .collect();
+        println!("| {joint} | {} |", cells.join(" | "));
     }
 }
 

@@ -9,10 +9,11 @@ const USAGE: &str = "usage:
   xrmbt data render FILE --frame N --out OUT.png [--body-seed S]
   xrmbt data table DIR [--out docs/DATA-table.md]  the checks of every clip under DIR
   xrmbt data build DIR --out OUT_DIR [--shapes K] [--seed S] [--speeds 0.8,1,1.25] [--split FILE] [--depth rendered|surface] [--surface-points N]
+        [--body-radius M]                      depth points kept within M of the head column (0.8)
   xrmbt data sequence CLIP --out DIR [--frames N] [--body-seed S] [--height M] [--depth-u16]
         [--sensor default|quest3] [--hand-cutout M]
   xrmbt data record CLIP --out FILE.xrmbtrec [--sensor default|quest3] [--hand-cutout M]
-        [--frames N] [--body-seed S] [--height M]
+        [--frames N] [--body-seed S] [--height M] [--body-radius M]
                                                the clip as a headset recording (no labels)
   xrmbt data avatar --out FILE.glb [--body-seed S] [--decimate CELL_M]
                                                the Anny body as a skinned glTF (demo avatar)
@@ -21,7 +22,7 @@ const USAGE: &str = "usage:
         [--latent D] [--blocks N] [--window W] [--sampling-steps K] [--batch B] [--iters N]
         [--minutes M] [--lr 3e-4] [--lr-schedule constant|cosine] [--seed S] [--normalize on|off]
         [--pos-weight W] [--hand-weight W] [--velocity-weight W] [--size-invariant on|off]
-        [--balance B] [--eval-every N] [--backend flex|wgpu]
+        [--balance B] [--weight-decay W] [--eval-every N] [--backend flex|wgpu]
                                                pre-train AGRoL's DiffMLP (resumes RUN)
   xrmbt train plot RUN                          redraw RUN/curves.png from RUN/log.csv
   xrmbt train spc-mpe --data DATASET --synthesis SYNTH_RUN --out RUN [--batch B] [--iters N]
@@ -32,9 +33,9 @@ const USAGE: &str = "usage:
         [--init WEIGHTS_DIR] [--unlabeled RECORDINGS_DIR] [--unlabeled-batch N]
         [--unlabeled-loss spc|pc] [--depth-delay FRAMES] [--backend flex|wgpu]
                                                SPC + MPE on the frozen synthesis (resumes RUN)
-  xrmbt eval --weights DIR --mocap DIR --out results.json [--action-table] [--split train|validation|test] [--subjects a,b]
+  xrmbt eval --weights DIR --mocap DIR --out results.json [--action-table] [--joint-table] [--split train|validation|test] [--subjects a,b]
         [--max-frames N] [--seed S] [--residual-smoothing A] [--sensor default|quest3] [--hand-cutout M]
-        [--depth-feet off|name=value,…] [--foot-lock name=value,…] [--leg-lead FRAMES[,SMOOTHING]]
+        [--body-radius M (default: the SPC's)] [--depth-feet off|name=value,…] [--foot-lock name=value,…] [--leg-lead FRAMES[,SMOOTHING]]
                                                IK baseline, AGRoL and XR-MBT on simulated headsets
   xrmbt track SEQUENCE_DIR --out FILE.json [--weights DIR] [--no-depth]
                                                the SDK tracker, natively, over a sequence";

@@ -597,6 +597,23 @@ impl SpcMpeRun {
     }
 }
 
+/// The body filter's radius a dataset was built with (its `split.json`; the default filter's
+/// where it has none, as every dataset made before the radius was recorded).
+fn dataset_body_radius(data: &Path) -> Result<f32> {
+    #[derive(serde::Deserialize)]
+    struct Record {
+        #[serde(default)]
+        body_radius: Option<f32>,
+    }
+    let default = xrmbt_core::points::BodyFilter::default().radius;
+    let path = data.join("split.json");
+    if !path.is_file() {
+        return Ok(default);
+    }
+    let record: Record = error::read_json(&path)?;
+    Ok(record.body_radius.unwrap_or(default))
+}
+
 /// The run's configuration: a resumed run's own `run.json` (only `--iters` may change it),
 /// else one from the flags; checked and written back to `run.json`.
 fn configure(args: &[&str], out: &Path) -> Result<SpcMpeRun> {
@@ -611,6 +628,8 @@ fn configure(args: &[&str], out: &Path) -> Result<SpcMpeRun> {
         );
         let sc: SynthesisConfig = error::read_json(&synthesis.join("synthesis.json"))?;
         let init = flag(args, "--init").map(PathBuf::from);
+        let data =
+            PathBuf::from(flag(args, "--data").ok_or("train spc-mpe needs --data DATASET_DIR")?);
         let (spc, mpe) = match &init {
             // The networks' shapes are the given weights'; they have any standardisation folded
             // in already.
@@ -642,6 +661,7 @@ fn configure(args: &[&str], out: &Path) -> Result<SpcMpeRun> {
                     encoder: widths(args, "--spc-encoder", &default.encoder)?,
                     decoder: widths(args, "--spc-decoder", &default.decoder)?,
                     feature: number(args, "--spc-feature", default.feature)?,
+                    body_radius: dataset_body_radius(&data)?,
                     ..default
                 };
                 spc.validate()?;
@@ -667,9 +687,7 @@ fn configure(args: &[&str], out: &Path) -> Result<SpcMpeRun> {
             spc,
             mpe,
             synthesis,
-            data: PathBuf::from(
-                flag(args, "--data").ok_or("train spc-mpe needs --data DATASET_DIR")?,
-            ),
+            data,
             batch,
             iterations: number(args, "--iters", 2000)?,
             learning_rate: number(args, "--lr", 3e-4)?,
@@ -692,6 +710,19 @@ fn configure(args: &[&str], out: &Path) -> Result<SpcMpeRun> {
     };
     run.spc.validate()?;
     run.mpe.validate()?;
+    // The SPC learns behind the body filter its data was made with; weights made behind
+    // another would be trained on points the runtime never gives them.
+    let radius = dataset_body_radius(&run.data)?;
+    if (run.spc.body_radius - radius).abs() > 1e-4 {
+        return Err(format!(
+            "{}: its points were kept within {radius} m of the head, the SPC's within {} m \
+             (rebuild the data with `xrmbt data build --body-radius {}`)",
+            run.data.display(),
+            run.spc.body_radius,
+            run.spc.body_radius
+        )
+        .into());
+    }
     if !(0.0..=2.0).contains(&run.label_balance) {
         return Err(format!(
             "--label-balance {}: expected an exponent from 0 to 2",
@@ -1151,6 +1182,7 @@ mod tests {
             decoder: vec![16],
             feature: 8,
             temporal_frames: 2,
+            ..Default::default()
         };
         let mpe = MpeConfig {
             latent: 16,
@@ -1410,6 +1442,29 @@ mod tests {
             one_off > 0.05 && now > one_off + 0.05,
             "{one_off} m, {now} m"
         );
+    }
+
+    #[test]
+    fn the_spc_learns_behind_its_datasets_body_filter_and_init_weights_must_match_it() {
+        let dir = std::env::temp_dir().join(format!("xrmbt-radius-{}", std::process::id()));
+        let data = dir.join("data");
+        std::fs::create_dir_all(&data).unwrap();
+        std::fs::write(data.join("split.json"), r#"{"body_radius": 1.2}"#).unwrap();
+        let shipped = concat!(env!("CARGO_MANIFEST_DIR"), "/../../pkg/models/default");
+        let data_arg = data.to_str().unwrap();
+        let args = ["--data", data_arg, "--synthesis", shipped];
+        std::fs::create_dir_all(dir.join("fresh")).unwrap();
+        let fresh = configure(&args, &dir.join("fresh")).unwrap();
+        assert_eq!(fresh.spc.body_radius, 1.2);
+        // The shipped SPC was trained behind the default 0.8 m filter.
+        let init = [&args[..], &["--init", shipped]].concat();
+        std::fs::create_dir_all(dir.join("init")).unwrap();
+        let err = configure(&init, &dir.join("init")).unwrap_err().to_string();
+        assert!(
+            err.contains("within 1.2 m") && err.contains("0.8 m"),
+            "{err}"
+        );
+        std::fs::remove_dir_all(&dir).ok();
     }
 
     #[test]

@@ -58,6 +58,20 @@ fn malformed_input_is_a_clear_error_not_a_panic() {
     };
     let (ok, _, err) = build("--speeds", "1,-0.5");
     assert!(!ok && err.contains("--speeds: `-0.5`"), "{err}");
+    let (ok, _, err) = build("--body-radius", "-1");
+    assert!(!ok && err.contains("--body-radius: `-1`"), "{err}");
+    let run = dir.join("run");
+    let (ok, _, err) = xrmbt(&[
+        "train",
+        "synthesis",
+        "--data",
+        "d",
+        "--out",
+        run.to_str().unwrap(),
+        "--weight-decay",
+        "-1",
+    ]);
+    assert!(!ok && err.contains("--weight-decay must be ≥ 0"), "{err}");
     let split = dir.join("split.json");
     std::fs::write(&split, r#"{"train":["a"],"validation":["a"],"test":["b"]}"#).unwrap();
     let (ok, _, err) = build("--split", split.to_str().unwrap());

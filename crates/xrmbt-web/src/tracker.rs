@@ -284,12 +284,13 @@ pub struct Tracker {
 impl Tracker {
     /// `clock` returns milliseconds (for the per-stage timings).
     pub fn new(networks: Networks, seed: u64, clock: fn() -> f64) -> Self {
+        let body_points = BodyPoints::new(networks.body_filter(), BodyPoints::default().min_points);
         let mut pipeline = Pipeline::new(networks, Default::default(), seed);
         pipeline.clock = Some(clock);
         let mut t = Self {
             pipeline,
             devices: DeviceConfig::default(),
-            body_points: BodyPoints::default(),
+            body_points,
             rng: Rng::new(seed ^ 0xD1B5_4A32_D192_ED03),
             seed,
             clock,
@@ -720,6 +721,17 @@ mod tests {
     fn tracker() -> Tracker {
         let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../pkg/models/default");
         Tracker::new(load_networks_dir(&dir, true).unwrap(), 1, || 0.0)
+    }
+
+    #[test]
+    fn the_tracker_keeps_the_points_its_spc_was_trained_on() {
+        let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../pkg/models/default");
+        let mut networks = load_networks_dir(&dir, true).unwrap();
+        let trained = networks.spc.as_ref().unwrap().config.body_radius;
+        assert_eq!(tracker().body_points.filter.radius, trained);
+        networks.spc.as_mut().unwrap().config.body_radius = 1.3;
+        let t = Tracker::new(networks, 1, || 0.0);
+        assert_eq!(t.body_points.filter.radius, 1.3);
     }
 
     fn pose(position: [f32; 3], orientation: Quat) -> PoseInput {

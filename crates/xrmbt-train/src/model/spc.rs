@@ -150,6 +150,7 @@ pub fn small_config() -> SpcConfig {
         decoder: vec![24, 12],
         feature: 8,
         temporal_frames: 3,
+        ..Default::default()
     }
 }
 
