@@ -56,19 +56,34 @@ struct SpcFrame {
 /// jitter, and walks on the runtime path sliding 20.5 / 16.1 / 15.5 / 15.7 cm/s.
 pub const DEFAULT_RESIDUAL_SMOOTHING: f32 = 0.5;
 
+/// The headset-position filter's state: the filtered position, its filtered speed (m/s), and
+/// the filtered position's velocity smoothed at the derivative cut-off (m/s).
+#[derive(Clone, Copy, Debug)]
+struct PlacedHead {
+    filtered: Vec3,
+    speed: f32,
+    velocity: Vec3,
+}
+
 /// The One Euro filter's parameters (Casiez et al. 2012): cut-off at rest (Hz) and its growth
 /// with speed (Hz per m/s).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct OneEuro {
     pub min_cutoff_hz: f32,
     pub beta: f32,
+    /// How much of the low-pass's lag behind a steady motion is put back, from the headset's
+    /// own smoothed velocity (0: none, 1: all of it).
+    pub lead: f32,
 }
 
 /// The headset-position filter by default: on the held-out eval it cut jitter to about half
-/// and lowered MPJPE and lower-body error (docs/RESULTS.md).
+/// and lowered MPJPE and lower-body error (docs/RESULTS.md). Its lag put back in full takes
+/// validation MPJPE from 8.44 to 8.18 cm at 1.96 × the truth's jitter instead of 1.88
+/// (docs/RESULTS.md, "Eighteenth round").
 pub const DEFAULT_ONE_EURO: OneEuro = OneEuro {
     min_cutoff_hz: 2.0,
     beta: 2.0,
+    lead: 1.0,
 };
 
 const ONE_EURO_DERIVATIVE_CUTOFF_HZ: f32 = 1.0;
@@ -165,8 +180,8 @@ pub struct Pipeline {
     /// trails the headset by a few cm at a walk). `None`: the head joint sits on the headset
     /// exactly.
     pub one_euro: Option<OneEuro>,
-    /// The filter's state: the filtered headset position and its filtered speed (m/s).
-    placed: Option<(Vec3, f32)>,
+    /// The filter's state.
+    placed: Option<PlacedHead>,
     smoothed: Vec<f32>,
     smoothed_valid: bool,
     history: VecDeque<ThreePoint>,
@@ -724,15 +739,21 @@ impl Pipeline {
         // The body hangs under the headset's position, filtered (the pose itself is not).
         let mut head = cur.head.position;
         if let Some(f) = self.one_euro {
-            if let Some((h, speed)) = self.placed {
-                let speed = speed
-                    + one_euro_alpha(ONE_EURO_DERIVATIVE_CUTOFF_HZ)
-                        * (MODEL_RATE_HZ * h.distance(head) - speed);
-                head = h.lerp(head, one_euro_alpha(f.min_cutoff_hz + f.beta * speed));
-                self.placed = Some((head, speed));
-            } else {
-                self.placed = Some((head, 0.0));
-            }
+            let d = one_euro_alpha(ONE_EURO_DERIVATIVE_CUTOFF_HZ);
+            let mut p = self.placed.unwrap_or(PlacedHead {
+                filtered: head,
+                speed: 0.0,
+                velocity: Vec3::ZERO,
+            });
+            p.speed += d * (MODEL_RATE_HZ * p.filtered.distance(head) - p.speed);
+            let alpha = one_euro_alpha(f.min_cutoff_hz + f.beta * p.speed);
+            let before = p.filtered;
+            p.filtered = p.filtered.lerp(head, alpha);
+            // The filtered position's velocity: as steady as the raw one's, far less noisy.
+            p.velocity += d * (MODEL_RATE_HZ * (p.filtered - before) - p.velocity);
+            self.placed = Some(p);
+            // A low-pass trails a steady motion by (1 − α) / α frames: put that back.
+            head = p.filtered + p.velocity * (f.lead * (1.0 - alpha) / (alpha * MODEL_RATE_HZ));
         }
         let root = head - rel.positions[15];
         if self.follow_seen_feet && self.has_depth_networks() {
@@ -907,7 +928,8 @@ mod tests {
     }
 
     /// The headset filter: a still user's 2 mm headset noise mostly gone from the body, a
-    /// walking user's body a few cm behind the headset, never more.
+    /// walking user's body a few cm behind the headset at most, and less than half that with
+    /// the lag put back.
     #[test]
     fn root_filter_removes_noise_and_keeps_up() {
         let run = |filter: Option<OneEuro>, speed: f32| -> (f32, f32) {
@@ -942,6 +964,16 @@ mod tests {
         );
         let (_, lag) = run(Some(DEFAULT_ONE_EURO), 1.4);
         assert!(lag < 0.06, "at 1.4 m/s the head joint trails by {lag} m");
+        // The lead puts back what the low-pass holds back of a steady walk.
+        let behind = OneEuro {
+            lead: 0.0,
+            ..DEFAULT_ONE_EURO
+        };
+        let (_, lag_behind) = run(Some(behind), 1.4);
+        assert!(
+            lag < 0.5 * lag_behind,
+            "with its lead {lag} m, without {lag_behind} m"
+        );
         assert!(one_euro_alpha(1.0) < one_euro_alpha(5.0) && one_euro_alpha(1e9) <= 1.0);
     }
 

@@ -189,18 +189,25 @@ pub fn eval(args: &[&str]) -> Result<()> {
     // `--leg-lead FRAMES[,TURN_SMOOTHING]`: how far the legs are carried ahead (0: off).
     let leg_lead = leg_lead_config(flag(args, "--leg-lead"))?;
     synth_only.leg_lead = LegLead::new(leg_lead);
-    // `--one-euro MIN_CUTOFF_HZ,BETA | off`: the root filter on both pipelines.
+    // `--one-euro MIN_CUTOFF_HZ,BETA[,LEAD] | off`: the root filter on both pipelines.
     let one_euro = match flag(args, "--one-euro") {
         None => Some(xrmbt_nn::pipeline::DEFAULT_ONE_EURO),
         Some("off") => None,
         Some(v) => {
             let parts: Vec<f32> = v.split(',').filter_map(|x| x.parse().ok()).collect();
-            let [min_cutoff_hz, beta] = parts[..] else {
-                return Err(format!("--one-euro: `{v}` is not MIN_CUTOFF_HZ,BETA").into());
+            let (min_cutoff_hz, beta, lead) = match parts[..] {
+                [m, b] => (m, b, xrmbt_nn::pipeline::DEFAULT_ONE_EURO.lead),
+                [m, b, l] => (m, b, l),
+                _ => {
+                    return Err(
+                        format!("--one-euro: `{v}` is not MIN_CUTOFF_HZ,BETA[,LEAD]").into(),
+                    )
+                }
             };
             Some(xrmbt_nn::pipeline::OneEuro {
                 min_cutoff_hz,
                 beta,
+                lead,
             })
         }
     };
