@@ -49,8 +49,9 @@ pub fn standing_head_height(skeleton: &Skeleton) -> f32 {
 }
 
 /// The farthest a wrist can get from the head joint: the rest distance from the head to the
-/// shoulder (the torso barely bends between them) and the straight arm. Over the training
-/// sequences the wrists came within 2 % of it (one-off, `docs/RESULTS.md`, eighteenth round).
+/// shoulder (the torso barely bends between them) and the straight arm, 0.47 of the standing
+/// head height for the reference body. Over the training sequences the wrists reached 0.32–0.48
+/// of it (one-off, `docs/RESULTS.md`, eighteenth round).
 pub fn arm_reach(skeleton: &Skeleton) -> f32 {
     let p = skeleton.rest_positions(Vec3::ZERO);
     let head = p[Joint::Head.index()];

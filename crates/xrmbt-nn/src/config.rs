@@ -119,7 +119,7 @@ pub struct SpcConfig {
 }
 
 fn default_body_radius() -> f32 {
-    0.8
+    xrmbt_core::points::BodyFilter::default().radius
 }
 
 impl Default for SpcConfig {

@@ -71,14 +71,14 @@ struct PlacedHead {
 pub struct OneEuro {
     pub min_cutoff_hz: f32,
     pub beta: f32,
-    /// How much of the low-pass's lag behind a steady motion is put back, from the headset's
-    /// own smoothed velocity (0: none, 1: all of it).
+    /// How much of the low-pass's lag behind a steady motion is put back, from the filtered
+    /// position's own smoothed velocity (0: none, 1: all of it).
     pub lead: f32,
 }
 
 /// The headset-position filter by default: on the held-out eval it cut jitter to about half
 /// and lowered MPJPE and lower-body error (docs/RESULTS.md). Its lag put back in full takes
-/// validation MPJPE from 8.44 to 8.18 cm at 1.96 × the truth's jitter instead of 1.88
+/// validation MPJPE from 8.44 to 8.20 cm at 1.89 × the truth's jitter instead of 1.88
 /// (docs/RESULTS.md, "Eighteenth round").
 pub const DEFAULT_ONE_EURO: OneEuro = OneEuro {
     min_cutoff_hz: 2.0,

@@ -329,7 +329,7 @@ impl Checkpoint {
 }
 
 /// Adam, or AdamW where the run decays its weights (plain Adam keeps older runs' steps).
-pub fn optimizer(weight_decay: f32) -> ModuleOptimizer {
+fn optimizer(weight_decay: f32) -> ModuleOptimizer {
     if weight_decay > 0.0 {
         AdamWConfig::new().with_weight_decay(weight_decay).init()
     } else {
