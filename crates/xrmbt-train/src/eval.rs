@@ -711,17 +711,13 @@ fn print_tables(methods: &BTreeMap<String, MethodMetrics>, by_action: bool, by_j
 
 /// One row per joint, one column per method, of its mean position error (cm).
 fn joint_table(methods: &BTreeMap<String, MethodMetrics>) {
-    let names: Vec<&str> = methods.keys().map(|s| s.as_str()).collect();
-    println!("\nPosition error (cm) by joint:\n");
-    println!("| joint | {} |", names.join(" | "));
-    println!("|---|{}", "---|".repeat(names.len()));
-    for joint in JOINT_NAMES {
-        let cells: Vec<String> = names
-            .iter()
-            .map(|n| format!("{:.2}", methods[*n].joint_pe_cm[joint]))
-            .collect();
-        println!("| {joint} | {} |", cells.join(" | "));
-    }
+    method_table(
+        "Position error (cm) by joint",
+        "joint",
+        &JOINT_NAMES,
+        methods,
+        |m, joint| m.joint_pe_cm[joint],
+    );
 }
 
 /// One row per action, one column per method, of `value`.
@@ -730,24 +726,42 @@ fn action_table(
     methods: &BTreeMap<String, MethodMetrics>,
     value: impl Fn(&MethodMetrics) -> f32,
 ) {
-    let names: Vec<&str> = methods.keys().map(|s| s.as_str()).collect();
-    println!("\n{title} by action:\n");
-    println!("| action | {} |", names.join(" | "));
-    println!("|---|{}", "---|".repeat(names.len()));
-    let actions: Vec<&String> = methods
+    let actions: Vec<&str> = methods
         .values()
         .next()
-        .map(|m| m.by_action.keys().collect())
+        .map(|m| m.by_action.keys().map(|a| a.as_str()).collect())
         .unwrap_or_default();
-    for a in actions {
+    method_table(
+        &format!("{title} by action"),
+        "action",
+        &actions,
+        methods,
+        |m, a| value(&m.by_action[a]),
+    );
+}
+
+/// A markdown table: one row per `rows` entry, one column per method, of `value` (— where
+/// it is NaN).
+fn method_table(
+    title: &str,
+    row_name: &str,
+    rows: &[&str],
+    methods: &BTreeMap<String, MethodMetrics>,
+    value: impl Fn(&MethodMetrics, &str) -> f32,
+) {
+    let names: Vec<&str> = methods.keys().map(|s| s.as_str()).collect();
+    println!("\n{title}:\n");
+    println!("| {row_name} | {} |", names.join(" | "));
+    println!("|---|{}", "---|".repeat(names.len()));
+    for row in rows {
         let cells: Vec<String> = names
             .iter()
-            .map(|n| match value(&methods[*n].by_action[a]) {
+            .map(|n| match value(&methods[*n], row) {
                 v if v.is_nan() => "—".to_string(),
                 v => format!("{v:.2}"),
             })
             .collect();
-        println!("| {a} | {} |", cells.join(" | "));
+        println!("| {row} | {} |", cells.join(" | "));
     }
 }
 
