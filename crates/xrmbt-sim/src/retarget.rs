@@ -380,6 +380,10 @@ pub fn retarget(motion: &SourceMotion, attach: &[Attach; NUM_JOINTS]) -> Result<
     for j in 0..NUM_JOINTS {
         swing[j] = match (directions[j], PRIMARY_CHILD[j]) {
             (Some(d), Some(c)) => rotation_between(d, rest_pos[c] - rest_pos[j]),
+            // The head looks straight ahead in every rig's rest pose, however far its neck
+            // leans there (CC3's 24°, Daz's 10°): taking the neck's swing would pitch the
+            // canonical head, and with it the headset and its depth camera, down by as much.
+            _ if j == Joint::Head.index() => Quat::IDENTITY,
             _ => swing[PARENTS[j].unwrap_or(0)],
         };
     }
@@ -543,5 +547,47 @@ mod tests {
         for (a, b) in out.skeleton.offsets.iter().zip(skeleton.offsets.iter()) {
             assert!((*a - *b).length() < 1e-4, "{a} vs {b}");
         }
+    }
+
+    /// A rig whose neck leans forward at rest (as CC3's does) while its face looks ahead:
+    /// in its rest pose the canonical head looks ahead too, not down the neck's lean.
+    #[test]
+    fn a_leaning_neck_at_rest_does_not_pitch_the_head() {
+        let skeleton = Skeleton::default();
+        let lean = Quat::from_rotation_x(-24f32.to_radians()); // top of the neck forward (−Z)
+        let mut rest_local = [Quat::IDENTITY; NUM_JOINTS];
+        rest_local[Joint::Neck.index()] = lean;
+        rest_local[Joint::Head.index()] = lean.inverse();
+        let rest_pose = skeleton.forward(Vec3::new(0.0, 1.0, 0.0), &rest_local);
+        let neck_dir =
+            rest_pose.positions[Joint::Head.index()] - rest_pose.positions[Joint::Neck.index()];
+        assert!(
+            neck_dir.z < -0.03,
+            "the source's neck leans forward: {neck_dir}"
+        );
+        let posed: Vec<RigidPose> = (0..NUM_JOINTS)
+            .map(|j| RigidPose::new(rest_pose.positions[j], rest_pose.rotations[j]))
+            .collect();
+        let src = SourceMotion {
+            names: xrmbt_core::JOINT_NAMES
+                .iter()
+                .map(|s| s.to_string())
+                .collect(),
+            fps: 60.0,
+            rest: posed.clone(),
+            frames: vec![posed],
+            head_top: None,
+        };
+        let attach: [Attach; NUM_JOINTS] = std::array::from_fn(Attach::Joint);
+        let out = retarget(&src, &attach).unwrap();
+        let got = out.skeleton.forward(out.root[0], &out.local[0]);
+        let head = Joint::Head.index();
+        let forward = got.rotations[head] * Vec3::NEG_Z;
+        assert!(
+            forward.y.abs() < 1e-3 && forward.z < -0.999,
+            "the head looks along {forward}"
+        );
+        // Its position is the source's: only the head's turn changed.
+        assert!((got.positions[head] - rest_pose.positions[head]).length() < 1e-4);
     }
 }
