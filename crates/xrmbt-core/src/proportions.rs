@@ -228,11 +228,13 @@ impl ProportionMap {
 /// Head heights are binned at 1 cm from here…
 const HISTOGRAM_FLOOR_M: f32 = 0.5;
 const HISTOGRAM_BINS: usize = 200;
-/// …and the standing height is this quantile of them: sitting and crouching lie below it,
-/// the odd jump or tiptoe above.
-const STANDING_QUANTILE: f32 = 0.9;
-/// Frames with the head pitched more than this (looking at the feet) do not count.
-const MAX_HEAD_TILT_COS: f32 = 0.82; // 35°
+/// …and the standing height is this quantile of them: sitting and crouching lie below it
+/// (the arms' reach makes up for a user who sits most of the time), the odd jump, tiptoe or
+/// a few steps climbed above. Chosen on the validation subjects with 0.5 and 0.9.
+const STANDING_QUANTILE: f32 = 0.75;
+/// Frames with the head pitched more than this do not count: a user looking at the feet, or
+/// down at the steps they climb. Chosen on the validation subjects with 35°.
+const MAX_HEAD_TILT_COS: f32 = 0.906; // 25°
 /// A frame counts towards the T-pose spread when both wrists are this close to shoulder
 /// height (head height − 0.25 m).
 const SPREAD_HEIGHT_TOLERANCE_M: f32 = 0.2;
