@@ -495,6 +495,14 @@ mod tests {
         assert!(!err.contains("[pelvis"), "{err}");
     }
 
+    /// A source rig named as the canonical joints, so `Attach::Joint` maps it one to one.
+    fn canonical_names() -> Vec<String> {
+        xrmbt_core::JOINT_NAMES
+            .iter()
+            .map(|s| s.to_string())
+            .collect()
+    }
+
     /// A source made from the canonical skeleton itself in an arms-down rest pose and facing
     /// +Z retargets back to the same canonical motion.
     #[test]
@@ -519,10 +527,7 @@ mod tests {
         let pose = skeleton.forward(Vec3::new(0.0, 1.0, 0.0), &truth_turned);
         let frame_of = |j: usize| Quat::from_rotation_z(0.1 * j as f32);
         let src = SourceMotion {
-            names: xrmbt_core::JOINT_NAMES
-                .iter()
-                .map(|s| s.to_string())
-                .collect(),
+            names: canonical_names(),
             fps: 60.0,
             rest: (0..NUM_JOINTS)
                 .map(|j| {
@@ -569,10 +574,7 @@ mod tests {
             .map(|j| RigidPose::new(rest_pose.positions[j], rest_pose.rotations[j]))
             .collect();
         let src = SourceMotion {
-            names: xrmbt_core::JOINT_NAMES
-                .iter()
-                .map(|s| s.to_string())
-                .collect(),
+            names: canonical_names(),
             fps: 60.0,
             rest: posed.clone(),
             frames: vec![posed],
