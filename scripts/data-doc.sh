@@ -57,8 +57,9 @@ Every number below comes from that run; rerun it to regenerate this page.
 \`xrmbt data table $mocap\` imports each clip (ASF/AMC, iClone and Daz-friendly BVH, DeepMimic), retargets it
 to the canonical 22-joint skeleton at 60 fps (Y up, metres, facing −Z) and measures:
 standing height of the retargeted subject (rest T-pose, head top to sole), the median over
-frames of the lower foot joint's height above the floor, the largest joint speed, the largest
-coefficient of variation of a bone's length, how many frames the glitch repair rebuilt and
+frames of the lower foot joint's height above the floor, how fast a standing foot moves (the
+median horizontal speed of the foot joints while within 2 cm of their lowest), the largest
+joint speed, the largest coefficient of variation of a bone's length, how many frames the glitch repair rebuilt and
 the capture floor's tilt the import levelled.
 Acceptance: height in [1.45, 2.05] m, bone CV < 0.01, speed < 20 m/s, and for walking clips
 foot-floor median in [0, 6] cm.
@@ -85,6 +86,26 @@ Notes on what the importers do (all visible in the code and its tests):
   an end site) puts the canonical foot joint at the end site. Tests:
   \`crates/xrmbt-sim/tests/bvh_rigs.rs\` (two, three and four spine joints, one and no neck,
   no toes, extra finger and eye joints: every canonical joint within 1° of a known pose).
+- **The head's facing.** Every rig's rest pose looks straight ahead, but the rigs' necks lean
+  forward by different amounts there (iClone CC3's neck-to-head bone 24°, Daz's 10°). The
+  head, a joint without a child bone, used to take its neck's swing, which pitched the
+  canonical head (and the simulated headset and its depth camera) down by that lean: the
+  iClone subjects walked looking 22° down, Daz's about level. Since 2026-12-22 the head takes
+  no swing, so the canonical head looks ahead wherever the source's does, and the iClone and
+  DeepMimic walks look within ±5° of level (Daz's 2–10° up). Only the head's turn changes, not
+  any joint's position. Test: \`a_leaning_neck_at_rest_does_not_pitch_the_head\`.
+- **Standing feet in the Daz-friendly files jitter.** Their feet move while they stand: the
+  walks' foot joints, while within 2 cm of their lowest, move 0.36 m/s (median over the 16
+  Daz walks; 0.22–0.45), against 0.07 for the ASF/AMC walks, 0.10 for iClone's and 0.06 for
+  DeepMimic's (the "standing foot speed" column). Frame to frame this is 3–6 mm of noise
+  about a foot that drifts a centimetre or two over a stance (08_04's left foot, frames
+  40–60), mostly sideways. Scaling the root's travel does not remove it (0.9–1.1 × leave
+  08_01 at 0.34–0.49 m/s). Every Daz subject has the same leg length (0.849 m): the conversion
+  played each actor's motion on one figure. Nothing is changed here. What it does downstream:
+  the truth's "planted" test (under 0.2 m/s, \`xrmbt_core::metrics::foot_metrics\`) passes
+  few of the validation walks' foot-frames (all Daz: 19–64 a walk on 08_01–08_11 at 1.65 m,
+  against 235–293 on the iClone walks 005_01 and 006_01), so their skating figures rest on
+  few frames. The test subjects (ASF/AMC, iClone) are clean.
 - **Prepended frames.** The iClone files start with their T-pose rest, which is used as the
   rest and dropped. The Daz-friendly files start with a T-pose frame (every joint within 11°
   of the hierarchy's rest) and a frame blended halfway from it (the wrists then jump 30 cm,

@@ -542,6 +542,11 @@ pub struct ClipStats {
     pub joints: usize,
     pub height_m: f32,
     pub foot_floor_median_cm: f32,
+    /// How fast the toe-ball joints move (horizontally, frame to frame, the median) while
+    /// within 2 cm of their lowest: a standing foot's slide or capture noise (walks: 0.06–0.12
+    /// m/s in ASF/AMC, iClone and DeepMimic, 0.2–0.45 in the Daz-friendly conversion, whose
+    /// feet jitter a few millimetres a frame; docs/DATA.md).
+    pub stance_foot_speed_mps: f32,
     pub max_joint_speed_mps: f32,
     pub bone_length_cv_max: f32,
     pub repaired_frames: usize,
@@ -563,6 +568,24 @@ impl MotionClip {
             .collect();
         lowest_foot.sort_by(f32::total_cmp);
         let median = lowest_foot[lowest_foot.len() / 2];
+        let mut stance_speeds = Vec::new();
+        for foot in [Joint::LFoot.index(), Joint::RFoot.index()] {
+            let floor = poses
+                .iter()
+                .map(|p| p.positions[foot].y)
+                .fold(f32::MAX, f32::min);
+            for w in poses.windows(2) {
+                if w[1].positions[foot].y < floor + 0.02 {
+                    let d = w[1].positions[foot] - w[0].positions[foot];
+                    stance_speeds.push(self.fps * Vec3::new(d.x, 0.0, d.z).length());
+                }
+            }
+        }
+        stance_speeds.sort_by(f32::total_cmp);
+        let stance_foot_speed = stance_speeds
+            .get(stance_speeds.len() / 2)
+            .copied()
+            .unwrap_or(0.0);
         let mut max_speed = 0.0f32;
         for w in poses.windows(2) {
             for j in 0..NUM_JOINTS {
@@ -594,6 +617,7 @@ impl MotionClip {
             joints: NUM_JOINTS,
             height_m: self.height(),
             foot_floor_median_cm: 100.0 * median,
+            stance_foot_speed_mps: stance_foot_speed,
             max_joint_speed_mps: max_speed,
             bone_length_cv_max: cv_max,
             repaired_frames: self.repaired_frames,

@@ -106,3 +106,26 @@ fn every_bvh_rig_maps_as_by_name_where_names_suffice() {
     }
     assert!(by_name >= 40 && daz >= 80, "{by_name} by name, {daz} Daz");
 }
+
+#[test]
+fn the_clean_captures_standing_feet_stay_and_the_daz_conversions_jitter() {
+    let Some(dir) = mocap_dir() else { return };
+    let speed = |clip: &str| {
+        load_clip(&dir.join(clip))
+            .unwrap_or_else(|e| panic!("{e}"))
+            .stats()
+            .stance_foot_speed_mps
+    };
+    // The test subjects' walks (ASF/AMC, iClone) and DeepMimic's: a standing foot stays put.
+    for clip in [
+        "cmu_asfamc/02/02_01.amc",
+        "cmu_bvh_iclone/007/007_04.bvh",
+        "deepmimic/humanoid3d_walk.txt",
+    ] {
+        assert!(speed(clip) < 0.15, "{clip}: {}", speed(clip));
+    }
+    // The Daz-friendly walks' feet move while they stand (docs/DATA.md, "Standing feet").
+    for clip in ["cmu_bvh_daz/08/08_04.bvh", "cmu_bvh_daz/12/12_01.bvh"] {
+        assert!(speed(clip) > 0.2, "{clip}: {}", speed(clip));
+    }
+}

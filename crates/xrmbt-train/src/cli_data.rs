@@ -32,7 +32,7 @@ pub fn table(args: &[&str]) -> Result<()> {
     let dir = args.first().ok_or("data table needs a folder")?;
     let clips = find_clips(Path::new(dir))?;
     let mut out = String::from(
-        "| clip | format | subject | action | frames | duration s | height m | foot-floor median cm | max joint speed m/s | bone-length CV max | repaired frames | floor levelled ° | ok |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
+        "| clip | format | subject | action | frames | duration s | height m | foot-floor median cm | standing foot speed m/s | max joint speed m/s | bone-length CV max | repaired frames | floor levelled ° | ok |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
     );
     let mut failures = 0;
     for path in &clips {
@@ -51,7 +51,7 @@ pub fn table(args: &[&str]) -> Result<()> {
             && (!walking || (0.0..=6.0).contains(&s.foot_floor_median_cm));
         failures += usize::from(!ok);
         out.push_str(&format!(
-            "| {} | {} | {} | {} | {} | {:.1} | {:.3} | {:.1} | {:.2} | {:.5} | {} | {:.1} | {} |\n",
+            "| {} | {} | {} | {} | {} | {:.1} | {:.3} | {:.1} | {:.2} | {:.2} | {:.5} | {} | {:.1} | {} |\n",
             s.name,
             s.format,
             s.subject,
@@ -60,6 +60,7 @@ pub fn table(args: &[&str]) -> Result<()> {
             s.duration_s,
             s.height_m,
             s.foot_floor_median_cm,
+            s.stance_foot_speed_mps,
             s.max_joint_speed_mps,
             s.bone_length_cv_max,
             s.repaired_frames,

@@ -113,6 +113,7 @@ fn inspect_prints_the_checks_as_json() {
             "duration_s",
             "height_m",
             "foot_floor_median_cm",
+            "stance_foot_speed_mps",
             "max_joint_speed_mps",
             "bone_length_cv_max",
             "action",
