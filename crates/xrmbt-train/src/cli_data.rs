@@ -147,7 +147,8 @@ impl Scene {
     }
 
     /// The scene the data commands take from their flags: `--height M` (the body's build made
-    /// so tall), `--sensor` and `--hand-cutout`; the random adult of `seed`.
+    /// so tall), `--speed S` (the clip played S times as fast: a slower or brisker walk by the
+    /// same person), `--sensor` and `--hand-cutout`; the random adult of `seed`.
     pub fn from_flags(clip_path: &Path, args: &[&str], seed: u64) -> Result<Scene> {
         let height = flag(args, "--height")
             .map(|h| {
@@ -157,6 +158,12 @@ impl Scene {
             .transpose()?;
         let mut scene = Scene::new(clip_path, Some(seed), height)?;
         scene.sensor = sensor_config(args, BodyFilter::default().radius)?;
+        if let Some(s) = flag(args, "--speed") {
+            let speed = s
+                .parse::<f32>()
+                .map_err(|_| format!("--speed: `{s}` is not a number (times the clip's speed)"))?;
+            scene.clip = scene.clip.played_at(speed)?;
+        }
         Ok(scene)
     }
 
@@ -415,7 +422,7 @@ pub fn build(args: &[&str]) -> Result<()> {
     Ok(())
 }
 
-/// `xrmbt data sequence CLIP --out DIR [--frames N] [--body-seed S] [--height M] [--depth-u16]`: what a
+/// `xrmbt data sequence CLIP --out DIR [--frames N] [--body-seed S] [--height M] [--speed S] [--depth-u16]`: what a
 /// WebXR page would see while the clip plays, for the SDK's own tests and benchmarks — `DIR/sequence.json`
 /// (per frame: time, viewer and grip poses, the depth view's transform, ground-truth joints)
 /// and `DIR/depth.f32` (per frame the sensor's width × height view depths, little-endian f32,
@@ -485,7 +492,7 @@ pub fn sequence(args: &[&str]) -> Result<()> {
 }
 
 /// `xrmbt data record CLIP --out FILE.xrmbtrec [--sensor default|quest3] [--hand-cutout M]
-/// [--frames N] [--body-seed S] [--height M]`: the clip played through the simulated headset
+/// [--frames N] [--body-seed S] [--height M] [--speed S]`: the clip played through the simulated headset
 /// and sensor, written as the demo's recorder writes a session (per frame the viewer and grip
 /// poses and the P body points the tracker samples; no labels, no ground truth), so training
 /// reads simulated and real recordings through the same code. `xrmbt data record --mocap DIR

@@ -10,10 +10,10 @@ const USAGE: &str = "usage:
   xrmbt data table DIR [--out docs/DATA-table.md]  the checks of every clip under DIR
   xrmbt data build DIR --out OUT_DIR [--shapes K] [--seed S] [--speeds 0.8,1,1.25] [--split FILE] [--depth rendered|surface] [--surface-points N]
         [--body-radius M]                      depth points kept within M of the head column (0.8)
-  xrmbt data sequence CLIP --out DIR [--frames N] [--body-seed S] [--height M] [--depth-u16]
+  xrmbt data sequence CLIP --out DIR [--frames N] [--body-seed S] [--height M] [--speed S] [--depth-u16]
         [--sensor default|quest3] [--hand-cutout M]
   xrmbt data record CLIP --out FILE.xrmbtrec [--sensor default|quest3] [--hand-cutout M]
-        [--frames N] [--body-seed S] [--height M] [--body-radius M]
+        [--frames N] [--body-seed S] [--height M] [--speed S] [--body-radius M]
                                                the clip as a headset recording (no labels)
   xrmbt data avatar --out FILE.glb [--body-seed S] [--decimate CELL_M]
                                                the Anny body as a skinned glTF (demo avatar)
