@@ -560,8 +560,13 @@ pub fn eval(args: &[&str]) -> Result<()> {
 pub fn foot_lock_config(spec: Option<&str>) -> Result<FootLockConfig> {
     let mut c = FootLockConfig::default();
     for (name, v) in name_values("--foot-lock", spec)? {
-        if name == "stance_drag" {
-            c.stance_drag = v != 0.0; // (1: on, 0: off)
+        if name == "stance_drag" || name == "enabled" || name == "arms_cue" {
+            let on = v != 0.0; // (1: on, 0: off)
+            match name {
+                "stance_drag" => c.stance_drag = on,
+                "enabled" => c.enabled = on,
+                _ => c.arms_cue = on,
+            }
             continue;
         }
         if name == "cue_lead_window" {
