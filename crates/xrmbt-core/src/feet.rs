@@ -35,7 +35,9 @@ pub struct FootLockConfig {
     pub release_height: f32,
     pub release_rise: f32,
     /// …or the predicted ankle is this far (horizontally) from where the foot is locked, or
-    /// the hip this many leg lengths from the locked ankle (the leg stretched: toe-off).
+    /// the hip this many leg lengths (plus the foot's length, the heel lifted) from the locked
+    /// toes (the leg stretched: toe-off; 1.15 chosen on the training and validation walks,
+    /// docs/RESULTS.md "Twentieth round": at 1.03 the foot left the floor before the user's).
     pub release_distance: f32,
     pub release_reach: f32,
     /// …or the predicted foot points this far (radians, about the vertical) from the held one
@@ -79,7 +81,7 @@ impl Default for FootLockConfig {
             release_height: 0.08,
             release_rise: 0.04,
             release_distance: 0.2,
-            release_reach: 1.03,
+            release_reach: 1.15,
             release_turn: 0.5,
             step_frames: 8.0,
             step_height: 0.04,
