@@ -270,6 +270,16 @@ const LOWER_LEGS: [Joint; 6] = [
     Joint::RFoot,
 ];
 
+/// Shares of the true lower-leg points by what they were labelled as (they sum to 1).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct LegConfusion {
+    pub own: f32,
+    pub other_lower_leg: f32,
+    pub hips: f32,
+    pub rest_of_body: f32,
+    pub background: f32,
+}
+
 /// How well the SPC network labels a frame's points, summed over frames: each point's most
 /// likely class against its true one (the closest joint, or background).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -280,6 +290,8 @@ pub struct PointLabelScore {
     /// Points whose true label is a lower-leg joint, and how many of them are labelled so.
     pub leg_points: usize,
     pub leg_correct: usize,
+    /// What those points are labelled as: a count per class (the joints, then background).
+    pub leg_labelled_as: [usize; NUM_JOINTS + 1],
 }
 
 impl PointLabelScore {
@@ -295,6 +307,9 @@ impl PointLabelScore {
             if LOWER_LEGS.iter().any(|j| j.index() == *t as usize) {
                 self.leg_points += 1;
                 self.leg_correct += hit as usize;
+                if let Some(b) = best.filter(|b| *b < self.leg_labelled_as.len()) {
+                    self.leg_labelled_as[b] += 1;
+                }
             }
         }
     }
@@ -306,6 +321,24 @@ impl PointLabelScore {
     /// The share of true lower-leg points labelled with their own joint.
     pub fn leg_recall(&self) -> f32 {
         self.leg_correct as f32 / self.leg_points.max(1) as f32
+    }
+
+    /// Where the true lower-leg points went: the share labelled as their own joint, as the
+    /// other lower-leg joints, as the hips (thighs), as another body joint, and as background.
+    pub fn leg_confusion(&self) -> LegConfusion {
+        let share = |n: usize| n as f32 / self.leg_points.max(1) as f32;
+        let count = |js: &[Joint]| js.iter().map(|j| self.leg_labelled_as[j.index()]).sum();
+        let lower: usize = count(&LOWER_LEGS);
+        let hips: usize = count(&[Joint::LHip, Joint::RHip]);
+        let background = self.leg_labelled_as[NUM_JOINTS];
+        let all: usize = self.leg_labelled_as.iter().sum();
+        LegConfusion {
+            own: share(self.leg_correct),
+            other_lower_leg: share(lower.saturating_sub(self.leg_correct)),
+            hips: share(hips),
+            rest_of_body: share(all - lower - hips - background),
+            background: share(background),
+        }
     }
 
     /// True lower-leg points per labelled frame.
@@ -478,5 +511,20 @@ mod tests {
         assert_eq!((score.leg_points, score.leg_correct), (2, 1));
         assert!((score.leg_recall() - 0.5).abs() < 1e-6);
         assert!((score.leg_points_per_frame() - 2.0).abs() < 1e-6);
+        // Two more lower-leg points: one labelled as a thigh, one as background.
+        let mut more = vec![0.0; 2 * classes];
+        more[Joint::LHip.index()] = 1.0;
+        more[classes + NUM_JOINTS] = 1.0;
+        let truth = [Joint::LKnee.index() as u8, Joint::RFoot.index() as u8];
+        score.add(&truth, &more, classes);
+        let c = score.leg_confusion();
+        let expected = LegConfusion {
+            own: 0.25,
+            other_lower_leg: 0.25,
+            hips: 0.25,
+            rest_of_body: 0.0,
+            background: 0.25,
+        };
+        assert_eq!(c, expected);
     }
 }

@@ -488,6 +488,7 @@ pub fn eval(args: &[&str]) -> Result<()> {
     let gt = SequenceMetrics::mean(&ground_truth_feet);
     let ground_truth_pc = mean_or_nan(&ground_truth_pcs);
     let mean_height_error = height_errors.iter().sum::<f32>() / height_errors.len() as f32;
+    let leg_confusion = label_score.leg_confusion();
     let json = serde_json::json!({
         "split": part.map_or("all", Part::name),
         "subjects": subjects,
@@ -504,6 +505,13 @@ pub fn eval(args: &[&str]) -> Result<()> {
             "accuracy": label_score.accuracy(),
             "leg_recall": label_score.leg_recall(),
             "leg_points_per_frame": label_score.leg_points_per_frame(),
+            "leg_labelled_as": {
+                "own_joint": leg_confusion.own,
+                "other_lower_leg_joint": leg_confusion.other_lower_leg,
+                "hips": leg_confusion.hips,
+                "rest_of_body": leg_confusion.rest_of_body,
+                "background": leg_confusion.background,
+            },
         },
         // The size estimate at each clip's end against the body's height (`estimated` only).
         "height_error_cm": if given_skeleton(skeleton_mode) { f32::NAN } else { mean_height_error },
@@ -537,11 +545,17 @@ pub fn eval(args: &[&str]) -> Result<()> {
     if label_score.frames > 0 {
         println!(
             "SPC point labels ({} depth frames): {:.1} % right; lower-leg points {:.1} % right \
-             ({:.2} per frame); feet placed on their points in {:.1} % of leg-frames",
+             ({:.2} per frame; labelled as another lower-leg joint {:.1} %, a hip {:.1} %, the \
+             rest of the body {:.1} %, background {:.1} %); feet placed on their points in \
+             {:.1} % of leg-frames",
             label_score.frames,
             100.0 * label_score.accuracy(),
             100.0 * label_score.leg_recall(),
             label_score.leg_points_per_frame(),
+            100.0 * leg_confusion.other_lower_leg,
+            100.0 * leg_confusion.hips,
+            100.0 * leg_confusion.rest_of_body,
+            100.0 * leg_confusion.background,
             100.0 * feet_seen as f32 / leg_frames.max(1) as f32
         );
     }
