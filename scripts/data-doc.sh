@@ -202,8 +202,38 @@ random body; \`--split FILE\` takes another split.
 | tilt | 0 | WebXR depth is aligned with the view |
 | point noise, outliers | σ 2 cm; 2 % at σ 20 cm | XR-MBT paper |
 | labels | the dominant skinning joint of the surface hit; background for room, floor and points > 10 cm off the surface | DESIGN.md (distance to joint centres alone would call much of the torso background) |
-| body filter | 0.8 m around the head column, 6 cm above the floor to 30 cm above the head, ≥ 5 points in the 18 cm neighbourhood | DESIGN.md ("proximity and density") |
+| body filter | 0.8 m around the head column (\`--body-radius\`; recorded in \`split.json\` and the SPC's \`spc.json\`, whose radius the runtime then keeps), 6 cm above the floor to 30 cm above the head, ≥ 5 points in the 18 cm neighbourhood | DESIGN.md ("proximity and density"); 1.2 m was tried and lost (\`docs/RESULTS.md\`, eighteenth round) |
 | sampling | P = 100, probability ∝ distance to the sensor | XR-MBT paper |
+
+## The quest3 sensor: a second depth sensor, the stand-in for real depth
+
+\`--sensor quest3\` (in \`xrmbt eval\`, \`xrmbt data sequence\` and \`xrmbt data record\`;
+\`SensorConfig::quest3()\`, \`StereoEffects::QUEST3\` in \`crates/xrmbt-sim/src/sensor.rs\`) is a
+depth sensor *unlike the one the networks train on*, so that fine-tuning on its recordings can
+be measured against ground truth. The default sensor stays the default. It renders the same
+z-buffer from the same camera, then does to the depth image what a stereo depth sensor does
+before the points are back-projected:
+
+| effect | quest3 value | source |
+|---|---|---|
+| depth noise | along the ray, σ = 1 cm at 1 m, growing with depth² (4 cm at 2 m); no other point noise, 0.5 % outliers at σ 20 cm | stereo depth error is σ_z = z² σ_d / (f b), a disparity error; the 1 cm at 1 m is **a stated guess** (Meta publishes no accuracy figure; it says accuracy "drops significantly" past 4 m) |
+| holes at depth edges | a pixel whose 4-neighbour differs by > 10 cm is missing with p = 0.5 | stereo matching fails at occlusion edges; UploadVR on the Depth API: "you'll see an empty gap around the edges of objects"; the rate is a guess |
+| flying pixels | of the other edge pixels, 30 % lie between the two surfaces (20–80 % of the way); labelled background when > 10 cm off the surface | the usual fault of filtered stereo and time-of-flight depth at edges; the rate is a guess |
+| edge-preserving smoothing | each pixel the mean of its 3 × 3 neighbours within 5 cm of it | headset depth arrives filtered (Meta's maps are smooth and coarse); the kernel is a guess |
+| frame rate, latency | a new depth frame every 2 model frames (30 Hz at 60 Hz), showing the scene 3 model frames (50 ms) earlier; the frames between repeat the last | Quest's environment depth runs below the display rate and lags the poses (Meta does not publish the figures; 30 Hz and 50 ms are guesses, of the order of its passthrough cameras' 30–60 fps and 50–100 ms) |
+| calibration bias | the depth camera off by (0.29°, −0.17°, 0.11°) and (4, −3, 2) mm against the headset, depth scale 1.01 | a small factory-calibration error; guesses |
+| hands cut out | \`--hand-cutout M\`: no depth within M of either controller (off by default) | Meta's Depth API offers "hands removal", which replaces the hands in the depth with background |
+
+\`xrmbt data record CLIP --sensor quest3 --out FILE.xrmbtrec\` plays a clip through the
+simulated headset and this sensor and writes what the demo's recorder writes (per frame the
+viewer and grip poses and the P body points the tracker samples; no labels, no ground truth),
+so training reads simulated and real recordings through one reader. A recording holds no
+capture time for its depth: the points of a frame show the scene 3–4 frames before its poses.
+Fine-tuning's \`--depth-delay K\` scores them against the body of K frames before (3 in the
+README's loop, the latency guessed above). The unit tests in
+\`sensor.rs\` check the noise's growth with depth², the edge faults and the profiles; the
+\`dataset\` integration test checks the latency, the repeated frames and the hand cut-out on a
+real Anny body.
 DOC
 } > docs/DATA.md
 echo "wrote docs/DATA.md"
