@@ -156,12 +156,19 @@ impl Scene {
                     .map_err(|_| format!("--height: `{h}` is not a number (metres)"))
             })
             .transpose()?;
+        let speed = flag(args, "--speed")
+            .map(|s| {
+                s.parse::<f32>()
+                    .ok()
+                    .filter(|v| v.is_finite() && *v > 0.0)
+                    .ok_or(format!(
+                        "--speed: `{s}` is not a positive number (times the clip's speed)"
+                    ))
+            })
+            .transpose()?;
         let mut scene = Scene::new(clip_path, Some(seed), height)?;
         scene.sensor = sensor_config(args, BodyFilter::default().radius)?;
-        if let Some(s) = flag(args, "--speed") {
-            let speed = s
-                .parse::<f32>()
-                .map_err(|_| format!("--speed: `{s}` is not a number (times the clip's speed)"))?;
+        if let Some(speed) = speed {
             scene.clip = scene.clip.played_at(speed)?;
         }
         Ok(scene)

@@ -60,6 +60,18 @@ fn malformed_input_is_a_clear_error_not_a_panic() {
     assert!(!ok && err.contains("--speeds: `-0.5`"), "{err}");
     let (ok, _, err) = build("--body-radius", "-1");
     assert!(!ok && err.contains("--body-radius: `-1`"), "{err}");
+    for speed in ["0", "-1", "fast"] {
+        let (ok, _, err) = xrmbt(&[
+            "data",
+            "sequence",
+            "/no/such/clip.bvh",
+            "--out",
+            out.to_str().unwrap(),
+            "--speed",
+            speed,
+        ]);
+        assert!(!ok && err.contains(&format!("--speed: `{speed}`")), "{err}");
+    }
     let run = dir.join("run");
     let (ok, _, err) = xrmbt(&[
         "train",
