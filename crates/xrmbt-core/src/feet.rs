@@ -36,8 +36,9 @@ pub struct FootLockConfig {
     pub release_rise: f32,
     /// …or the predicted ankle is this far (horizontally) from where the foot is locked, or
     /// the hip this many leg lengths (plus the foot's length, the heel lifted) from the locked
-    /// toes (the leg stretched: toe-off; 1.15 chosen on the training and validation walks,
-    /// docs/RESULTS.md "Twentieth round": at 1.03 the foot left the floor before the user's).
+    /// toes (the leg stretched: toe-off; 1.4 chosen on the training and validation walks,
+    /// docs/RESULTS.md "Twentieth round": at 1.03 the foot left the floor before the user's;
+    /// past 1.15 the arms' cue or the networks lift it first).
     pub release_distance: f32,
     pub release_reach: f32,
     /// …or the predicted foot points this far (radians, about the vertical) from the held one
@@ -81,7 +82,7 @@ impl Default for FootLockConfig {
             release_height: 0.08,
             release_rise: 0.04,
             release_distance: 0.2,
-            release_reach: 1.15,
+            release_reach: 1.4,
             release_turn: 0.5,
             step_frames: 8.0,
             step_height: 0.04,
@@ -708,13 +709,16 @@ mod tests {
     fn a_standing_foot_the_body_walks_out_of_reach_of_slides_after_it_still_locked() {
         let s = Skeleton::default();
         // A fast walk (2 m/s) with the arms swinging: the left foot stands from about frame 48
-        // to 78, and the body walks a metre in that time, out of the leg's reach.
+        // to 78, and the body walks a metre in that time, out of the leg's reach (1.03 legs
+        // and the foot: the default reach lets the arms' cue lift the foot before it).
         let stand = s.leg_length() + FOOT_CLEARANCE - 0.03;
+        let config = |stance_drag: bool| FootLockConfig {
+            stance_drag,
+            release_reach: 1.03,
+            ..Default::default()
+        };
         let track = |stance_drag: bool| {
-            let mut lock = FootLock::new(FootLockConfig {
-                stance_drag,
-                ..Default::default()
-            });
+            let mut lock = FootLock::new(config(stance_drag));
             let mut out = Vec::new();
             for t in 0..78 {
                 let tp = crate::gait::tests::walking(t, 2.0, 0.25);
@@ -738,8 +742,7 @@ mod tests {
         assert!((44..56).contains(&first), "locked at frame {first}");
         let leg =
             s.offsets[Joint::LKnee.index()].length() + s.offsets[Joint::LAnkle.index()].length();
-        let limit = FootLockConfig::default().release_reach * leg
-            + s.offsets[Joint::LFoot.index()].length();
+        let limit = config(true).release_reach * leg + s.offsets[Joint::LFoot.index()].length();
         let mut slid = false;
         for t in first + 1..78 {
             let (planted, hip, toes) = dragged[t];
