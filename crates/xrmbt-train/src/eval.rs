@@ -574,13 +574,14 @@ pub fn eval(args: &[&str]) -> Result<()> {
 pub fn foot_lock_config(spec: Option<&str>) -> Result<FootLockConfig> {
     let mut c = FootLockConfig::default();
     for (name, v) in name_values("--foot-lock", spec)? {
-        if name == "stance_drag" || name == "enabled" || name == "arms_cue" {
-            let on = v != 0.0; // (1: on, 0: off)
-            match name {
-                "stance_drag" => c.stance_drag = on,
-                "enabled" => c.enabled = on,
-                _ => c.arms_cue = on,
-            }
+        let switch = match name {
+            "enabled" => Some(&mut c.enabled),
+            "arms_cue" => Some(&mut c.arms_cue),
+            "stance_drag" => Some(&mut c.stance_drag),
+            _ => None,
+        };
+        if let Some(on) = switch {
+            *on = v != 0.0; // (1: on, 0: off)
             continue;
         }
         if name == "cue_lead_window" {
@@ -860,4 +861,19 @@ fn box_plot(results: &BTreeMap<&str, Vec<ClipResult>>, path: &Path) -> Result<()
         .collect();
     axes.legend(&mut img, &entries);
     img.save_png(path)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn foot_lock_flags_switch_and_set_fields() {
+        let c = foot_lock_config(Some("enabled=0,arms_cue=0,release_reach=1.2")).unwrap();
+        assert!(!c.enabled && !c.arms_cue && c.stance_drag);
+        assert_eq!(c.release_reach, 1.2);
+        assert_eq!(foot_lock_config(None).unwrap(), FootLockConfig::default());
+        let err = foot_lock_config(Some("bogus=1")).unwrap_err().to_string();
+        assert!(err.contains("no field `bogus`"), "{err}");
+    }
 }
