@@ -22,7 +22,7 @@ const USAGE: &str = "usage:
         [--latent D] [--blocks N] [--window W] [--sampling-steps K] [--batch B] [--iters N]
         [--minutes M] [--lr 3e-4] [--lr-schedule constant|cosine] [--seed S] [--normalize on|off]
         [--pos-weight W] [--hand-weight W] [--velocity-weight W] [--size-invariant on|off]
-        [--balance B] [--weight-decay W] [--eval-every N] [--backend flex|wgpu]
+        [--balance B] [--weight-decay W] [--dropout P] [--eval-every N] [--backend flex|wgpu]
                                                pre-train AGRoL's DiffMLP (resumes RUN)
   xrmbt train plot RUN                          redraw RUN/curves.png from RUN/log.csv
   xrmbt train spc-mpe --data DATASET --synthesis SYNTH_RUN --out RUN [--batch B] [--iters N]

@@ -54,6 +54,10 @@ pub struct RunConfig {
     /// learning rate × this); 0, plain Adam, as in older runs.
     #[serde(default)]
     pub weight_decay: f32,
+    /// `--dropout`: the probability with which the MLP blocks' residual branches are zeroed
+    /// while training (the probe and the export see the whole network); 0 in older runs.
+    #[serde(default)]
+    pub dropout: f64,
 }
 
 impl RunConfig {
@@ -536,7 +540,7 @@ pub fn synthesis(args: &[&str]) -> Result<()> {
     let ckpt = Checkpoint::new(&out)?;
     let mut state = ckpt.state();
     let fresh = backend.start(
-        SynthesisNet::new(c, &initial_weights_device(config.seed)),
+        SynthesisNet::new(c, config.dropout, &initial_weights_device(config.seed)),
         &device,
     );
     let (mut model, mut optim) = ckpt.resume(&state, fresh, optimizer(config.weight_decay))?;
@@ -574,7 +578,9 @@ pub fn synthesis(args: &[&str]) -> Result<()> {
             .then(|| exported(&model, &data, c))
             .transpose()?;
         if let (true, Some(weights)) = (evaluate, &weights) {
-            let val_loss = synthesis_validation_loss(&model, &config, &data, &alphas, &device);
+            // Frozen: no dropout, as the probe and the runtime see it.
+            let whole = model.clone().freeze();
+            let val_loss = synthesis_validation_loss(&whole, &config, &data, &alphas, &device);
             let net = Synthesis::load(c, weights)
                 .map_err(|e| format!("the trained network does not load: {e}"))?;
             let (train_fit, val_fit) = data.probe.measure(&net);
@@ -682,11 +688,15 @@ fn configure_synthesis(args: &[&str], out: &Path) -> Result<RunConfig> {
             cosine_lr: cosine_schedule(args)?,
             balance: number(args, "--balance", 0.0)?,
             weight_decay: number(args, "--weight-decay", 0.0)?,
+            dropout: number(args, "--dropout", 0.0)?,
         }
     };
     WindowSampler::check_balance(config.balance)?;
     if !(config.weight_decay >= 0.0 && config.weight_decay.is_finite()) {
         return Err(format!("--weight-decay must be ≥ 0, got {}", config.weight_decay).into());
+    }
+    if !(0.0..1.0).contains(&config.dropout) {
+        return Err(format!("--dropout must be in [0, 1), got {}", config.dropout).into());
     }
     let lr = config.learning_rate;
     if lr.is_nan() || lr <= 0.0 || lr.is_infinite() {
@@ -905,7 +915,7 @@ mod tests {
         };
         let alphas = cosine_alphas_cumprod(c.diffusion_steps);
         let train_on = |device: Device| {
-            let start = SynthesisNet::new(&c, &initial_weights_device(1));
+            let start = SynthesisNet::new(&c, 0.0, &initial_weights_device(1));
             let mut model = TrainingBackend::Wgpu.start(start, &device);
             let mut optim = AdamConfig::new().init();
             let mut losses = Vec::new();
@@ -965,7 +975,7 @@ mod tests {
             head: vec![0.0; b * w * 3],
         };
         let alphas = cosine_alphas_cumprod(c.diffusion_steps);
-        let mut model = SynthesisNet::new(&c, &device);
+        let mut model = SynthesisNet::new(&c, 0.0, &device);
         let mut optim = AdamConfig::new().init();
         let mut losses = Vec::new();
         for step in 0..200 {

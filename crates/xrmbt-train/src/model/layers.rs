@@ -1,7 +1,9 @@
 //! burn layers with the export names and layouts of `xrmbt_nn::layers`.
 
 use burn::module::{Module, Param};
-use burn::nn::{Initializer, LayerNorm, LayerNormConfig, Linear, LinearConfig};
+use burn::nn::{
+    Dropout, DropoutConfig, Initializer, LayerNorm, LayerNormConfig, Linear, LinearConfig,
+};
 use burn::prelude::*;
 use burn::tensor::activation::silu;
 use xrmbt_nn::weights::WeightsError;
@@ -104,16 +106,20 @@ pub struct MlpBlock {
     pub time: TimeMix,
     pub norm1: LayerNorm,
     pub fc: Linear,
+    /// Zeroes each residual branch's activations with this probability while training (not
+    /// exported: the runtime's blocks have none).
+    pub dropout: Dropout,
 }
 
 impl MlpBlock {
-    pub fn new(dim: usize, frames: usize, embed: bool, device: &Device) -> Self {
+    pub fn new(dim: usize, frames: usize, embed: bool, dropout: f64, device: &Device) -> Self {
         Self {
             embed: embed.then(|| LinearConfig::new(dim, dim).init(device)),
             norm0: LayerNormConfig::new(dim).init(device),
             time: TimeMix::new(frames, device),
             norm1: LayerNormConfig::new(dim).init(device),
             fc: LinearConfig::new(dim, dim).init(device),
+            dropout: DropoutConfig::new(dropout).init(),
         }
     }
 
@@ -124,9 +130,9 @@ impl MlpBlock {
             _ => h,
         };
         let y = silu(self.time.forward(self.norm0.forward(h.clone())));
-        let h = h + y;
+        let h = h + self.dropout.forward(y);
         let y = silu(self.fc.forward(self.norm1.forward(h.clone())));
-        h + y
+        h + self.dropout.forward(y)
     }
 
     pub fn import(&mut self, w: &Weights, name: &str) -> Result<(), WeightsError> {

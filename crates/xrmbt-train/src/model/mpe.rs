@@ -19,7 +19,7 @@ impl MpeNet {
         Self {
             input: LinearConfig::new(c.input_dim(), c.latent).init(device),
             blocks: (0..c.blocks)
-                .map(|_| MlpBlock::new(c.latent, c.window, false, device))
+                .map(|_| MlpBlock::new(c.latent, c.window, false, 0.0, device))
                 .collect(),
             // Zero output: the residual starts as the identity, so an untrained MPE returns the
             // synthesis pose instead of adding noise to it.

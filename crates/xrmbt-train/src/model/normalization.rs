@@ -251,7 +251,7 @@ mod tests {
             window: 6,
             ..SynthesisConfig::regression()
         };
-        let net = SynthesisNet::new(&c, &device);
+        let net = SynthesisNet::new(&c, 0.0, &device);
         let mut rng = Rng::new(4);
         let mut draw = |n: usize, scale: f32| -> Vec<f32> {
             (0..n).map(|_| rng.normal() * scale + 0.3).collect()

@@ -20,14 +20,15 @@ pub struct SynthesisNet {
 }
 
 impl SynthesisNet {
-    pub fn new(c: &SynthesisConfig, device: &Device) -> Self {
+    /// `dropout`: the blocks' residual dropout while training (`--dropout`; 0 in older runs).
+    pub fn new(c: &SynthesisConfig, dropout: f64, device: &Device) -> Self {
         let d = c.latent;
         Self {
             input: LinearConfig::new(MOTION_DIM, d).init(device),
             sparse: LinearConfig::new(FEATURE_DIM, d).init(device),
             concat: LinearConfig::new(2 * d, d).init(device),
             blocks: (0..c.blocks)
-                .map(|_| MlpBlock::new(d, c.window, true, device))
+                .map(|_| MlpBlock::new(d, c.window, true, dropout, device))
                 .collect(),
             output: LinearConfig::new(d, MOTION_DIM).init(device),
         }
@@ -75,6 +76,50 @@ mod tests {
     use xrmbt_core::Rng;
     use xrmbt_nn::synthesis::Synthesis;
 
+    /// Dropout acts only while training: two training passes differ, the frozen network's
+    /// pass is the whole network's, which is what the export and the probe see.
+    #[test]
+    fn dropout_acts_while_training_and_not_once_frozen() {
+        let device = Device::flex().autodiff();
+        let c = SynthesisConfig {
+            latent: 32,
+            blocks: 2,
+            window: 8,
+            diffusion_steps: 1000,
+            sampling_steps: 1,
+            diffusion: false,
+            reference_head_height: None,
+        };
+        let net = SynthesisNet::new(&c, 0.3, &device);
+        let mut rng = Rng::new(2);
+        let mut input = |dim: usize| {
+            let v: Vec<f32> = (0..c.window * dim).map(|_| rng.normal()).collect();
+            Tensor::<3>::from_data(TensorData::new(v, [1, c.window, dim]), &device)
+        };
+        let (x, sp) = (input(MOTION_DIM), input(FEATURE_DIM));
+        let emb = SynthesisNet::embed_timesteps(&[0], c.latent, &device);
+        let pass = |n: &SynthesisNet| {
+            super::super::layers::values(n.forward(x.clone(), sp.clone(), emb.clone()))
+        };
+        let max_diff = |a: &[f32], b: &[f32]| {
+            a.iter()
+                .zip(b)
+                .map(|(p, q)| (p - q).abs())
+                .fold(0.0, f32::max)
+        };
+        assert!(
+            max_diff(&pass(&net), &pass(&net)) > 1e-3,
+            "dropout changed nothing"
+        );
+        let frozen = net.clone().freeze();
+        let whole = Synthesis::load(&c, &net.to_weights()).unwrap();
+        let mut out = vec![0.0; c.window * MOTION_DIM];
+        let x_cpu = super::super::layers::values(x.clone());
+        let sp_cpu = super::super::layers::values(sp.clone());
+        whole.denoise(&x_cpu, &sp_cpu, 0, &mut whole.scratch(), &mut out);
+        assert!(max_diff(&pass(&frozen), &out) < 1e-4);
+    }
+
     /// The CPU inference code reproduces burn's forward pass on the exported weights.
     #[test]
     fn cpu_inference_matches_the_training_forward() {
@@ -88,7 +133,7 @@ mod tests {
             diffusion: true,
             reference_head_height: None,
         };
-        let net = SynthesisNet::new(&c, &device);
+        let net = SynthesisNet::new(&c, 0.0, &device);
         let w = net.to_weights();
         assert_eq!(w.tensors.len(), Synthesis::parameter_shapes(&c).len());
         let cpu = Synthesis::load(&c, &w).unwrap();
