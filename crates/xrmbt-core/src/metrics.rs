@@ -105,6 +105,25 @@ fn position_error(pred: &[[Vec3; NUM_JOINTS]], gt: &[[Vec3; NUM_JOINTS]], joints
     (sum / (pred.len() * joints.len()) as f64) as f32
 }
 
+/// The summed position error (metres) of `joints` over the frames where `keep` holds, and how
+/// many joint-frames it sums: several clips' sums over their counts give the frame-weighted
+/// mean of a subset of frames (the ones where the depth saw the legs, say).
+pub fn position_error_sum(
+    pred: &[[Vec3; NUM_JOINTS]],
+    gt: &[[Vec3; NUM_JOINTS]],
+    joints: &[usize],
+    keep: &[bool],
+) -> (f64, usize) {
+    let (mut sum, mut count) = (0.0f64, 0usize);
+    for ((p, g), _) in pred.iter().zip(gt).zip(keep).filter(|(_, k)| **k) {
+        for &j in joints {
+            sum += (p[j] - g[j]).length() as f64;
+            count += 1;
+        }
+    }
+    (sum, count)
+}
+
 fn jitter(pos: &[[Vec3; NUM_JOINTS]], fps: f32) -> f32 {
     if pos.len() < 4 {
         return 0.0;
@@ -261,7 +280,7 @@ pub fn foot_metrics(
 
 /// The legs below the hips (knees, ankles, toe balls): the joints depth should track when the
 /// networks cannot.
-const LOWER_LEGS: [Joint; 6] = [
+pub const LOWER_LEGS: [Joint; 6] = [
     Joint::LKnee,
     Joint::RKnee,
     Joint::LAnkle,
@@ -353,6 +372,22 @@ mod tests {
 
     fn still(n: usize) -> Vec<[Vec3; NUM_JOINTS]> {
         vec![[Vec3::ZERO; NUM_JOINTS]; n]
+    }
+
+    #[test]
+    fn position_error_sum_counts_only_the_kept_frames() {
+        let gt = still(3);
+        let mut pred = still(3);
+        pred[0][4] = Vec3::new(0.0, 0.3, 0.0); // dropped
+        pred[1][4] = Vec3::new(0.1, 0.0, 0.0);
+        pred[2][20] = Vec3::new(0.0, 0.0, 0.2); // not a lower-body joint
+        let (sum, count) = position_error_sum(&pred, &gt, &LOWER_BODY, &[false, true, true]);
+        assert_eq!(count, 2 * LOWER_BODY.len());
+        assert!((sum - 0.1).abs() < 1e-6);
+        assert_eq!(
+            position_error_sum(&pred, &gt, &LOWER_BODY, &[false; 3]),
+            (0.0, 0)
+        );
     }
 
     #[test]

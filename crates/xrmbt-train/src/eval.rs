@@ -14,9 +14,12 @@ use xrmbt_core::feet::{FootLock, FootLockConfig};
 use xrmbt_core::glam::{Quat, Vec3};
 use xrmbt_core::ik::IkBaseline;
 use xrmbt_core::lead::{LegLead, LegLeadConfig};
-use xrmbt_core::metrics::{evaluate_sequence, foot_metrics, PointLabelScore, SequenceMetrics};
+use xrmbt_core::metrics::{
+    evaluate_sequence, foot_metrics, position_error_sum, PointLabelScore, SequenceMetrics,
+    LOWER_LEGS,
+};
 use xrmbt_core::points::{BodyFilter, NUM_CLASSES};
-use xrmbt_core::skeleton::{Pose, Skeleton, JOINT_NAMES, NUM_JOINTS};
+use xrmbt_core::skeleton::{Pose, Skeleton, JOINT_NAMES, LOWER_BODY, NUM_JOINTS};
 use xrmbt_core::Rng;
 use xrmbt_nn::model::load_networks_dir;
 use xrmbt_nn::pipeline::{FrameInput, Pipeline};
@@ -118,6 +121,79 @@ fn pc_loss(points: &[Vec3], vertices: &[Vec3]) -> f32 {
     total / points.len().max(1) as f32
 }
 
+/// The lower body's error over the frames whose depth points show the legs: at least so many
+/// points on a lower leg (knees, ankles, feet; the simulator's own labels), for each of these
+/// counts (0: every frame). Where the depth cannot see the legs, no network can read them
+/// from it.
+const LEGS_IN_VIEW_POINTS: [usize; 4] = [0, 1, 10, 25];
+
+/// Per count of [`LEGS_IN_VIEW_POINTS`]: the frames that show that many leg points, and per
+/// method the lower body's summed error and joint-frames over them.
+#[derive(Default)]
+struct LegsInView {
+    frames: [usize; LEGS_IN_VIEW_POINTS.len()],
+    errors: BTreeMap<String, [(f64, usize); LEGS_IN_VIEW_POINTS.len()]>,
+}
+
+impl LegsInView {
+    /// One clip: each frame's leg-point count, each method's and the truth's joint positions.
+    fn add_clip(
+        &mut self,
+        leg_points: &[usize],
+        methods: &[&str],
+        pred: &[Vec<[Vec3; NUM_JOINTS]>],
+        gt: &[[Vec3; NUM_JOINTS]],
+    ) {
+        for (k, &min) in LEGS_IN_VIEW_POINTS.iter().enumerate() {
+            let keep: Vec<bool> = leg_points.iter().map(|&c| c >= min).collect();
+            self.frames[k] += keep.iter().filter(|s| **s).count();
+            for (name, p) in methods.iter().zip(pred) {
+                let (sum, count) = position_error_sum(p, gt, &LOWER_BODY, &keep);
+                let e = &mut self.errors.entry(name.to_string()).or_default()[k];
+                e.0 += sum;
+                e.1 += count;
+            }
+        }
+    }
+
+    fn lower_pe_cm(&self, k: usize) -> BTreeMap<&str, f64> {
+        self.errors
+            .iter()
+            .map(|(name, e)| (name.as_str(), 100.0 * e[k].0 / e[k].1.max(1) as f64))
+            .collect()
+    }
+
+    fn json(&self) -> serde_json::Value {
+        let rows: Vec<_> = (0..LEGS_IN_VIEW_POINTS.len())
+            .map(|k| {
+                serde_json::json!({
+                    "min_leg_points": LEGS_IN_VIEW_POINTS[k],
+                    "frames": self.frames[k],
+                    "lower_pe_cm": self.lower_pe_cm(k),
+                })
+            })
+            .collect();
+        serde_json::Value::Array(rows)
+    }
+
+    fn print(&self) {
+        println!("lower body (cm, frame-weighted) where the depth shows the legs:");
+        for (k, min) in LEGS_IN_VIEW_POINTS.iter().enumerate() {
+            let rows: Vec<String> = self
+                .lower_pe_cm(k)
+                .iter()
+                .map(|(name, v)| format!("{name} {v:.2}"))
+                .collect();
+            let share = 100.0 * self.frames[k] as f32 / self.frames[0].max(1) as f32;
+            println!(
+                "  ≥ {min:>2} leg points: {:>6} frames ({share:5.1} %)  {}",
+                self.frames[k],
+                rows.join(", ")
+            );
+        }
+    }
+}
+
 pub fn eval(args: &[&str]) -> Result<()> {
     let weights = PathBuf::from(flag(args, "--weights").ok_or("eval needs --weights DIR")?);
     let mocap = PathBuf::from(flag(args, "--mocap").ok_or("eval needs --mocap DIR")?);
@@ -146,6 +222,9 @@ pub fn eval(args: &[&str]) -> Result<()> {
         return Err("--heights expects LO,HI (metres)".into());
     };
     let max_frames: usize = number(args, "--max-frames", usize::MAX)?;
+    // `--no-depth`: the sensor runs (the PC-loss and the legs-in-view frames are scored as
+    // usual) but the networks are given no points: what the depth is worth to them.
+    let withhold_depth = args.contains(&"--no-depth");
     let foot_lock = foot_lock_config(flag(args, "--foot-lock"))?;
     let depth_feet_setting = depth_feet_config(flag(args, "--depth-feet"))?;
     // `--split train|validation|test` (split.json) and/or `--subjects a,b`: the clips scored.
@@ -273,6 +352,7 @@ pub fn eval(args: &[&str]) -> Result<()> {
     // them (leg-frames).
     let mut label_score = PointLabelScore::default();
     let (mut feet_seen, mut leg_frames) = (0usize, 0usize);
+    let mut legs_in_view = LegsInView::default();
     let started = std::time::Instant::now();
     paths.retain(|p| p.exists() && scored(&label_for(p).subject));
     for path in &paths {
@@ -332,6 +412,7 @@ pub fn eval(args: &[&str]) -> Result<()> {
         let mut gt_poses: VecDeque<Pose> = VecDeque::new();
         let mut poses: Vec<VecDeque<Pose>> = vec![VecDeque::new(); methods.len()];
         let (mut gt_pos, mut gt_rot) = (Vec::with_capacity(n), Vec::with_capacity(n));
+        let mut leg_points = Vec::with_capacity(n);
         let mut skinned = Vec::new();
         // (The skin a PC-loss is scored on: a method's pose or the truth's.)
         let mut scored_skin = Vec::new();
@@ -341,6 +422,13 @@ pub fn eval(args: &[&str]) -> Result<()> {
             let d = devices.devices(&pose, Some(&mut rng));
             let tp = devices.three_point(&d);
             let sensed = sensor.simulate(&body, &skinned, &parts, &room, &d, &mut rng);
+            leg_points.push(
+                sensed
+                    .labels
+                    .iter()
+                    .filter(|&&l| LOWER_LEGS.iter().any(|j| j.index() == l as usize))
+                    .count(),
+            );
             gt_poses.push_back(pose);
             while gt_poses.len() > MAX_DEPTH_AGE + 1 {
                 gt_poses.pop_front();
@@ -363,9 +451,10 @@ pub fn eval(args: &[&str]) -> Result<()> {
             let mut outs: Vec<([Quat; NUM_JOINTS], Vec3)> = vec![(ik_local, ik_root)];
             outs.push((s.local, s.root));
             if let Some(p) = &mut full {
+                let network_depth = depth.filter(|_| !withhold_depth);
                 let x = p.step(&FrameInput {
                     three_point: tp,
-                    depth,
+                    depth: network_depth,
                 });
                 outs.push((x.local, x.root));
                 // The product's output: planted feet, hands on the controllers (in the
@@ -396,7 +485,7 @@ pub fn eval(args: &[&str]) -> Result<()> {
                     for e in &mut extras {
                         let y = e.step(&FrameInput {
                             three_point: tp,
-                            depth,
+                            depth: network_depth,
                         });
                         for (s, q) in sum.iter_mut().zip(y.local) {
                             *s += if s.dot(q) < 0.0 { -q } else { q };
@@ -439,6 +528,7 @@ pub fn eval(args: &[&str]) -> Result<()> {
         }
         let estimated = synth_only.size_estimate().size.height;
         height_errors.push(100.0 * (estimated - body.height).abs());
+        legs_in_view.add_clip(&leg_points, &methods, &pred_pos, &gt_pos);
         for (m, name) in methods.iter().enumerate() {
             let metrics = evaluate_sequence(&pred_pos[m], &gt_pos, &pred_rot[m], &gt_rot, clip.fps)
                 .map_err(|e| Error::content(path, format!("{name}: {e}")))?;
@@ -497,6 +587,7 @@ pub fn eval(args: &[&str]) -> Result<()> {
         "skeleton": flag(args, "--skeleton").unwrap_or("estimated"),
         "heights_m": [min_height, max_height],
         "sensor": sensor_name,
+        "depth_given": !withhold_depth,
         "foot_lock": format!("{foot_lock:?}"),
         "depth_feet": format!("{depth_feet_setting:?}"),
         "feet_seen": feet_seen as f32 / leg_frames.max(1) as f32,
@@ -521,6 +612,8 @@ pub fn eval(args: &[&str]) -> Result<()> {
             "lowest_foot_cm": gt.lowest_foot_cm,
             "pc_loss_cm": ground_truth_pc,
         },
+        // Where the depth saw the legs: the lower body's error over those frames only.
+        "legs_in_view": legs_in_view.json(),
         "methods": methods,
     });
     error::write_json(&out, &json)?;
@@ -542,6 +635,7 @@ pub fn eval(args: &[&str]) -> Result<()> {
             format!("; estimated height off by {mean_height_error:.2} cm")
         }
     );
+    legs_in_view.print();
     if label_score.frames > 0 {
         println!(
             "SPC point labels ({} depth frames): {:.1} % right; lower-leg points {:.1} % right \
