@@ -29,12 +29,12 @@ const USAGE: &str = "usage:
         [--minutes M] [--mpe-latent D] [--mpe-blocks N] [--spc-encoder 64,128,256]
         [--spc-decoder 128,64] [--spc-feature F] [--pos-weight 0.01] [--ce-weight 0.1] [--spc-weight 0.01]
         [--lr 3e-4] [--lr-schedule constant|cosine] [--seed S] [--normalize on|off] [--ik-legs] [--label-centroids]
-        [--balance 0..1] [--synthesis-noise S] [--pc-weight W] [--ema D]
+        [--balance 0..1] [--synthesis-noise S] [--legs-in-view-share Q] [--pc-weight W] [--ema D]
         [--init WEIGHTS_DIR] [--unlabeled RECORDINGS_DIR] [--unlabeled-batch N]
         [--unlabeled-loss spc|pc] [--depth-delay FRAMES] [--backend flex|wgpu]
                                                SPC + MPE on the frozen synthesis (resumes RUN)
   xrmbt eval --weights DIR --mocap DIR --out results.json [--action-table] [--joint-table] [--split train|validation|test] [--subjects a,b]
-        [--max-frames N] [--seed S] [--residual-smoothing A] [--sensor default|quest3] [--hand-cutout M]
+        [--max-frames N] [--seed S] [--no-depth] [--residual-smoothing A] [--sensor default|quest3] [--hand-cutout M]
         [--body-radius M (default: the SPC's)] [--depth-feet off|name=value,…] [--foot-lock name=value,…] [--leg-lead FRAMES[,SMOOTHING]]
                                                IK baseline, AGRoL and XR-MBT on simulated headsets
   xrmbt track SEQUENCE_DIR --out FILE.json [--weights DIR] [--no-depth]

@@ -62,6 +62,10 @@ pub struct LossWeights {
     pub pos_lower: f32,
 }
 
+/// A training window shows the legs when its last frame has this many depth points on a lower
+/// leg (as `xrmbt eval`'s legs-in-view rows count them).
+pub const LEGS_IN_VIEW_POINTS: usize = 10;
+
 #[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct SpcMpeRun {
     pub spc: SpcConfig,
@@ -89,6 +93,12 @@ pub struct SpcMpeRun {
     /// smaller than on new people; 0: none).
     #[serde(default)]
     pub synthesis_noise: f32,
+    /// `--legs-in-view-share Q`: this share of each batch's windows is drawn from those whose
+    /// last frame has at least [`LEGS_IN_VIEW_POINTS`] depth points on a lower leg (3 % of
+    /// the training frames: the MPE otherwise rarely learns from depth that shows the legs);
+    /// 0: every window as the sampler draws it.
+    #[serde(default)]
+    pub legs_in_view_share: f32,
     /// `--normalize on`: standardise SPC's 3-point input and the MPE's measured part and
     /// synthesis pose ([`DepthNormalization`], folded in at export).
     #[serde(default)]
@@ -538,7 +548,7 @@ pub fn train(args: &[&str]) -> Result<()> {
     while state.step < run.iterations {
         let mut rng = step_rng(run.seed, state.step);
         let picks: Vec<usize> = (0..run.batch)
-            .map(|_| data.sampler.draw(&mut rng))
+            .map(|_| data.draw(run.legs_in_view_share, &mut rng))
             .collect();
         let batch = data.train.depth_batch(&picks, w);
         let mut y = synthesis_samples(&data.synthesis, &batch, &mut rng);
@@ -695,6 +705,7 @@ fn configure(args: &[&str], out: &Path) -> Result<SpcMpeRun> {
             ema: number(args, "--ema", 0.0)?,
             balance: number(args, "--balance", 0.0)?,
             synthesis_noise: number(args, "--synthesis-noise", 0.0)?,
+            legs_in_view_share: number(args, "--legs-in-view-share", 0.0)?,
             label_balance: number(args, "--label-balance", 0.0)?,
             cosine: cosine_schedule(args)?,
             normalize: normalize_flag(args)?,
@@ -734,6 +745,13 @@ fn configure(args: &[&str], out: &Path) -> Result<SpcMpeRun> {
         return Err("--batch must be ≥ 1 and --lr positive".into());
     }
     WindowSampler::check_balance(run.balance)?;
+    if !(0.0..=1.0).contains(&run.legs_in_view_share) {
+        return Err(format!(
+            "--legs-in-view-share {}: expected a share from 0 to 1",
+            run.legs_in_view_share
+        )
+        .into());
+    }
     if run.unlabeled.is_some() && run.unlabeled_batch == 0 {
         return Err("--unlabeled-batch must be ≥ 1".into());
     }
@@ -759,6 +777,8 @@ struct SpcMpeData {
     train: Split,
     val: Split,
     sampler: WindowSampler,
+    /// The training windows whose last frame shows the legs (`--legs-in-view-share`).
+    legs_in_view: Vec<usize>,
     /// Up to 64 validation windows spread over the split.
     val_starts: Vec<usize>,
     /// 64 training windows spread over the split, scored like the validation ones (the
@@ -858,6 +878,22 @@ impl SpcMpeData {
             .map_err(|e| Error::content(&run.data, e))?;
         let val_starts = spread(&val.window_starts(w), 64);
         let train_windows = train.window_starts(w);
+        let legs_in_view = if run.legs_in_view_share > 0.0 {
+            let v = train.legs_in_view(&train_windows, w, LEGS_IN_VIEW_POINTS);
+            eprintln!(
+                "{} of {} training windows show the legs (≥ {LEGS_IN_VIEW_POINTS} points); {:.0} % \
+                 of each batch is drawn from them",
+                v.len(),
+                train_windows.len(),
+                100.0 * run.legs_in_view_share
+            );
+            if v.is_empty() {
+                return Err("--legs-in-view-share: no training window shows the legs".into());
+            }
+            v
+        } else {
+            Vec::new()
+        };
         let train_starts = spread(&train_windows, 64);
         if val_starts.is_empty() {
             let data = run.data.display();
@@ -908,6 +944,7 @@ impl SpcMpeData {
             train,
             val,
             sampler,
+            legs_in_view,
             val_starts,
             train_starts,
             surface: pc_surface(run)?,
@@ -915,6 +952,16 @@ impl SpcMpeData {
             label_weights,
             unlabeled,
         })
+    }
+
+    /// One training window: with probability `legs_share` one that shows the legs, else the
+    /// sampler's (a share of 0 draws nothing more, so older runs draw what they drew).
+    fn draw(&self, legs_share: f32, rng: &mut Rng) -> usize {
+        if legs_share > 0.0 && rng.range(0.0, 1.0) < legs_share {
+            self.legs_in_view[rng.below(self.legs_in_view.len())]
+        } else {
+            self.sampler.draw(rng)
+        }
     }
 
     fn setup<'a>(&'a self, run: &'a SpcMpeRun) -> TermsSetup<'a> {

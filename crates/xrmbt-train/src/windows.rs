@@ -10,6 +10,7 @@ use xrmbt_core::features::{
 use xrmbt_core::glam::{Quat, Vec3};
 use xrmbt_core::heading::HeadingFrame;
 use xrmbt_core::ik::{leg_features, IkBaseline, LEG_FEATURE_DIM};
+use xrmbt_core::metrics::LOWER_LEGS;
 use xrmbt_core::points::NUM_POINTS;
 use xrmbt_core::proportions::{standing_head_height, ProportionMap, SizeEstimator};
 use xrmbt_core::rotation::{quat_from_6d, quat_to_6d};
@@ -314,6 +315,27 @@ impl Split {
         }
     }
 
+    /// How many of frame `i`'s depth points lie on a lower leg (knees, ankles, feet).
+    pub fn leg_points(&self, i: usize) -> usize {
+        let f = self.frame(i);
+        let (lab, cnt) = (offset_of("labels"), offset_of("num_points"));
+        let n = (f[cnt].max(0.0) as usize).min(NUM_POINTS);
+        f[lab..lab + n]
+            .iter()
+            .filter(|&&l| LOWER_LEGS.iter().any(|j| j.index() == l as usize))
+            .count()
+    }
+
+    /// The starts among `starts` of the windows of `w` frames whose last frame (the one the
+    /// networks pose) has at least `min_points` depth points on a lower leg.
+    pub fn legs_in_view(&self, starts: &[usize], w: usize, min_points: usize) -> Vec<usize> {
+        starts
+            .iter()
+            .copied()
+            .filter(|&s| self.leg_points(s + w - 1) >= min_points)
+            .collect()
+    }
+
     /// All window start frames for windows of `w` frames (sequences shorter than `w` are skipped).
     pub fn window_starts(&self, w: usize) -> Vec<usize> {
         self.ranges
@@ -595,5 +617,58 @@ mod tests {
             assert!((s - want).abs() < 1e-5, "feature {i}: {s} against {want}");
         }
         assert_eq!(scaled.motion, b.motion);
+    }
+
+    /// A frame's leg points are the lower-leg labels its depth batch one-hot encodes, and the
+    /// legs-in-view windows are those whose last frame has enough of them (a kick, so that the
+    /// headset sees a leg; a walk looking ahead shows none).
+    #[test]
+    fn leg_points_are_the_depth_batchs_lower_leg_labels() {
+        let (Some(wheel), Some(mocap)) = (
+            xrmbt_sim::anny::find_wheel(),
+            xrmbt_sim::motion::shared_mocap_dir(),
+        ) else {
+            eprintln!("SKIPPED: needs ../shared/data/mocap and the Anny wheel");
+            return;
+        };
+        let clip = xrmbt_sim::load_clip(&mocap.join("deepmimic/humanoid3d_kick.txt")).unwrap();
+        let mut model = BodyModel::load(&wheel).unwrap();
+        let seq = simulate_sequence(
+            &clip,
+            &mut model,
+            &BodyShape::AVERAGE,
+            &Default::default(),
+            &Default::default(),
+            &mut Rng::new(1),
+        )
+        .unwrap();
+        let path = std::env::temp_dir().join(format!("xrmbt-legs-{}.bin", std::process::id()));
+        write_split(&path, vec![seq]).unwrap();
+        let split = Split::open(&path).unwrap();
+        std::fs::remove_file(&path).ok();
+        let w = 20;
+        let starts = split.window_starts(w);
+        let legs: Vec<usize> = LOWER_LEGS.iter().map(|j| j.index()).collect();
+        let mut seen = 0;
+        for &start in &starts {
+            let d = split.depth_batch(&[start], w);
+            let row = w - 1;
+            let one_hot_legs = (0..NUM_POINTS)
+                .filter(|i| {
+                    let c = &d.one_hot[(row * NUM_POINTS + i) * NUM_CLASSES..][..NUM_CLASSES];
+                    legs.iter().any(|&l| c[l] == 1.0)
+                })
+                .count();
+            assert_eq!(
+                split.leg_points(start + w - 1),
+                one_hot_legs,
+                "window at {start}"
+            );
+            seen += one_hot_legs;
+        }
+        assert!(seen > 0, "the kick's depth never shows a leg");
+        let shown = split.legs_in_view(&starts, w, 1);
+        assert!(!shown.is_empty() && shown.len() < starts.len());
+        assert!(shown.iter().all(|&s| split.leg_points(s + w - 1) >= 1));
     }
 }
