@@ -197,7 +197,7 @@ random body; \`--split FILE\` takes another split.
 | wrist → grip | 8 cm along the hand, 1 cm down; grip −Z along the fingers | palm centre of a Touch controller held in the fist |
 | device noise | 2 mm, 0.5° per axis | inside-out tracking jitter (order of magnitude) |
 | depth image | 160 × 160 | Meta describes Quest 3's depth map as coarse; WebXR pages get a downsampled buffer |
-| depth field of view | 110° × 96° | about the Quest 3 display's; WebXR aligns depth with the view |
+| depth field of view | 110° × 96° | about the Quest 3 display's; WebXR aligns depth with the view. With the head level, feet show only from about 1.4 m ahead: a lower leg is among the points in 15 % of the validation frames and 7 % of the test frames (`docs/RESULTS.md`, twenty-second round) |
 | depth range | 0.1–4 m | Meta advises using the depth map out to 4 m |
 | tilt | 0 | WebXR depth is aligned with the view |
 | point noise, outliers | σ 2 cm; 2 % at σ 20 cm | XR-MBT paper |
