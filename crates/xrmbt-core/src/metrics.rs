@@ -96,13 +96,8 @@ impl std::fmt::Display for MetricsError {
 impl std::error::Error for MetricsError {}
 
 fn position_error(pred: &[[Vec3; NUM_JOINTS]], gt: &[[Vec3; NUM_JOINTS]], joints: &[usize]) -> f32 {
-    let mut sum = 0.0f64;
-    for (p, g) in pred.iter().zip(gt) {
-        for &j in joints {
-            sum += (p[j] - g[j]).length() as f64;
-        }
-    }
-    (sum / (pred.len() * joints.len()) as f64) as f32
+    let (sum, count) = position_error_sum(pred, gt, joints, &vec![true; pred.len()]);
+    (sum / count.max(1) as f64) as f32
 }
 
 /// The summed position error (metres) of `joints` over the frames where `keep` holds, and how
@@ -289,6 +284,11 @@ pub const LOWER_LEGS: [Joint; 6] = [
     Joint::RFoot,
 ];
 
+/// Whether a point label (a joint's index, or background) is one of [`LOWER_LEGS`].
+pub fn is_lower_leg(label: usize) -> bool {
+    LOWER_LEGS.iter().any(|j| j.index() == label)
+}
+
 /// Shares of the true lower-leg points by what they were labelled as (they sum to 1).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct LegConfusion {
@@ -323,7 +323,7 @@ impl PointLabelScore {
             let hit = best == Some(*t as usize);
             self.points += 1;
             self.correct += hit as usize;
-            if LOWER_LEGS.iter().any(|j| j.index() == *t as usize) {
+            if is_lower_leg(*t as usize) {
                 self.leg_points += 1;
                 self.leg_correct += hit as usize;
                 if let Some(b) = best.filter(|b| *b < self.leg_labelled_as.len()) {

@@ -15,8 +15,8 @@ use xrmbt_core::glam::{Quat, Vec3};
 use xrmbt_core::ik::IkBaseline;
 use xrmbt_core::lead::{LegLead, LegLeadConfig};
 use xrmbt_core::metrics::{
-    evaluate_sequence, foot_metrics, position_error_sum, PointLabelScore, SequenceMetrics,
-    LOWER_LEGS,
+    evaluate_sequence, foot_metrics, is_lower_leg, position_error_sum, PointLabelScore,
+    SequenceMetrics,
 };
 use xrmbt_core::points::{BodyFilter, NUM_CLASSES};
 use xrmbt_core::skeleton::{Pose, Skeleton, JOINT_NAMES, LOWER_BODY, NUM_JOINTS};
@@ -426,7 +426,7 @@ pub fn eval(args: &[&str]) -> Result<()> {
                 sensed
                     .labels
                     .iter()
-                    .filter(|&&l| LOWER_LEGS.iter().any(|j| j.index() == l as usize))
+                    .filter(|&&l| is_lower_leg(l as usize))
                     .count(),
             );
             gt_poses.push_back(pose);

@@ -64,7 +64,7 @@ pub struct LossWeights {
 
 /// A training window shows the legs when its last frame has this many depth points on a lower
 /// leg (as `xrmbt eval`'s legs-in-view rows count them).
-pub const LEGS_IN_VIEW_POINTS: usize = 10;
+pub const LEGS_IN_VIEW_MIN_POINTS: usize = 10;
 
 #[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct SpcMpeRun {
@@ -94,7 +94,7 @@ pub struct SpcMpeRun {
     #[serde(default)]
     pub synthesis_noise: f32,
     /// `--legs-in-view-share Q`: this share of each batch's windows is drawn from those whose
-    /// last frame has at least [`LEGS_IN_VIEW_POINTS`] depth points on a lower leg (3 % of
+    /// last frame has at least [`LEGS_IN_VIEW_MIN_POINTS`] depth points on a lower leg (3 % of
     /// the training frames: the MPE otherwise rarely learns from depth that shows the legs);
     /// 0: every window as the sampler draws it.
     #[serde(default)]
@@ -879,9 +879,9 @@ impl SpcMpeData {
         let val_starts = spread(&val.window_starts(w), 64);
         let train_windows = train.window_starts(w);
         let legs_in_view = if run.legs_in_view_share > 0.0 {
-            let v = train.legs_in_view(&train_windows, w, LEGS_IN_VIEW_POINTS);
+            let v = train.legs_in_view(&train_windows, w, LEGS_IN_VIEW_MIN_POINTS);
             eprintln!(
-                "{} of {} training windows show the legs (≥ {LEGS_IN_VIEW_POINTS} points); {:.0} % \
+                "{} of {} training windows show the legs (≥ {LEGS_IN_VIEW_MIN_POINTS} points); {:.0} % \
                  of each batch is drawn from them",
                 v.len(),
                 train_windows.len(),

@@ -10,7 +10,7 @@ use xrmbt_core::features::{
 use xrmbt_core::glam::{Quat, Vec3};
 use xrmbt_core::heading::HeadingFrame;
 use xrmbt_core::ik::{leg_features, IkBaseline, LEG_FEATURE_DIM};
-use xrmbt_core::metrics::LOWER_LEGS;
+use xrmbt_core::metrics::is_lower_leg;
 use xrmbt_core::points::NUM_POINTS;
 use xrmbt_core::proportions::{standing_head_height, ProportionMap, SizeEstimator};
 use xrmbt_core::rotation::{quat_from_6d, quat_to_6d};
@@ -322,7 +322,7 @@ impl Split {
         let n = (f[cnt].max(0.0) as usize).min(NUM_POINTS);
         f[lab..lab + n]
             .iter()
-            .filter(|&&l| LOWER_LEGS.iter().any(|j| j.index() == l as usize))
+            .filter(|&&l| is_lower_leg(l as usize))
             .count()
     }
 
@@ -648,7 +648,6 @@ mod tests {
         std::fs::remove_file(&path).ok();
         let w = 20;
         let starts = split.window_starts(w);
-        let legs: Vec<usize> = LOWER_LEGS.iter().map(|j| j.index()).collect();
         let mut seen = 0;
         for &start in &starts {
             let d = split.depth_batch(&[start], w);
@@ -656,7 +655,7 @@ mod tests {
             let one_hot_legs = (0..NUM_POINTS)
                 .filter(|i| {
                     let c = &d.one_hot[(row * NUM_POINTS + i) * NUM_CLASSES..][..NUM_CLASSES];
-                    legs.iter().any(|&l| c[l] == 1.0)
+                    (0..NUM_CLASSES).any(|l| c[l] == 1.0 && is_lower_leg(l))
                 })
                 .count();
             assert_eq!(
