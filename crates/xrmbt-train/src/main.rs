@@ -34,7 +34,7 @@ const USAGE: &str = "usage:
         [--unlabeled-loss spc|pc] [--depth-delay FRAMES] [--backend flex|wgpu]
                                                SPC + MPE on the frozen synthesis (resumes RUN)
   xrmbt eval --weights DIR --mocap DIR --out results.json [--action-table] [--joint-table] [--split train|validation|test] [--subjects a,b]
-        [--max-frames N] [--seed S] [--no-depth] [--residual-smoothing A] [--sensor default|quest3] [--hand-cutout M]
+        [--max-frames N] [--seed S] [--no-depth] [--mirror-tta] [--residual-smoothing A] [--sensor default|quest3] [--hand-cutout M]
         [--body-radius M (default: the SPC's)] [--depth-feet off|name=value,…] [--foot-lock name=value,…] [--leg-lead FRAMES[,SMOOTHING]]
                                                IK baseline, AGRoL and XR-MBT on simulated headsets
   xrmbt track SEQUENCE_DIR --out FILE.json [--weights DIR] [--no-depth]
