@@ -107,9 +107,16 @@ function footLockOption(footLock = {}, where = 'options.footLock') {
   return { enabled, armsCue };
 }
 
-function configured(tracker, size, footLock) {
+/** `options.mirrorTwin` (or `setMirrorTwin`'s argument) checked: a boolean, false unless given. */
+function mirrorTwinOption(on = false, where = 'options.mirrorTwin') {
+  if (typeof on !== 'boolean') throw new Error(`xr-mbt: ${where} is ${show(on)}, expected true or false`);
+  return on;
+}
+
+function configured(tracker, size, footLock, mirrorTwin) {
   if (size) tracker.setBodySize(size);
   tracker.setFootLock(footLock);
+  if (mirrorTwin) tracker.setMirrorTwin(true);
   return tracker;
 }
 
@@ -121,6 +128,7 @@ export async function createBodyTracker(options = {}) {
   const { backend = 'auto', model = DEFAULT_MODEL, seed = 1, depth = true } = options;
   const size = bodySizeOption(options);
   const footLock = footLockOption(options.footLock);
+  const mirrorTwin = mirrorTwinOption(options.mirrorTwin);
   if (!['auto', 'webgpu', 'cpu'].includes(backend)) {
     throw new Error(`xr-mbt: options.backend is '${show(backend)}', expected 'auto', 'webgpu' or 'cpu'`);
   }
@@ -150,7 +158,7 @@ export async function createBodyTracker(options = {}) {
       try {
         // Takes ownership of the files.
         const tracker = await createWebGpuTracker(await load(), depth, seed);
-        return configured(new BodyTracker(wasm, tracker, 'webgpu', null), size, footLock);
+        return configured(new BodyTracker(wasm, tracker, 'webgpu', null), size, footLock, mirrorTwin);
       } catch (e) {
         const message = `xr-mbt: the WebGPU backend could not start: ${e.message ?? e}`;
         if (backend === 'webgpu') throw new Error(message);
@@ -164,7 +172,7 @@ export async function createBodyTracker(options = {}) {
   }
   const files = await load();
   try {
-    return configured(new BodyTracker(wasm, new WasmTracker(files, depth, seed), 'cpu', fallbackReason), size, footLock);
+    return configured(new BodyTracker(wasm, new WasmTracker(files, depth, seed), 'cpu', fallbackReason), size, footLock, mirrorTwin);
   } catch (e) {
     throw new Error(`xr-mbt: could not load the model from ${dir}: ${e.message ?? e}`);
   } finally {
@@ -572,6 +580,18 @@ class BodyTracker {
     if (this.#disposed) throw new Error('xr-mbt: the tracker was disposed');
     const { enabled, armsCue } = footLockOption(footLock, 'setFootLock');
     this.#whenIdle(() => this.#tracker.setFootLock(enabled, armsCue));
+  }
+
+  /**
+   * From the next frame, also run the networks on the mirrored user and average the two
+   * poses: more accurate (test MPJPE 8.48 → 8.22 cm, lower body 14.54 → 13.93 in
+   * docs/RESULTS.md), but every network runs twice (on the CPU, on either backend: about
+   * 1.3 ms more per frame in wasm). Off by default.
+   */
+  setMirrorTwin(on) {
+    if (this.#disposed) throw new Error('xr-mbt: the tracker was disposed');
+    const value = mirrorTwinOption(on, 'setMirrorTwin');
+    this.#whenIdle(() => this.#tracker.setMirrorTwin(value));
   }
 
   /** The user's size as the last frame was posed on it: `{ height, armSpan, confidence,

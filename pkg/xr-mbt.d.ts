@@ -141,6 +141,9 @@ export interface TrackerOptions {
   armSpan?: number;
   /** Planted feet (default: both true); see `BodyTracker.setFootLock`. */
   footLock?: FootLockOptions;
+  /** true: also run the networks on the mirrored user and average the two poses (default
+   * false); see `BodyTracker.setMirrorTwin`. */
+  mirrorTwin?: boolean;
 }
 
 export interface FootLockOptions {
@@ -192,6 +195,10 @@ export interface BodyTracker {
   calibrate(seconds?: number): void;
   /** Planted feet from the next frame (omitted fields: true). Throws on a non-boolean. */
   setFootLock(footLock: FootLockOptions): void;
+  /** From the next frame, also run the networks on the mirrored user and average the two
+   * poses: more accurate, every network run twice (about +1.3 ms a frame in wasm). Throws on
+   * a non-boolean. */
+  setMirrorTwin(on: boolean): void;
   /** The size the last frame was posed on (null on WebGPU before the first frame is back). */
   readonly bodySize: BodySize | null;
   /** The skeleton the last frame was posed on: 22 × (x, y, z) rest offsets. */

@@ -210,6 +210,39 @@ test('planted feet can be turned off, or told not to read the arms', async () =>
   tracker.dispose();
 });
 
+test('the mirror twin changes the pose, keeps it valid, and can be turned off again', async () => {
+  const walking = (k) => frame(k / 60, {
+    head: pose([0.3 * Math.sin(k / 20), 1.62, -k * 0.01], [-0.1, 0.05, 0, 0.99]),
+    left: pose([-0.25, 1.0 + 0.05 * Math.sin(k / 10), -0.2 - k * 0.01]),
+    right: pose([0.27, 1.02, -0.25 - k * 0.01]),
+  });
+  const run = async (options, change) => {
+    const tracker = await createBodyTracker({ backend: 'cpu', ...options });
+    const rotations = [];
+    for (let k = 0; k < 60; k++) {
+      if (k === 30 && change !== undefined) tracker.setMirrorTwin(change);
+      const body = tracker.track(walking(k));
+      assert.ok(finite(body), `frame ${k}`);
+      rotations.push(Array.from(body.rotations));
+    }
+    tracker.dispose();
+    return rotations;
+  };
+  const plain = await run({});
+  const twin = await run({ mirrorTwin: true });
+  assert.notDeepEqual(twin[40], plain[40], 'the twin changes the pose');
+  assert.deepEqual(await run({}, false), plain, 'setMirrorTwin(false) on a plain tracker changes nothing');
+  const later = await run({}, true);
+  assert.deepEqual(later.slice(0, 30), plain.slice(0, 30), 'before setMirrorTwin(true) the pose is the plain one');
+  assert.notDeepEqual(later[40], plain[40], 'after it, the twin takes part');
+  const tracker = await createBodyTracker({ backend: 'cpu' });
+  for (const bad of [null, 1, 'on', {}]) {
+    assert.throws(() => tracker.setMirrorTwin(bad), /xr-mbt: setMirrorTwin/, JSON.stringify(bad));
+    await assert.rejects(createBodyTracker({ backend: 'cpu', mirrorTwin: bad }), /xr-mbt: options\.mirrorTwin/);
+  }
+  tracker.dispose();
+});
+
 test("the avatar takes the user's size: estimated from the headset, set, or calibrated", async () => {
   const tracker = await createBodyTracker({ backend: 'cpu' });
   const standing = (time, y) => frame(time, {

@@ -73,6 +73,21 @@ impl ThreePoint {
     pub fn points(&self) -> [RigidPose; 3] {
         [self.head, self.left, self.right]
     }
+
+    /// The 3 points of the mirrored user (x → −x): the left hand where the right one was.
+    pub fn mirrored(&self) -> ThreePoint {
+        let m = |p: &RigidPose| {
+            RigidPose::new(
+                Vec3::new(-p.position.x, p.position.y, p.position.z),
+                crate::rotation::mirror_quat_x(p.rotation),
+            )
+        };
+        ThreePoint {
+            head: m(&self.head),
+            left: m(&self.right),
+            right: m(&self.left),
+        }
+    }
 }
 
 /// Features of frame t from frames t−1 and t, expressed in `frame`.
@@ -99,6 +114,27 @@ pub fn three_point_features(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The mirrored user's left hand is where the right one was; mirroring twice gives the 3
+    /// points back.
+    #[test]
+    fn mirroring_the_three_points_swaps_the_hands_and_twice_is_identity() {
+        let pose = |x: f32| RigidPose::new(Vec3::new(x, 1.0, -0.5), Quat::from_rotation_y(x));
+        let tp = ThreePoint {
+            head: pose(0.1),
+            left: pose(-0.3),
+            right: pose(0.4),
+        };
+        let m = tp.mirrored();
+        assert_eq!(m.left.position.x, -0.4);
+        assert_eq!(m.right.position.x, 0.3);
+        assert_eq!(m.head.position.x, -0.1);
+        let back = m.mirrored();
+        for (a, b) in back.points().iter().zip(tp.points()) {
+            assert!((a.position - b.position).length() < 1e-6);
+            assert!(a.rotation.dot(b.rotation).abs() > 1.0 - 1e-6);
+        }
+    }
 
     fn sample(yaw: f32, shift: Vec3) -> (ThreePoint, ThreePoint) {
         let turn = Quat::from_rotation_y(yaw);

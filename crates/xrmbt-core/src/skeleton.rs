@@ -244,6 +244,19 @@ pub fn mirror_local_rotations(local: &[Quat; NUM_JOINTS]) -> [Quat; NUM_JOINTS] 
     std::array::from_fn(|j| crate::rotation::mirror_quat_x(local[MIRROR[j]]))
 }
 
+/// A pose averaged, joint by joint, with the pose of the mirrored user mirrored back (signs
+/// aligned, normalised): two estimates of one pose from two views of the same input.
+pub fn mean_with_mirrored(
+    local: &[Quat; NUM_JOINTS],
+    mirrored: &[Quat; NUM_JOINTS],
+) -> [Quat; NUM_JOINTS] {
+    let back = mirror_local_rotations(mirrored);
+    std::array::from_fn(|j| {
+        let (a, b) = (local[j], back[j]);
+        (a + if a.dot(b) < 0.0 { -b } else { b }).normalize()
+    })
+}
+
 pub fn joint_index(name: &str) -> Option<usize> {
     JOINT_NAMES.iter().position(|n| *n == name)
 }
@@ -252,6 +265,42 @@ pub fn joint_index(name: &str) -> Option<usize> {
 mod tests {
     use super::*;
     use std::f32::consts::FRAC_PI_2;
+
+    /// A pose averaged with its exact mirror twin is itself; with another pose, the average
+    /// lies halfway between the pose and that pose mirrored back.
+    #[test]
+    fn mean_with_mirrored_of_an_agreeing_twin_is_the_pose() {
+        let mut rng = crate::Rng::new(3);
+        let mut random_pose = || -> [Quat; NUM_JOINTS] {
+            std::array::from_fn(|_| {
+                Quat::from_euler(
+                    glam::EulerRot::YXZ,
+                    rng.range(-0.5, 0.5),
+                    rng.range(-0.5, 0.5),
+                    rng.range(-0.5, 0.5),
+                )
+            })
+        };
+        let local = random_pose();
+        let mean = mean_with_mirrored(&local, &mirror_local_rotations(&local));
+        for j in 0..NUM_JOINTS {
+            // (f32 acos near 1 resolves about 3e-4 rad: compare the dot product.)
+            assert!(mean[j].dot(local[j]).abs() > 1.0 - 1e-6, "joint {j}");
+        }
+        let other = random_pose();
+        let mean = mean_with_mirrored(&local, &other);
+        let back = mirror_local_rotations(&other);
+        for j in 0..NUM_JOINTS {
+            let (a, b) = (
+                mean[j].angle_between(local[j]),
+                mean[j].angle_between(back[j]),
+            );
+            assert!(
+                a > 0.01 && (a - b).abs() < 1e-3,
+                "joint {j}: {a} against {b}"
+            );
+        }
+    }
 
     #[test]
     fn parents_precede_children_and_mirror_is_an_involution() {

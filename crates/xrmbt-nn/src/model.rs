@@ -13,6 +13,7 @@ use xrmbt_core::proportions::{BodySize, ProportionMap};
 use xrmbt_core::NUM_JOINTS;
 
 /// The networks of a model. Without SPC + MPE the pipeline is AGRoL (3-point only).
+#[derive(Clone)]
 pub struct Networks {
     pub synthesis: Synthesis,
     pub spc: Option<Spc>,

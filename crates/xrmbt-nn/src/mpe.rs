@@ -6,6 +6,7 @@ use crate::cpu;
 use crate::layers::{Linear, MlpBlock};
 use crate::weights::{Weights, WeightsError};
 
+#[derive(Clone)]
 pub struct Mpe {
     pub config: MpeConfig,
     pub(crate) input: Linear,

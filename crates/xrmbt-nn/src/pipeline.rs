@@ -19,7 +19,7 @@ use xrmbt_core::lead::LegLead;
 use xrmbt_core::points::{label_centroids, NUM_POINTS};
 use xrmbt_core::proportions::{standing_head_height, BodySize, SizeEstimate, SizeEstimator};
 use xrmbt_core::rotation::quat_from_6d;
-use xrmbt_core::skeleton::{Skeleton, NUM_JOINTS};
+use xrmbt_core::skeleton::{mean_with_mirrored, Skeleton, NUM_JOINTS};
 use xrmbt_core::{Rng, MODEL_RATE_HZ};
 
 /// One frame in: the 3-point joint poses (after the device → joint offsets) and, when the
@@ -220,6 +220,11 @@ pub struct Pipeline {
     /// The newest frame's point labels `[P × 23]`: the SPC's logits, softmaxed once decoded.
     labels: Vec<f32>,
     zero_global: Vec<f32>,
+    /// [`set_mirror_twin`](Self::set_mirror_twin): a second pipeline fed the mirrored user,
+    /// its pose mirrored back and averaged with this one's before the feet and hands; and the
+    /// mirrored depth points it is given (reused).
+    twin: Option<Box<Pipeline>>,
+    mirrored_points: Vec<Vec3>,
 }
 
 impl Pipeline {
@@ -301,6 +306,8 @@ impl Pipeline {
             labels_valid: false,
             clock: None,
             timings: StageTimes::default(),
+            twin: None,
+            mirrored_points: Vec::with_capacity(NUM_POINTS),
         };
         // SPC of a frame without depth (all-zero points), as in training.
         if let (Some(spc), Some(s)) = (&p.nets.spc, &mut p.spc_scratch) {
@@ -343,8 +350,55 @@ impl Pipeline {
         self.nets.body_filter()
     }
 
+    /// Also run the networks on the mirrored user (x → −x, left and right swapped) and average
+    /// the two poses: validation MPJPE 8.13 → 7.96 cm, test lower body 14.54 → 13.93
+    /// (`docs/RESULTS.md`, twenty-second round), for a second pass of every network. Off by
+    /// default. The twin runs on the CPU on either backend. Turning it on starts its session
+    /// afresh.
+    pub fn set_mirror_twin(&mut self, on: bool) {
+        self.twin = on.then(|| {
+            let mut twin = Pipeline::new(self.nets.clone(), self.skeleton.mirrored(), self.seed);
+            // It gives its networks' pose only: the feet and hands are placed on the average.
+            twin.estimate_size = false;
+            twin.plant_feet = false;
+            twin.follow_seen_feet = false;
+            twin.align_hands = false;
+            Box::new(twin)
+        });
+    }
+
+    pub fn mirror_twin(&self) -> bool {
+        self.twin.is_some()
+    }
+
+    /// The twin's pose for the mirror of `input`, on the mirror of this frame's skeleton and
+    /// with this pipeline's filters; `None` without a twin.
+    fn step_twin(&mut self, input: &FrameInput) -> Option<[Quat; NUM_JOINTS]> {
+        let twin = self.twin.as_mut()?;
+        twin.skeleton = self.skeleton.mirrored();
+        twin.residual_smoothing = self.residual_smoothing;
+        twin.output_smoothing = self.output_smoothing;
+        twin.leg_lead.config = self.leg_lead.config;
+        twin.one_euro = self.one_euro;
+        let flip = |p: Vec3| Vec3::new(-p.x, p.y, p.z);
+        let depth = input.depth.map(|(points, sensor)| {
+            self.mirrored_points.clear();
+            self.mirrored_points
+                .extend(points.iter().copied().map(flip));
+            (&self.mirrored_points[..], flip(sensor))
+        });
+        let out = twin.step(&FrameInput {
+            three_point: input.three_point.mirrored(),
+            depth,
+        });
+        Some(out.local)
+    }
+
     /// Forget the session: the next frame starts a new window.
     pub fn reset(&mut self) {
+        if let Some(twin) = &mut self.twin {
+            twin.reset();
+        }
         self.history.clear();
         self.residual_valid = false;
         self.smoothed_valid = false;
@@ -449,6 +503,7 @@ impl Pipeline {
         let frame = self.prepare(input);
         let t1 = clock();
         let [synthesis_ms, spc_ms, mpe_ms] = self.run_networks(&frame);
+        let twin = self.step_twin(input);
         self.timings = StageTimes {
             features_ms: t1 - t0,
             synthesis_ms,
@@ -456,7 +511,7 @@ impl Pipeline {
             mpe_ms,
             gpu_ms: 0.0,
         };
-        self.finish(&frame)
+        self.finish(&frame, twin.as_ref())
     }
 
     /// One model frame with the networks on the WebGPU backend (`gpu` made from this
@@ -494,12 +549,14 @@ impl Pipeline {
             softmax_rows(&mut self.labels[..n]);
             self.labels_valid = true;
         }
+        let gpu_ms = clock() - t1;
+        let twin = self.step_twin(input);
         self.timings = StageTimes {
             features_ms: t1 - t0,
-            gpu_ms: clock() - t1,
+            gpu_ms,
             ..Default::default()
         };
-        Ok(self.finish(&frame))
+        Ok(self.finish(&frame, twin.as_ref()))
     }
 
     /// The 3-point window and its features in the current heading frame, the frame's points
@@ -691,8 +748,9 @@ impl Pipeline {
 
     /// From the networks' outputs to the posed body: the smoothed MPE residual on the
     /// synthesis pose, per-joint evidence from the point labels, output smoothing, world pose
-    /// under the observed head, wrists pinned to the controllers.
-    fn finish(&mut self, frame: &PreparedFrame) -> FrameOutput {
+    /// under the observed head (averaged with the mirrored twin's `twin` pose, when there is
+    /// one), wrists pinned to the controllers.
+    fn finish(&mut self, frame: &PreparedFrame, twin: Option<&[Quat; NUM_JOINTS]>) -> FrameOutput {
         let mut evidence = [0.0f32; NUM_JOINTS];
         if self.has_depth_networks() {
             let residual = self.z.iter().zip(&self.last).map(|(z, y)| z - y);
@@ -735,6 +793,9 @@ impl Pipeline {
             std::array::from_fn(|j| quat_from_6d(&last[6 * j..6 * j + 6]));
         self.leg_lead.apply(&mut local);
         local[0] = heading.rotation_to_world(local[0]).normalize();
+        if let Some(twin) = twin {
+            local = mean_with_mirrored(&local, twin);
+        }
         let rel = self.skeleton.forward(Vec3::ZERO, &local);
         // The body hangs under the headset's position, filtered (the pose itself is not).
         let mut head = cur.head.position;
@@ -878,6 +939,70 @@ mod tests {
             left: RigidPose::new(Vec3::new(x - 0.3, 1.0, -2.1), Quat::IDENTITY),
             right: RigidPose::new(Vec3::new(x + 0.3, 1.0, -2.1), Quat::IDENTITY),
         }
+    }
+
+    /// With the mirror twin the pipeline is mirror-symmetric: the mirrored user (3 points and
+    /// depth) gets the mirrored pose, frame by frame. Without it, networks with random weights
+    /// are not.
+    #[test]
+    fn with_the_mirror_twin_the_mirrored_user_gets_the_mirrored_pose() {
+        let skeleton = Skeleton::default();
+        assert_eq!(
+            skeleton.mirrored().offsets,
+            skeleton.offsets,
+            "a symmetric skeleton"
+        );
+        let run = |mirror: bool, twin: bool| -> Vec<[Quat; NUM_JOINTS]> {
+            let mut p = Pipeline::new(nets(true), skeleton.clone(), 7);
+            p.estimate_size = false;
+            p.plant_feet = false;
+            p.align_hands = false;
+            p.set_mirror_twin(twin);
+            assert_eq!(p.mirror_twin(), twin);
+            let points = p.nets.spc.as_ref().unwrap().config.points;
+            let flip = |v: Vec3| Vec3::new(-v.x, v.y, v.z);
+            let mut rng = Rng::new(5);
+            (0..25)
+                .map(|t| {
+                    let mut tp = frame(t);
+                    let mut pts: Vec<Vec3> = (0..points)
+                        .map(|_| {
+                            let x = rng.range(-0.5, 0.5);
+                            Vec3::new(
+                                x + t as f32 * 0.01,
+                                rng.range(0.2, 1.6),
+                                rng.range(-2.6, -1.6),
+                            )
+                        })
+                        .collect();
+                    let mut sensor = tp.head.position;
+                    if mirror {
+                        tp = tp.mirrored();
+                        pts.iter_mut().for_each(|q| *q = flip(*q));
+                        sensor = flip(sensor);
+                    }
+                    let depth = (t % 2 == 0).then_some((&pts[..], sensor));
+                    p.step(&FrameInput {
+                        three_point: tp,
+                        depth,
+                    })
+                    .local
+                })
+                .collect()
+        };
+        let worst = |twin: bool| {
+            let (plain, mirrored) = (run(false, twin), run(true, twin));
+            plain
+                .iter()
+                .zip(&mirrored)
+                .flat_map(|(a, b)| {
+                    let back = xrmbt_core::skeleton::mirror_local_rotations(b);
+                    (0..NUM_JOINTS).map(move |j| 1.0 - a[j].dot(back[j]).abs())
+                })
+                .fold(0.0f32, f32::max)
+        };
+        assert!(worst(true) < 1e-5, "with the twin: {}", worst(true));
+        assert!(worst(false) > 1e-3, "without the twin: {}", worst(false));
     }
 
     /// A size-invariant synthesis sees a user and the same user k times larger (their

@@ -11,6 +11,7 @@ use crate::layers::Linear;
 use crate::weights::{Weights, WeightsError};
 use xrmbt_core::features::FEATURE_DIM;
 
+#[derive(Clone)]
 pub struct Spc {
     pub config: SpcConfig,
     pub(crate) encoder: Vec<Linear>,

@@ -44,6 +44,7 @@ pub fn timestep_embedding(t: usize, dim: usize, out: &mut [f32]) {
 /// applies one linear layer. All three are linear, so at load they are folded into two:
 /// `h = x_t · (I · C_motion) + sparse · (S · C_sparse) + b`, whose sparse half does not depend
 /// on the diffusion step and runs once per sample (same maths, about a fifth fewer FLOPs).
+#[derive(Clone)]
 pub struct Synthesis {
     pub config: SynthesisConfig,
     /// Noisy motion → latent: the input layer folded with the concat layer's motion rows.

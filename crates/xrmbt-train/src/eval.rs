@@ -10,7 +10,6 @@ use crate::train::number;
 use std::collections::{BTreeMap, VecDeque};
 use std::path::{Path, PathBuf};
 use xrmbt_core::depth_feet::{DepthFeet, DepthFeetConfig};
-use xrmbt_core::features::{RigidPose, ThreePoint};
 use xrmbt_core::feet::{FootLock, FootLockConfig};
 use xrmbt_core::glam::{Quat, Vec3};
 use xrmbt_core::ik::IkBaseline;
@@ -20,10 +19,7 @@ use xrmbt_core::metrics::{
     SequenceMetrics,
 };
 use xrmbt_core::points::{BodyFilter, NUM_CLASSES};
-use xrmbt_core::rotation::mirror_quat_x;
-use xrmbt_core::skeleton::{
-    mirror_local_rotations, Pose, Skeleton, JOINT_NAMES, LOWER_BODY, NUM_JOINTS,
-};
+use xrmbt_core::skeleton::{Pose, Skeleton, JOINT_NAMES, LOWER_BODY, NUM_JOINTS};
 use xrmbt_core::Rng;
 use xrmbt_nn::model::load_networks_dir;
 use xrmbt_nn::pipeline::{FrameInput, Pipeline};
@@ -295,25 +291,10 @@ pub fn eval(args: &[&str]) -> Result<()> {
         }
     };
     synth_only.one_euro = one_euro;
-    // `--mirror-tta`: the synthesis and XR-MBT pipelines also run on the mirrored input (x → −x,
-    // left and right swapped), and each frame's pose is averaged with its twin's mirrored back:
-    // a measurement of test-time mirroring (the runtime does not do it).
+    // `--mirror-tta`: the synthesis and XR-MBT pipelines also run on the mirrored user, the
+    // poses averaged (the SDK's `mirrorTwin`, `Pipeline::set_mirror_twin`).
     let mirror_tta = args.contains(&"--mirror-tta");
-    let mut synth_twin = if mirror_tta {
-        let mut p = Pipeline::new(
-            load_networks_dir(&weights, false)?,
-            Default::default(),
-            seed,
-        );
-        p.align_hands = false;
-        p.plant_feet = false;
-        p.output_smoothing = output_smoothing;
-        p.leg_lead = LegLead::new(leg_lead);
-        p.one_euro = one_euro;
-        Some(p)
-    } else {
-        None
-    };
+    synth_only.set_mirror_twin(mirror_tta);
     // Every XR-MBT pipeline runs the networks alone (hands are aligned below) with the
     // evaluation's filters.
     let configure = |p: &mut Pipeline| {
@@ -327,15 +308,8 @@ pub fn eval(args: &[&str]) -> Result<()> {
     };
     if let Some(p) = &mut full {
         configure(p);
+        p.set_mirror_twin(mirror_tta);
     }
-    let mut full_twin = match (mirror_tta, &full) {
-        (true, Some(_)) => {
-            let mut p = Pipeline::new(load_networks_dir(&weights, true)?, Default::default(), seed);
-            configure(&mut p);
-            Some(p)
-        }
-        _ => None,
-    };
     // `--ensemble DIR,…`: more SPC + MPE draws run beside `--weights` on the same input, their
     // poses averaged (the `xrmbt_ensemble` row), to measure what an ensemble would buy.
     let mut extras: Vec<Pipeline> = Vec::new();
@@ -425,14 +399,6 @@ pub fn eval(args: &[&str]) -> Result<()> {
             p.forget_size();
             p.reset();
         }
-        for p in synth_twin.iter_mut().chain(full_twin.iter_mut()) {
-            p.estimate_size = given.is_none();
-            if let Some(s) = &given {
-                p.skeleton = s.mirrored();
-            }
-            p.forget_size();
-            p.reset();
-        }
         let mut methods: Vec<&str> = if full.is_some() {
             vec!["ik", "synthesis", "xrmbt_raw", "xrmbt"]
         } else {
@@ -488,36 +454,13 @@ pub fn eval(args: &[&str]) -> Result<()> {
             ik.skeleton.clone_from(&skeleton);
             let (ik_local, ik_root) = ik.solve(&tp);
             let mut outs: Vec<([Quat; NUM_JOINTS], Vec3)> = vec![(ik_local, ik_root)];
-            let mirrored_tp = mirror_three_point(&tp);
-            let (s_local, s_root) = match &mut synth_twin {
-                Some(twin) => {
-                    let o = twin.step(&FrameInput {
-                        three_point: mirrored_tp,
-                        depth: None,
-                    });
-                    with_mirrored_twin(&skeleton, &s.local, s.root, &o.local)
-                }
-                None => (s.local, s.root),
-            };
-            outs.push((s_local, s_root));
+            outs.push((s.local, s.root));
             if let Some(p) = &mut full {
                 let network_depth = depth.filter(|_| !withhold_depth);
-                let mut x = p.step(&FrameInput {
+                let x = p.step(&FrameInput {
                     three_point: tp,
                     depth: network_depth,
                 });
-                if let Some(twin) = &mut full_twin {
-                    let points: Vec<Vec3> = network_depth
-                        .map(|(pts, _)| pts.iter().map(|p| Vec3::new(-p.x, p.y, p.z)).collect())
-                        .unwrap_or_default();
-                    let mirrored_depth = network_depth
-                        .map(|(_, at)| (points.as_slice(), Vec3::new(-at.x, at.y, at.z)));
-                    let o = twin.step(&FrameInput {
-                        three_point: mirrored_tp,
-                        depth: mirrored_depth,
-                    });
-                    (x.local, x.root) = with_mirrored_twin(&skeleton, &x.local, x.root, &o.local);
-                }
                 outs.push((x.local, x.root));
                 // The product's output: planted feet, hands on the controllers (in the
                 // pipeline's order).
@@ -824,41 +767,6 @@ fn depth_feet_config(spec: Option<&str>) -> Result<Option<DepthFeetConfig>> {
 }
 
 /// A `name=value,…` flag's pairs, each value a number.
-/// The 3 points of the mirrored user (x → −x): the left hand where the right one was.
-fn mirror_three_point(tp: &ThreePoint) -> ThreePoint {
-    let m = |p: &RigidPose| {
-        RigidPose::new(
-            Vec3::new(-p.position.x, p.position.y, p.position.z),
-            mirror_quat_x(p.rotation),
-        )
-    };
-    ThreePoint {
-        head: m(&tp.head),
-        left: m(&tp.right),
-        right: m(&tp.left),
-    }
-}
-
-/// A pose averaged with its mirrored twin's (the twin's rotations mirrored back, signs
-/// aligned), hung under the pose's own head.
-fn with_mirrored_twin(
-    skeleton: &Skeleton,
-    local: &[Quat; NUM_JOINTS],
-    root: Vec3,
-    twin: &[Quat; NUM_JOINTS],
-) -> ([Quat; NUM_JOINTS], Vec3) {
-    let back = mirror_local_rotations(twin);
-    let mean: [Quat; NUM_JOINTS] = std::array::from_fn(|j| {
-        let (a, b) = (local[j], back[j]);
-        (a + if a.dot(b) < 0.0 { -b } else { b }).normalize()
-    });
-    let head = skeleton.forward(root, local).positions[15];
-    (
-        mean,
-        head - skeleton.forward(Vec3::ZERO, &mean).positions[15],
-    )
-}
-
 fn name_values<'a>(flag: &str, spec: Option<&'a str>) -> Result<Vec<(&'a str, f32)>> {
     spec.into_iter()
         .flat_map(|s| s.split(','))
@@ -1057,60 +965,6 @@ fn box_plot(results: &BTreeMap<&str, Vec<ClipResult>>, path: &Path) -> Result<()
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    /// A pose averaged with its exact mirror twin is itself, under its own head; a real twin's
-    /// pose lands between the two; mirroring the 3 points twice gives them back.
-    #[test]
-    fn a_mirrored_twin_that_agrees_changes_nothing() {
-        let skeleton = Skeleton::default();
-        let mut rng = Rng::new(3);
-        let mut random_pose = || -> [Quat; NUM_JOINTS] {
-            std::array::from_fn(|_| {
-                Quat::from_euler(
-                    glam::EulerRot::YXZ,
-                    rng.range(-0.5, 0.5),
-                    rng.range(-0.5, 0.5),
-                    rng.range(-0.5, 0.5),
-                )
-            })
-        };
-        let local = random_pose();
-        let root = Vec3::new(0.3, 0.9, -1.2);
-        let twin = mirror_local_rotations(&local);
-        let (mean, mean_root) = with_mirrored_twin(&skeleton, &local, root, &twin);
-        for j in 0..NUM_JOINTS {
-            // (f32 acos near 1 resolves about 3e-4 rad.)
-            assert!(mean[j].dot(local[j]).abs() > 1.0 - 1e-6, "joint {j}");
-        }
-        assert!((mean_root - root).length() < 1e-5);
-        let other = random_pose();
-        let (mean, mean_root) = with_mirrored_twin(&skeleton, &local, root, &other);
-        let back = mirror_local_rotations(&other);
-        for j in 0..NUM_JOINTS {
-            let (a, b) = (
-                mean[j].angle_between(local[j]),
-                mean[j].angle_between(back[j]),
-            );
-            assert!((a - b).abs() < 1e-3, "joint {j}: {a} against {b}");
-        }
-        let head = |l: &[Quat; NUM_JOINTS], r: Vec3| skeleton.forward(r, l).positions[15];
-        assert!((head(&mean, mean_root) - head(&local, root)).length() < 1e-5);
-
-        let pose = |x: f32| RigidPose::new(Vec3::new(x, 1.0, -0.5), Quat::from_rotation_y(x));
-        let tp = ThreePoint {
-            head: pose(0.1),
-            left: pose(-0.3),
-            right: pose(0.4),
-        };
-        let m = mirror_three_point(&tp);
-        assert_eq!(m.left.position.x, -0.4);
-        assert_eq!(m.right.position.x, 0.3);
-        let back = mirror_three_point(&m);
-        for (a, b) in back.points().iter().zip(tp.points()) {
-            assert!((a.position - b.position).length() < 1e-6);
-            assert!(a.rotation.dot(b.rotation).abs() > 1.0 - 1e-6);
-        }
-    }
 
     #[test]
     fn foot_lock_flags_switch_and_set_fields() {

@@ -37,7 +37,7 @@ const USAGE: &str = "usage:
         [--max-frames N] [--seed S] [--no-depth] [--mirror-tta] [--residual-smoothing A] [--sensor default|quest3] [--hand-cutout M]
         [--body-radius M (default: the SPC's)] [--depth-feet off|name=value,…] [--foot-lock name=value,…] [--leg-lead FRAMES[,SMOOTHING]]
                                                IK baseline, AGRoL and XR-MBT on simulated headsets
-  xrmbt track SEQUENCE_DIR --out FILE.json [--weights DIR] [--no-depth]
+  xrmbt track SEQUENCE_DIR --out FILE.json [--weights DIR] [--no-depth] [--mirror-twin]
                                                the SDK tracker, natively, over a sequence";
 
 fn main() -> ExitCode {

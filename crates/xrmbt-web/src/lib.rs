@@ -306,6 +306,15 @@ impl WasmTracker {
         Ok(())
     }
 
+    /// Also run the networks on the mirrored user and average the two poses (more accurate;
+    /// every network runs a second time, on the CPU).
+    #[wasm_bindgen(js_name = setMirrorTwin)]
+    pub fn set_mirror_twin(&mut self, on: bool) -> Result<(), JsError> {
+        let mut s = self.state.try_borrow_mut().map_err(|_| busy())?;
+        s.tracker.set_mirror_twin(on);
+        Ok(())
+    }
+
     /// Take the next `seconds` as the user standing straight (arms out for the arm span).
     pub fn calibrate(&mut self, seconds: f64) -> Result<(), JsError> {
         let mut s = self.state.try_borrow_mut().map_err(|_| busy())?;

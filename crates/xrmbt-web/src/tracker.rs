@@ -369,6 +369,16 @@ impl Tracker {
         self.pipeline.foot_lock()
     }
 
+    /// Also run the networks on the mirrored user and average the two poses (more accurate,
+    /// every network run twice; [`Pipeline::set_mirror_twin`]). Off by default.
+    pub fn set_mirror_twin(&mut self, on: bool) {
+        self.pipeline.set_mirror_twin(on);
+    }
+
+    pub fn mirror_twin(&self) -> bool {
+        self.pipeline.mirror_twin()
+    }
+
     pub fn skeleton(&self) -> &xrmbt_core::Skeleton {
         &self.pipeline.skeleton
     }
