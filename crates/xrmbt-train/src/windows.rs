@@ -526,39 +526,49 @@ mod tests {
         assert!(WindowSampler::new(&ranges, 2000, 0.5).is_err());
     }
 
-    /// Windows are expressed under the last frame's head and FK of their rotations reproduces
-    /// their joint positions (so the pelvis rotation was turned with everything else).
-    #[test]
-    fn windows_are_heading_normalised_and_consistent() {
+    /// A DeepMimic clip played on the average body through the default headset and written as
+    /// a one-sequence split, with its body's skeleton and its frame count; `None` (saying so)
+    /// without ../shared/data/mocap and the Anny wheel.
+    fn simulated_split(clip: &str) -> Option<(Split, Skeleton, usize)> {
         let (Some(wheel), Some(mocap)) = (
             xrmbt_sim::anny::find_wheel(),
             xrmbt_sim::motion::shared_mocap_dir(),
         ) else {
             eprintln!("SKIPPED: needs ../shared/data/mocap and the Anny wheel");
-            return;
+            return None;
         };
-        let clip = xrmbt_sim::load_clip(&mocap.join("deepmimic/humanoid3d_walk.txt")).unwrap();
+        let clip = xrmbt_sim::load_clip(&mocap.join(format!("deepmimic/{clip}.txt"))).unwrap();
         let mut model = BodyModel::load(&wheel).unwrap();
-        let mut rng = Rng::new(1);
         let seq = simulate_sequence(
             &clip,
             &mut model,
             &BodyShape::AVERAGE,
             &Default::default(),
             &Default::default(),
-            &mut rng,
+            &mut Rng::new(1),
         )
         .unwrap();
         let skeleton = Skeleton {
             offsets: std::array::from_fn(|j| Vec3::from_array(seq.0.skeleton[j])),
         };
-        let path = std::env::temp_dir().join(format!("xrmbt-windows-{}.bin", std::process::id()));
+        let name = clip.name.replace(['/', ' '], "_");
+        let path = std::env::temp_dir().join(format!("xrmbt-{name}-{}.bin", std::process::id()));
         write_split(&path, vec![seq]).unwrap();
         let split = Split::open(&path).unwrap();
         std::fs::remove_file(&path).ok();
+        Some((split, skeleton, clip.frames()))
+    }
+
+    /// Windows are expressed under the last frame's head and FK of their rotations reproduces
+    /// their joint positions (so the pelvis rotation was turned with everything else).
+    #[test]
+    fn windows_are_heading_normalised_and_consistent() {
+        let Some((split, skeleton, frames)) = simulated_split("humanoid3d_walk") else {
+            return;
+        };
         let w = 20;
         let starts = split.window_starts(w);
-        assert_eq!(starts.len(), clip.frames() - w + 1);
+        assert_eq!(starts.len(), frames - w + 1);
         let b = split.batch(&[starts[0], starts[starts.len() / 2]], w);
         for k in 0..2 {
             let last = (k * w + w - 1) * FEATURE_DIM;
@@ -624,28 +634,9 @@ mod tests {
     /// headset sees a leg; a walk looking ahead shows none).
     #[test]
     fn leg_points_are_the_depth_batchs_lower_leg_labels() {
-        let (Some(wheel), Some(mocap)) = (
-            xrmbt_sim::anny::find_wheel(),
-            xrmbt_sim::motion::shared_mocap_dir(),
-        ) else {
-            eprintln!("SKIPPED: needs ../shared/data/mocap and the Anny wheel");
+        let Some((split, _, _)) = simulated_split("humanoid3d_kick") else {
             return;
         };
-        let clip = xrmbt_sim::load_clip(&mocap.join("deepmimic/humanoid3d_kick.txt")).unwrap();
-        let mut model = BodyModel::load(&wheel).unwrap();
-        let seq = simulate_sequence(
-            &clip,
-            &mut model,
-            &BodyShape::AVERAGE,
-            &Default::default(),
-            &Default::default(),
-            &mut Rng::new(1),
-        )
-        .unwrap();
-        let path = std::env::temp_dir().join(format!("xrmbt-legs-{}.bin", std::process::id()));
-        write_split(&path, vec![seq]).unwrap();
-        let split = Split::open(&path).unwrap();
-        std::fs::remove_file(&path).ok();
         let w = 20;
         let starts = split.window_starts(w);
         let mut seen = 0;
