@@ -367,6 +367,7 @@ impl Pipeline {
         });
     }
 
+    /// Whether the mirror twin is on.
     pub fn mirror_twin(&self) -> bool {
         self.twin.is_some()
     }

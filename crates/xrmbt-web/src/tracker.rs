@@ -375,6 +375,7 @@ impl Tracker {
         self.pipeline.set_mirror_twin(on);
     }
 
+    /// Whether the mirror twin is on.
     pub fn mirror_twin(&self) -> bool {
         self.pipeline.mirror_twin()
     }
