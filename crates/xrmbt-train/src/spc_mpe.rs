@@ -94,8 +94,8 @@ pub struct SpcMpeRun {
     #[serde(default)]
     pub synthesis_noise: f32,
     /// `--legs-in-view-share Q`: this share of each batch's windows is drawn from those whose
-    /// last frame has at least [`LEGS_IN_VIEW_MIN_POINTS`] depth points on a lower leg (3 % of
-    /// the training frames: the MPE otherwise rarely learns from depth that shows the legs);
+    /// last frame has at least [`LEGS_IN_VIEW_MIN_POINTS`] depth points on a lower leg (4 % of
+    /// the training windows: the MPE otherwise rarely learns from depth that shows the legs);
     /// 0: every window as the sampler draws it.
     #[serde(default)]
     pub legs_in_view_share: f32,
