@@ -107,16 +107,19 @@ function footLockOption(footLock = {}, where = 'options.footLock') {
   return { enabled, armsCue };
 }
 
-/** `options.mirrorTwin` (or `setMirrorTwin`'s argument) checked: a boolean, false unless given. */
-function mirrorTwinOption(on = false, where = 'options.mirrorTwin') {
-  if (typeof on !== 'boolean') throw new Error(`xr-mbt: ${where} is ${show(on)}, expected true or false`);
-  return on;
+/** A switch (`options.mirrorTwin`, `setDepthLegs`'s argument, …) checked: a boolean, `fallback`
+ * when not given. */
+function switchOption(on, fallback, where) {
+  const value = on === undefined ? fallback : on;
+  if (typeof value !== 'boolean') throw new Error(`xr-mbt: ${where} is ${show(on)}, expected true or false`);
+  return value;
 }
 
-function configured(tracker, size, footLock, mirrorTwin) {
+function configured(tracker, size, footLock, switches) {
   if (size) tracker.setBodySize(size);
   tracker.setFootLock(footLock);
-  if (mirrorTwin) tracker.setMirrorTwin(true);
+  if (switches.mirrorTwin) tracker.setMirrorTwin(true);
+  if (!switches.depthLegs) tracker.setDepthLegs(false);
   return tracker;
 }
 
@@ -128,7 +131,10 @@ export async function createBodyTracker(options = {}) {
   const { backend = 'auto', model = DEFAULT_MODEL, seed = 1, depth = true } = options;
   const size = bodySizeOption(options);
   const footLock = footLockOption(options.footLock);
-  const mirrorTwin = mirrorTwinOption(options.mirrorTwin);
+  const switches = {
+    mirrorTwin: switchOption(options.mirrorTwin, false, 'options.mirrorTwin'),
+    depthLegs: switchOption(options.depthLegs, true, 'options.depthLegs'),
+  };
   if (!['auto', 'webgpu', 'cpu'].includes(backend)) {
     throw new Error(`xr-mbt: options.backend is '${show(backend)}', expected 'auto', 'webgpu' or 'cpu'`);
   }
@@ -158,7 +164,7 @@ export async function createBodyTracker(options = {}) {
       try {
         // Takes ownership of the files.
         const tracker = await createWebGpuTracker(await load(), depth, seed);
-        return configured(new BodyTracker(wasm, tracker, 'webgpu', null), size, footLock, mirrorTwin);
+        return configured(new BodyTracker(wasm, tracker, 'webgpu', null), size, footLock, switches);
       } catch (e) {
         const message = `xr-mbt: the WebGPU backend could not start: ${e.message ?? e}`;
         if (backend === 'webgpu') throw new Error(message);
@@ -172,7 +178,7 @@ export async function createBodyTracker(options = {}) {
   }
   const files = await load();
   try {
-    return configured(new BodyTracker(wasm, new WasmTracker(files, depth, seed), 'cpu', fallbackReason), size, footLock, mirrorTwin);
+    return configured(new BodyTracker(wasm, new WasmTracker(files, depth, seed), 'cpu', fallbackReason), size, footLock, switches);
   } catch (e) {
     throw new Error(`xr-mbt: could not load the model from ${dir}: ${e.message ?? e}`);
   } finally {
@@ -590,8 +596,19 @@ class BodyTracker {
    */
   setMirrorTwin(on) {
     if (this.#disposed) throw new Error('xr-mbt: the tracker was disposed');
-    const value = mirrorTwinOption(on, 'setMirrorTwin');
+    const value = switchOption(on, undefined, 'setMirrorTwin');
     this.#whenIdle(() => this.#tracker.setMirrorTwin(value));
+  }
+
+  /**
+   * From the next frame, fit the legs to the depth points below the hips (and beside the
+   * body, for a raised leg) where the depth sees them, or leave them to the networks (false).
+   * On by default: validation lower body 15.21 → 14.74 cm (docs/RESULTS.md).
+   */
+  setDepthLegs(on) {
+    if (this.#disposed) throw new Error('xr-mbt: the tracker was disposed');
+    const value = switchOption(on, undefined, 'setDepthLegs');
+    this.#whenIdle(() => this.#tracker.setDepthLegs(value));
   }
 
   /** The user's size as the last frame was posed on it: `{ height, armSpan, confidence,

@@ -144,6 +144,9 @@ export interface TrackerOptions {
   /** true: also run the networks on the mirrored user and average the two poses (default
    * false); see `BodyTracker.setMirrorTwin`. */
   mirrorTwin?: boolean;
+  /** false: the legs stay the networks' where the depth sees them (default true: fitted to
+   * the points below the hips); see `BodyTracker.setDepthLegs`. */
+  depthLegs?: boolean;
 }
 
 export interface FootLockOptions {
@@ -199,6 +202,9 @@ export interface BodyTracker {
    * poses: more accurate, every network run twice (about +1.3 ms a frame in wasm). Throws on
    * a non-boolean. */
   setMirrorTwin(on: boolean): void;
+  /** From the next frame, fit the legs to the depth points below the hips (true, the default)
+   * or leave them to the networks. Throws on a non-boolean. */
+  setDepthLegs(on: boolean): void;
   /** The size the last frame was posed on (null on WebGPU before the first frame is back). */
   readonly bodySize: BodySize | null;
   /** The skeleton the last frame was posed on: 22 × (x, y, z) rest offsets. */

@@ -3,6 +3,7 @@
 import { test } from 'node:test';
 import assert from 'node:assert/strict';
 import { createBodyTracker, JOINT_NAMES } from '../../pkg/index.js';
+import { loadSequence } from './sequence.mjs';
 
 const pose = (position, orientation = [0, 0, 0, 1]) => ({ position, orientation });
 const frame = (time, extra = {}) => ({
@@ -299,4 +300,41 @@ test("the avatar takes the user's size: estimated from the headset, set, or cali
   set.dispose();
   await assert.rejects(createBodyTracker({ backend: 'cpu', armSpan: 1.7 }), /armSpan needs options.height/);
   await assert.rejects(createBodyTracker({ backend: 'cpu', height: 3 }), /body size height 3/);
+});
+
+test('depthLegs: the legs move onto the depth points where they are seen, and can be turned off', async (t) => {
+  const dir = process.env.XRMBT_SEQUENCE;
+  if (!dir) return t.skip('XRMBT_SEQUENCE is not set (scripts/test.sh makes one)');
+  const { seq, frameInput } = loadSequence(dir);
+  const lower = ['l_hip', 'r_hip', 'l_knee', 'r_knee', 'l_ankle', 'r_ankle', 'l_foot', 'r_foot'].map((n) => JOINT_NAMES.indexOf(n));
+  const run = async (options, change) => {
+    const tracker = await createBodyTracker({ backend: 'cpu', ...options });
+    const joints = [];
+    let error = 0;
+    seq.frames.forEach((f, k) => {
+      if (k === 30 && change !== undefined) tracker.setDepthLegs(change);
+      const body = tracker.track(frameInput(k));
+      assert.ok(finite(body), `frame ${k}`);
+      joints.push(Array.from(body.joints));
+      const err = (j) => Math.hypot(...[0, 1, 2].map((i) => body.joints[3 * j + i] - f.joints[3 * j + i]));
+      error += lower.reduce((s, j) => s + err(j), 0) / lower.length / seq.frames.length;
+    });
+    tracker.dispose();
+    return { joints, error };
+  };
+  const on = await run({});
+  const off = await run({ depthLegs: false });
+  const moved = on.joints.filter((j, k) => j.some((v, i) => Math.abs(v - off.joints[k][i]) > 1e-4)).length;
+  assert.ok(moved > 0, 'on the kick, the depth sees a leg in some frame and moves it');
+  // The kick's lower body with the legs fitted is no worse than the networks' (measured: better).
+  assert.ok(on.error <= off.error + 0.002, `lower body ${on.error} m with, ${off.error} m without`);
+  assert.deepEqual((await run({ depthLegs: true })).joints, on.joints, 'true is the default');
+  const later = await run({ depthLegs: false }, true);
+  assert.deepEqual(later.joints.slice(0, 30), off.joints.slice(0, 30), 'before setDepthLegs(true) the legs are the networks\'');
+  const tracker = await createBodyTracker({ backend: 'cpu' });
+  for (const bad of [null, 1, 'on', {}]) {
+    assert.throws(() => tracker.setDepthLegs(bad), /xr-mbt: setDepthLegs/, JSON.stringify(bad));
+    await assert.rejects(createBodyTracker({ backend: 'cpu', depthLegs: bad }), /xr-mbt: options\.depthLegs/);
+  }
+  tracker.dispose();
 });

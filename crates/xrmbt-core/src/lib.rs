@@ -6,7 +6,7 @@
 //! The canonical rest pose is a T-pose facing −Z (the viewer's forward) with the subject's
 //! left side towards −X, and every joint frame aligned with the world axes.
 
-pub mod depth_feet;
+pub mod depth_legs;
 pub mod devices;
 pub mod features;
 pub mod feet;

@@ -9,7 +9,7 @@ use crate::mpe::MpeScratch;
 use crate::spc::{softmax_rows, SpcScratch};
 use crate::synthesis::SynthesisScratch;
 use std::collections::VecDeque;
-use xrmbt_core::depth_feet::DepthFeet;
+use xrmbt_core::depth_legs::DepthLegs;
 use xrmbt_core::features::{scale_positions, three_point_features, ThreePoint, FEATURE_DIM};
 use xrmbt_core::feet::FootLock;
 use xrmbt_core::glam::{Quat, Vec3};
@@ -19,7 +19,7 @@ use xrmbt_core::lead::LegLead;
 use xrmbt_core::points::{label_centroids, NUM_POINTS};
 use xrmbt_core::proportions::{standing_head_height, BodySize, SizeEstimate, SizeEstimator};
 use xrmbt_core::rotation::quat_from_6d;
-use xrmbt_core::skeleton::{mean_with_mirrored, Skeleton, NUM_JOINTS};
+use xrmbt_core::skeleton::{mean_with_mirrored, Joint, Skeleton, NUM_JOINTS};
 use xrmbt_core::{Rng, MODEL_RATE_HZ};
 
 /// One frame in: the 3-point joint poses (after the device → joint offsets) and, when the
@@ -158,11 +158,11 @@ pub struct Pipeline {
     /// Lock planted feet and keep feet out of the floor after the networks. On by default.
     pub plant_feet: bool,
     feet: FootLock,
-    /// Move the feet the SPC network labels in the frame's points onto them (before the foot
-    /// lock); needs the depth networks. Off by default: with the shipped SPC's labels it did
-    /// not help (docs/RESULTS.md, "Feet on their points").
-    pub follow_seen_feet: bool,
-    depth_feet: DepthFeet,
+    /// Fit the legs to the frame's points below the hips (before the foot lock): the depth's
+    /// legs, by geometry, where the networks' legs are off. On by default; needs the depth
+    /// networks (their points).
+    pub follow_seen_legs: bool,
+    depth_legs: DepthLegs,
     /// Pin the wrists to the controllers by two-bone arm IK after the networks (the controllers
     /// are measured, the networks' hands are not exact). On by default.
     pub align_hands: bool,
@@ -214,7 +214,7 @@ pub struct Pipeline {
     z: Vec<f32>,
     mpe_input: Vec<f32>,
     points_rel: Vec<f32>,
-    /// The frame's points in world space and the sensor's position (for `depth_feet`).
+    /// The frame's points in world space and the sensor's position (for `depth_legs`).
     points_world: Vec<Vec3>,
     sensor: Vec3,
     /// The newest frame's point labels `[P × 23]`: the SPC's logits, softmaxed once decoded.
@@ -226,6 +226,10 @@ pub struct Pipeline {
     twin: Option<Box<Pipeline>>,
     mirrored_points: Vec<Vec3>,
 }
+
+/// The joints a leg fitted to its points moves.
+const LEFT_LEG: [Joint; 3] = [Joint::LKnee, Joint::LAnkle, Joint::LFoot];
+const RIGHT_LEG: [Joint; 3] = [Joint::RKnee, Joint::RAnkle, Joint::RFoot];
 
 impl Pipeline {
     pub fn new(nets: Networks, skeleton: Skeleton, seed: u64) -> Self {
@@ -287,8 +291,8 @@ impl Pipeline {
             posed_size: None,
             plant_feet: true,
             feet: FootLock::default(),
-            follow_seen_feet: false,
-            depth_feet: DepthFeet::default(),
+            follow_seen_legs: true,
+            depth_legs: DepthLegs::default(),
             align_hands: true,
             residual_smoothing: DEFAULT_RESIDUAL_SMOOTHING,
             residual: vec![0.0; MOTION_DIM],
@@ -361,7 +365,7 @@ impl Pipeline {
             // It gives its networks' pose only: the feet and hands are placed on the average.
             twin.estimate_size = false;
             twin.plant_feet = false;
-            twin.follow_seen_feet = false;
+            twin.follow_seen_legs = false;
             twin.align_hands = false;
             Box::new(twin)
         });
@@ -407,7 +411,7 @@ impl Pipeline {
         self.placed = None;
         self.labels_valid = false;
         self.feet.reset();
-        self.depth_feet.reset();
+        self.depth_legs.reset();
         self.noise = Self::draw_noise(self.window(), self.seed);
     }
 
@@ -467,9 +471,9 @@ impl Pipeline {
         self.feet.planted()
     }
 
-    /// Whether each foot (left, right) was placed on its labelled points in the last frame.
-    pub fn seen_feet(&self) -> [bool; 2] {
-        self.depth_feet.seen()
+    /// Whether each leg (left, right) was fitted to the frame's points in the last frame.
+    pub fn seen_legs(&self) -> [bool; 2] {
+        self.depth_legs.seen()
     }
 
     /// The last frame's points (world), the sensor's position and their soft SPC labels
@@ -818,11 +822,23 @@ impl Pipeline {
             head = p.filtered + p.velocity * (f.lead * (1.0 - alpha) / (alpha * MODEL_RATE_HZ));
         }
         let root = head - rel.positions[15];
-        if self.follow_seen_feet && self.has_depth_networks() {
+        if self.follow_seen_legs && self.has_depth_networks() {
             // Out of `self` for the call, so `labelled_points` can borrow the rest.
-            let mut depth_feet = std::mem::take(&mut self.depth_feet);
-            depth_feet.apply(&self.skeleton, &mut local, root, self.labelled_points());
-            self.depth_feet = depth_feet;
+            let mut depth_legs = std::mem::take(&mut self.depth_legs);
+            let depth = self
+                .labelled_points()
+                .map(|(points, sensor, _)| (points, sensor));
+            let hands = [cur.left.position, cur.right.position];
+            depth_legs.apply(&self.skeleton, &mut local, root, depth, hands);
+            self.depth_legs = depth_legs;
+            // A leg placed on its points is seen.
+            for (leg, seen) in self.depth_legs.seen().into_iter().enumerate() {
+                if seen {
+                    for j in [LEFT_LEG, RIGHT_LEG][leg] {
+                        evidence[j.index()] = 1.0;
+                    }
+                }
+            }
         }
         if self.plant_feet {
             self.feet.apply(&self.skeleton, &mut local, root, &cur);

@@ -9,7 +9,7 @@ use crate::render::Image;
 use crate::train::number;
 use std::collections::{BTreeMap, VecDeque};
 use std::path::{Path, PathBuf};
-use xrmbt_core::depth_feet::{DepthFeet, DepthFeetConfig};
+use xrmbt_core::depth_legs::{DepthLegs, DepthLegsConfig};
 use xrmbt_core::feet::{FootLock, FootLockConfig};
 use xrmbt_core::glam::{Quat, Vec3};
 use xrmbt_core::ik::IkBaseline;
@@ -226,7 +226,7 @@ pub fn eval(args: &[&str]) -> Result<()> {
     // usual) but the networks are given no points: what the depth is worth to them.
     let withhold_depth = args.contains(&"--no-depth");
     let foot_lock = foot_lock_config(flag(args, "--foot-lock"))?;
-    let depth_feet_setting = depth_feet_config(flag(args, "--depth-feet"))?;
+    let depth_legs_setting = depth_legs_config(flag(args, "--depth-legs"))?;
     // `--split train|validation|test` (split.json) and/or `--subjects a,b`: the clips scored.
     let part = flag(args, "--split")
         .map(|p| Part::parse(p).map_err(|e| format!("--split: {e}")))
@@ -300,7 +300,8 @@ pub fn eval(args: &[&str]) -> Result<()> {
     let configure = |p: &mut Pipeline| {
         p.align_hands = false;
         p.plant_feet = false;
-        p.follow_seen_feet = false;
+        // (The eval places the `xrmbt` row's legs itself, `--depth-legs`.)
+        p.follow_seen_legs = false;
         p.residual_smoothing = smoothing;
         p.output_smoothing = output_smoothing;
         p.leg_lead = LegLead::new(leg_lead);
@@ -356,7 +357,7 @@ pub fn eval(args: &[&str]) -> Result<()> {
     // The SPC labels of the `xrmbt` pipeline's points, and how often its feet were placed on
     // them (leg-frames).
     let mut label_score = PointLabelScore::default();
-    let (mut feet_seen, mut leg_frames) = (0usize, 0usize);
+    let (mut legs_fitted, mut legs_frames) = (0usize, 0usize);
     let mut legs_in_view = LegsInView::default();
     let started = std::time::Instant::now();
     paths.retain(|p| p.exists() && scored(&label_for(p).subject));
@@ -387,7 +388,7 @@ pub fn eval(args: &[&str]) -> Result<()> {
         let mut ik = IkBaseline::new(given.clone().unwrap_or_default());
         sensor.reset();
         let mut feet = FootLock::new(foot_lock);
-        let mut depth_feet = depth_feet_setting.map(DepthFeet::new);
+        let mut depth_legs = depth_legs_setting.map(DepthLegs::new);
         for p in std::iter::once(&mut synth_only)
             .chain(full.iter_mut())
             .chain(extras.iter_mut())
@@ -468,10 +469,19 @@ pub fn eval(args: &[&str]) -> Result<()> {
                 if let Some((_, _, labels)) = p.labelled_points() {
                     label_score.add(&sensed.labels, labels, NUM_CLASSES);
                 }
-                if let Some(d) = &mut depth_feet {
-                    d.apply(&skeleton, &mut aligned, x.root, p.labelled_points());
-                    feet_seen += d.seen().iter().filter(|s| **s).count();
-                    leg_frames += 2;
+                if let Some(d) = &mut depth_legs {
+                    let depth = p
+                        .labelled_points()
+                        .map(|(points, sensor, _)| (points, sensor));
+                    d.apply(
+                        &skeleton,
+                        &mut aligned,
+                        x.root,
+                        depth,
+                        [tp.left.position, tp.right.position],
+                    );
+                    legs_fitted += d.seen().iter().filter(|s| **s).count();
+                    legs_frames += 2;
                 }
                 feet.apply(&skeleton, &mut aligned, x.root, &tp);
                 xrmbt_core::ik::reach_arms(
@@ -594,8 +604,8 @@ pub fn eval(args: &[&str]) -> Result<()> {
         "sensor": sensor_name,
         "depth_given": !withhold_depth,
         "foot_lock": format!("{foot_lock:?}"),
-        "depth_feet": format!("{depth_feet_setting:?}"),
-        "feet_seen": feet_seen as f32 / leg_frames.max(1) as f32,
+        "depth_legs": format!("{depth_legs_setting:?}"),
+        "legs_fitted": legs_fitted as f32 / legs_frames.max(1) as f32,
         "point_labels": {
             "frames": label_score.frames,
             "accuracy": label_score.accuracy(),
@@ -645,8 +655,7 @@ pub fn eval(args: &[&str]) -> Result<()> {
         println!(
             "SPC point labels ({} depth frames): {:.1} % right; lower-leg points {:.1} % right \
              ({:.2} per frame; labelled as another lower-leg joint {:.1} %, a hip {:.1} %, the \
-             rest of the body {:.1} %, background {:.1} %); feet placed on their points in \
-             {:.1} % of leg-frames",
+             rest of the body {:.1} %, background {:.1} %)",
             label_score.frames,
             100.0 * label_score.accuracy(),
             100.0 * label_score.leg_recall(),
@@ -655,7 +664,12 @@ pub fn eval(args: &[&str]) -> Result<()> {
             100.0 * leg_confusion.hips,
             100.0 * leg_confusion.rest_of_body,
             100.0 * leg_confusion.background,
-            100.0 * feet_seen as f32 / leg_frames.max(1) as f32
+        );
+    }
+    if legs_frames > 0 {
+        println!(
+            "legs fitted to the points below the hips in {:.1} % of leg-frames",
+            100.0 * legs_fitted as f32 / legs_frames as f32
         );
     }
     let plot = out.with_extension("png");
@@ -743,25 +757,40 @@ fn leg_lead_config(spec: Option<&str>) -> Result<LegLeadConfig> {
     }
 }
 
-/// `--depth-feet off | on | name=value,…`: the `xrmbt` row's feet on their labelled points
-/// (off, the runtime's default, gives `None`), fields of [`DepthFeetConfig`] (points, metres)
+/// `--depth-legs on | off | name=value,…`: the `xrmbt` row's legs fitted to the points below
+/// the hips (on, the runtime's default; off gives `None`), fields of [`DepthLegsConfig`]
 /// changed from their defaults.
-fn depth_feet_config(spec: Option<&str>) -> Result<Option<DepthFeetConfig>> {
+fn depth_legs_config(spec: Option<&str>) -> Result<Option<DepthLegsConfig>> {
     let spec = match spec {
-        None | Some("off") => return Ok(None),
-        Some("on") => None,
+        Some("off") => return Ok(None),
+        None | Some("on") => None,
         other => other,
     };
-    let mut c = DepthFeetConfig::default();
-    for (name, v) in name_values("--depth-feet", spec)? {
-        let field = match name {
-            "min_support" => &mut c.min_support,
-            "surface_depth" => &mut c.surface_depth,
-            "max_correction" => &mut c.max_correction,
-            "follow" => &mut c.follow,
-            _ => return Err(format!("--depth-feet: no field `{name}`").into()),
-        };
-        *field = v;
+    let mut c = DepthLegsConfig::default();
+    for (name, v) in name_values("--depth-legs", spec)? {
+        match name {
+            "min_points" => c.min_points = v as usize,
+            "iterations" => c.iterations = v as usize,
+            "reassign" => c.reassign = v != 0.0,
+            _ => {
+                *(match name {
+                    "thigh_radius" => &mut c.thigh_radius,
+                    "shin_radius" => &mut c.shin_radius,
+                    "foot_radius" => &mut c.foot_radius,
+                    "below_hips" => &mut c.below_hips,
+                    "above_hips" => &mut c.above_hips,
+                    "torso_clearance" => &mut c.torso_clearance,
+                    "arm_clearance" => &mut c.arm_clearance,
+                    "hand_clearance" => &mut c.hand_clearance,
+                    "max_distance" => &mut c.max_distance,
+                    "midline" => &mut c.midline,
+                    "damping" => &mut c.damping,
+                    "follow" => &mut c.follow,
+                    "max_correction" => &mut c.max_correction,
+                    _ => return Err(format!("--depth-legs: no field `{name}`").into()),
+                }) = v
+            }
+        }
     }
     Ok(Some(c))
 }

@@ -315,6 +315,15 @@ impl WasmTracker {
         Ok(())
     }
 
+    /// Fit the legs to the depth points below the hips, where the depth sees them (on by
+    /// default).
+    #[wasm_bindgen(js_name = setDepthLegs)]
+    pub fn set_depth_legs(&mut self, on: bool) -> Result<(), JsError> {
+        let mut s = self.state.try_borrow_mut().map_err(|_| busy())?;
+        s.tracker.set_depth_legs(on);
+        Ok(())
+    }
+
     /// Take the next `seconds` as the user standing straight (arms out for the arm span).
     pub fn calibrate(&mut self, seconds: f64) -> Result<(), JsError> {
         let mut s = self.state.try_borrow_mut().map_err(|_| busy())?;

@@ -380,6 +380,16 @@ impl Tracker {
         self.pipeline.mirror_twin()
     }
 
+    /// Fit the legs to the depth points below the hips ([`Pipeline::follow_seen_legs`]). On
+    /// by default.
+    pub fn set_depth_legs(&mut self, on: bool) {
+        self.pipeline.follow_seen_legs = on;
+    }
+
+    pub fn depth_legs(&self) -> bool {
+        self.pipeline.follow_seen_legs
+    }
+
     pub fn skeleton(&self) -> &xrmbt_core::Skeleton {
         &self.pipeline.skeleton
     }
