@@ -1,6 +1,6 @@
 // Benchmark of the npm package in Node (wasm, CPU backend, one thread): per-stage and
 // whole-frame milliseconds over a simulated sequence with depth, and memory over a long run.
-//   node scripts/bench-wasm.mjs SEQUENCE_DIR [--frames N] [--long N] [--model DIR] [--mirror-twin]
+//   node scripts/bench-wasm.mjs SEQUENCE_DIR [--frames N] [--long N] [--model DIR] [--mirror-twin] [--no-depth-legs]
 // SEQUENCE_DIR from `xrmbt data sequence`; the sequence is replayed in a loop at 60 Hz.
 import { readFileSync } from 'node:fs';
 import { resolve } from 'node:path';
@@ -31,7 +31,9 @@ const inputs = seq.frames.map((f, t) => ({
   },
 }));
 
-const tracker = await createBodyTracker({ backend: 'cpu', model, mirrorTwin: args.includes('--mirror-twin') });
+const tracker = await createBodyTracker({
+  backend: 'cpu', model, mirrorTwin: args.includes('--mirror-twin'), depthLegs: !args.includes('--no-depth-legs'),
+});
 let frame = 0;
 const step = () => {
   const input = inputs[frame % inputs.length];
