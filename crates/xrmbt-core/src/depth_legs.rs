@@ -40,8 +40,6 @@ pub struct DepthLegsConfig {
     pub damping: f32,
     /// ICP steps per frame.
     pub iterations: usize,
-    /// Give the points to the legs again after each step (else once, by the networks' legs).
-    pub reassign: bool,
     /// Per frame, the share of the way the applied correction moves towards this frame's
     /// (1 = at once); an unseen leg's correction decays at the same rate.
     pub follow: f32,
@@ -66,7 +64,6 @@ impl Default for DepthLegsConfig {
             min_points: 3,
             damping: 2.0,
             iterations: 3,
-            reassign: false,
             follow: 0.1,
             max_correction: 0.5,
         }
@@ -146,10 +143,8 @@ pub struct DepthLegs {
     /// The knee and ankle corrections (world, metres) applied in the last frame, per leg.
     correction: [[Vec3; 2]; 2],
     seen: [bool; 2],
-    /// Per leg, the indices of the last frame's points given to it.
+    /// Per leg, the indices of the last frame's points given to it (kept to reuse).
     assigned: [Vec<usize>; 2],
-    /// The indices of the points low enough and away from the hands (kept to reuse).
-    candidates: Vec<usize>,
 }
 
 impl DepthLegs {
@@ -166,14 +161,17 @@ impl DepthLegs {
         self.assigned.iter_mut().for_each(Vec::clear);
     }
 
-    /// The indices of the last frame's points given to each leg (left, right).
-    pub fn assigned(&self) -> [&[usize]; 2] {
-        [&self.assigned[0], &self.assigned[1]]
-    }
-
     /// Whether each leg (left, right) was fitted to points in the last frame.
     pub fn seen(&self) -> [bool; 2] {
         self.seen
+    }
+
+    /// The joints the last frame's points placed: knee, ankle and foot of each fitted leg.
+    pub fn seen_joints(&self) -> impl Iterator<Item = Joint> + '_ {
+        LEGS.into_iter()
+            .zip(self.seen)
+            .filter(|(_, seen)| *seen)
+            .flat_map(|([_, knee, ankle, foot], _)| [knee, ankle, foot])
     }
 
     /// Move the legs of `local` (pelvis global, posed on `skeleton` at `root`) onto this
@@ -189,8 +187,8 @@ impl DepthLegs {
     ) {
         let c = self.config;
         let pose = skeleton.forward(root, local);
+        let at = |j: Joint| pose.positions[j.index()];
         let legs = LEGS.map(|[hip, knee, ankle, toe]| {
-            let at = |j: Joint| pose.positions[j.index()];
             let length =
                 skeleton.offsets[knee.index()].length() + skeleton.offsets[ankle.index()].length();
             Leg {
@@ -206,7 +204,6 @@ impl DepthLegs {
         self.assigned.iter_mut().for_each(Vec::clear);
         if let Some((points, sensor)) = depth {
             let hips = legs[0].hip.y.min(legs[1].hip.y);
-            let at = |j: Joint| pose.positions[j.index()];
             let spine = [at(Joint::Pelvis), at(Joint::Spine3)];
             let arms = [
                 [at(Joint::LShoulder), at(Joint::LElbow), hands[0]],
@@ -220,20 +217,32 @@ impl DepthLegs {
                             >= c.arm_clearance
                     })
             };
-            self.candidates.clear();
-            self.candidates.extend((0..points.len()).filter(|&i| {
-                let p = points[i];
-                (p.y <= hips - c.below_hips || beside_the_body(p))
-                    && hands.iter().all(|h| h.distance(p) >= c.hand_clearance)
-            }));
+            // Each point below the hips or beside the body, and not the hands', to its side's
+            // leg (or the nearer one near the middle) when it is near enough.
+            let middle = (legs[0].hip + legs[1].hip) * 0.5;
+            let lateral = (legs[0].hip - legs[1].hip).normalize_or_zero();
+            for (i, &p) in points.iter().enumerate() {
+                if !(p.y <= hips - c.below_hips || beside_the_body(p))
+                    || hands.iter().any(|h| h.distance(p) < c.hand_clearance)
+                {
+                    continue;
+                }
+                let d = legs.map(|l| l.contact(p).distance);
+                let side = (p - middle).dot(lateral);
+                let leg = if c.midline >= 0.0 && side.abs() > c.midline {
+                    usize::from(side < 0.0)
+                } else {
+                    usize::from(d[1] < d[0])
+                };
+                if d[leg] <= c.max_distance {
+                    self.assigned[leg].push(i);
+                }
+            }
             let lengths = LEGS.map(|[_, knee, ankle, _]| {
                 [knee, ankle].map(|j| skeleton.offsets[j.index()].length())
             });
             let mut fits = legs;
-            for iteration in 0..c.iterations {
-                if iteration == 0 || c.reassign {
-                    self.assign(&fits, points);
-                }
+            for _ in 0..c.iterations {
                 for (leg, fit) in fits.iter_mut().enumerate() {
                     let mine = &self.assigned[leg];
                     if mine.len() < c.min_points {
@@ -282,29 +291,6 @@ impl DepthLegs {
                 &RigidPose::new(l.ankle + applied[1], pose.rotations[ankle.index()]),
                 Some(l.knee + applied[0] - l.hip),
             );
-        }
-    }
-}
-
-impl DepthLegs {
-    /// Give each candidate point to a leg of `legs` (or to neither, when it is far from both).
-    fn assign(&mut self, legs: &[Leg; 2], points: &[Vec3]) {
-        let c = self.config;
-        self.assigned.iter_mut().for_each(Vec::clear);
-        let middle = (legs[0].hip + legs[1].hip) * 0.5;
-        let lateral = (legs[0].hip - legs[1].hip).normalize_or_zero();
-        for &i in &self.candidates {
-            let p = points[i];
-            let d = legs.map(|l| l.contact(p).distance);
-            let side = (p - middle).dot(lateral);
-            let leg = if c.midline >= 0.0 && side.abs() > c.midline {
-                usize::from(side < 0.0)
-            } else {
-                usize::from(d[1] < d[0])
-            };
-            if d[leg] <= c.max_distance {
-                self.assigned[leg].push(i);
-            }
         }
     }
 }

@@ -19,7 +19,7 @@ use xrmbt_core::lead::LegLead;
 use xrmbt_core::points::{label_centroids, NUM_POINTS};
 use xrmbt_core::proportions::{standing_head_height, BodySize, SizeEstimate, SizeEstimator};
 use xrmbt_core::rotation::quat_from_6d;
-use xrmbt_core::skeleton::{mean_with_mirrored, Joint, Skeleton, NUM_JOINTS};
+use xrmbt_core::skeleton::{mean_with_mirrored, Skeleton, NUM_JOINTS};
 use xrmbt_core::{Rng, MODEL_RATE_HZ};
 
 /// One frame in: the 3-point joint poses (after the device → joint offsets) and, when the
@@ -226,10 +226,6 @@ pub struct Pipeline {
     twin: Option<Box<Pipeline>>,
     mirrored_points: Vec<Vec3>,
 }
-
-/// The joints a leg fitted to its points moves.
-const LEFT_LEG: [Joint; 3] = [Joint::LKnee, Joint::LAnkle, Joint::LFoot];
-const RIGHT_LEG: [Joint; 3] = [Joint::RKnee, Joint::RAnkle, Joint::RFoot];
 
 impl Pipeline {
     pub fn new(nets: Networks, skeleton: Skeleton, seed: u64) -> Self {
@@ -469,11 +465,6 @@ impl Pipeline {
     /// Whether each foot (left, right) was locked in the last frame.
     pub fn planted_feet(&self) -> [bool; 2] {
         self.feet.planted()
-    }
-
-    /// Whether each leg (left, right) was fitted to the frame's points in the last frame.
-    pub fn seen_legs(&self) -> [bool; 2] {
-        self.depth_legs.seen()
     }
 
     /// The last frame's points (world), the sensor's position and their soft SPC labels
@@ -832,12 +823,8 @@ impl Pipeline {
             depth_legs.apply(&self.skeleton, &mut local, root, depth, hands);
             self.depth_legs = depth_legs;
             // A leg placed on its points is seen.
-            for (leg, seen) in self.depth_legs.seen().into_iter().enumerate() {
-                if seen {
-                    for j in [LEFT_LEG, RIGHT_LEG][leg] {
-                        evidence[j.index()] = 1.0;
-                    }
-                }
+            for j in self.depth_legs.seen_joints() {
+                evidence[j.index()] = 1.0;
             }
         }
         if self.plant_feet {

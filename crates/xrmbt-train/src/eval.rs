@@ -771,7 +771,6 @@ fn depth_legs_config(spec: Option<&str>) -> Result<Option<DepthLegsConfig>> {
         match name {
             "min_points" => c.min_points = v as usize,
             "iterations" => c.iterations = v as usize,
-            "reassign" => c.reassign = v != 0.0,
             _ => {
                 *(match name {
                     "thigh_radius" => &mut c.thigh_radius,
