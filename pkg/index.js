@@ -511,8 +511,8 @@ class BodyTracker {
     const n = all[L.pointCount];
     const field = (at, length) => all.slice(at, at + length);
     const s = L.stageMs;
-    const ms = { depth: all[s], features: all[s + 1], synthesis: all[s + 2], spc: all[s + 3], mpe: all[s + 4], gpu: all[s + 5] };
-    ms.total = ms.depth + ms.features + ms.synthesis + ms.spc + ms.mpe + ms.gpu;
+    const ms = { depth: all[s], features: all[s + 1], synthesis: all[s + 2], spc: all[s + 3], mpe: all[s + 4], gpu: all[s + 5], twin: all[s + 6] };
+    ms.total = ms.depth + ms.features + ms.synthesis + ms.spc + ms.mpe + ms.gpu + ms.twin;
     return {
       time,
       rotations: field(L.rotations, 4 * JOINT_COUNT),

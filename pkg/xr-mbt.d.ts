@@ -52,6 +52,8 @@ export interface StageMilliseconds {
   mpe: number;
   /** WebGPU: the three networks, submit to read-back (synthesis, spc, mpe are then 0). */
   gpu: number;
+  /** The mirror twin's whole frame, its networks on the CPU (0 without `mirrorTwin`). */
+  twin: number;
   total: number;
 }
 

@@ -41,7 +41,7 @@ const step = () => {
 };
 const median = (v) => [...v].sort((a, b) => a - b)[Math.floor(v.length / 2)];
 for (let i = 0; i < 200; i++) step();
-const stages = { depth: [], features: [], synthesis: [], spc: [], mpe: [] };
+const stages = { depth: [], features: [], synthesis: [], spc: [], mpe: [], twin: [] };
 const whole = [];
 for (let i = 0; i < measured; i++) {
   const t0 = performance.now();

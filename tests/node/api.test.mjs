@@ -236,6 +236,18 @@ test('the mirror twin changes the pose, keeps it valid, and can be turned off ag
   const later = await run({}, true);
   assert.deepEqual(later.slice(0, 30), plain.slice(0, 30), 'before setMirrorTwin(true) the pose is the plain one');
   assert.notDeepEqual(later[40], plain[40], 'after it, the twin takes part');
+  // The twin's time is its own stage, and part of the total.
+  const timed = async (mirrorTwin) => {
+    const tracker = await createBodyTracker({ backend: 'cpu', mirrorTwin });
+    let body;
+    for (let k = 0; k < 10; k++) body = tracker.track(walking(k));
+    tracker.dispose();
+    return body.milliseconds;
+  };
+  const [withTwin, without] = [await timed(true), await timed(false)];
+  assert.ok(withTwin.twin > 0, `milliseconds.twin ${withTwin.twin} with the twin`);
+  assert.equal(without.twin, 0, 'milliseconds.twin without the twin');
+  assert.ok(withTwin.total >= withTwin.twin + withTwin.synthesis, 'the total counts the twin');
   const tracker = await createBodyTracker({ backend: 'cpu' });
   for (const bad of [null, 1, 'on', {}]) {
     assert.throws(() => tracker.setMirrorTwin(bad), /xr-mbt: setMirrorTwin/, JSON.stringify(bad));

@@ -136,6 +136,8 @@ pub struct StageTimes {
     pub mpe_ms: f64,
     /// The WebGPU backend: all three networks, submit to read-back (the others are then 0).
     pub gpu_ms: f64,
+    /// The mirror twin's whole frame (its networks on the CPU), 0 without one.
+    pub twin_ms: f64,
 }
 
 pub struct Pipeline {
@@ -499,6 +501,7 @@ impl Pipeline {
         let frame = self.prepare(input);
         let t1 = clock();
         let [synthesis_ms, spc_ms, mpe_ms] = self.run_networks(&frame);
+        let t2 = clock();
         let twin = self.step_twin(input);
         self.timings = StageTimes {
             features_ms: t1 - t0,
@@ -506,6 +509,7 @@ impl Pipeline {
             spc_ms,
             mpe_ms,
             gpu_ms: 0.0,
+            twin_ms: if twin.is_some() { clock() - t2 } else { 0.0 },
         };
         self.finish(&frame, twin.as_ref())
     }
@@ -545,11 +549,12 @@ impl Pipeline {
             softmax_rows(&mut self.labels[..n]);
             self.labels_valid = true;
         }
-        let gpu_ms = clock() - t1;
+        let t2 = clock();
         let twin = self.step_twin(input);
         self.timings = StageTimes {
             features_ms: t1 - t0,
-            gpu_ms,
+            gpu_ms: t2 - t1,
+            twin_ms: if twin.is_some() { clock() - t2 } else { 0.0 },
             ..Default::default()
         };
         Ok(self.finish(&frame, twin.as_ref()))

@@ -40,8 +40,8 @@ pub mod out {
     pub const POINTS: usize = EVIDENCE + NUM_JOINTS; // the sampled body points, world
     pub const LABELS: usize = POINTS + NUM_POINTS * 3; // most likely SPC class per point
     pub const POINT_COUNT: usize = LABELS + NUM_POINTS;
-    pub const STAGE_MS: usize = POINT_COUNT + 1; // depth, features, synthesis, spc, mpe, gpu
-    pub const MODEL_FRAMES: usize = STAGE_MS + 6; // model frames run by the last call
+    pub const STAGE_MS: usize = POINT_COUNT + 1; // depth, features, synthesis, spc, mpe, gpu, twin
+    pub const MODEL_FRAMES: usize = STAGE_MS + 7; // model frames run by the last call
     pub const DEPTH_SAMPLES: usize = MODEL_FRAMES + 1; // depth readings back-projected this call
     pub const SESSION_START: usize = DEPTH_SAMPLES + 1; // a `SessionStart` code, 0: the session goes on
     pub const OFFSETS: usize = SESSION_START + 1; // NUM_JOINTS × (x, y, z): the skeleton posed on
@@ -243,8 +243,8 @@ pub struct DisplayFrame {
     had_sensor: bool,
     session_start: Option<SessionStart>,
     frames: usize,
-    /// Summed over its model frames: features, synthesis, SPC, MPE, GPU.
-    times: [f64; 5],
+    /// Summed over its model frames: features, synthesis, SPC, MPE, GPU, the mirror twin.
+    times: [f64; 6],
 }
 
 #[derive(Clone, Copy, Debug)]
@@ -570,7 +570,7 @@ impl Tracker {
             had_sensor: sensor.is_some(),
             session_start,
             frames: 0,
-            times: [0.0; 5],
+            times: [0.0; 6],
         })
     }
 
@@ -602,6 +602,7 @@ impl Tracker {
             st.spc_ms,
             st.mpe_ms,
             st.gpu_ms,
+            st.twin_ms,
         ];
         for (sum, v) in frame.times.iter_mut().zip(stages) {
             *sum += v;
