@@ -354,8 +354,8 @@ pub fn eval(args: &[&str]) -> Result<()> {
     // however right the pose (the floor under every method's PC-loss).
     let mut ground_truth_pcs = Vec::new();
     let mut clips_done = 0;
-    // The SPC labels of the `xrmbt` pipeline's points, and how often its feet were placed on
-    // them (leg-frames).
+    // The SPC labels of the `xrmbt` pipeline's points, and how often its legs were fitted to
+    // the points (leg-frames).
     let mut label_score = PointLabelScore::default();
     let (mut legs_fitted, mut legs_frames) = (0usize, 0usize);
     let mut legs_in_view = LegsInView::default();
@@ -768,28 +768,32 @@ fn depth_legs_config(spec: Option<&str>) -> Result<Option<DepthLegsConfig>> {
     };
     let mut c = DepthLegsConfig::default();
     for (name, v) in name_values("--depth-legs", spec)? {
-        match name {
-            "min_points" => c.min_points = v as usize,
-            "iterations" => c.iterations = v as usize,
-            _ => {
-                *(match name {
-                    "thigh_radius" => &mut c.thigh_radius,
-                    "shin_radius" => &mut c.shin_radius,
-                    "foot_radius" => &mut c.foot_radius,
-                    "below_hips" => &mut c.below_hips,
-                    "above_hips" => &mut c.above_hips,
-                    "torso_clearance" => &mut c.torso_clearance,
-                    "arm_clearance" => &mut c.arm_clearance,
-                    "hand_clearance" => &mut c.hand_clearance,
-                    "max_distance" => &mut c.max_distance,
-                    "midline" => &mut c.midline,
-                    "damping" => &mut c.damping,
-                    "follow" => &mut c.follow,
-                    "max_correction" => &mut c.max_correction,
-                    _ => return Err(format!("--depth-legs: no field `{name}`").into()),
-                }) = v
-            }
+        let count = match name {
+            "min_points" => Some(&mut c.min_points),
+            "iterations" => Some(&mut c.iterations),
+            _ => None,
+        };
+        if let Some(count) = count {
+            *count = v as usize;
+            continue;
         }
+        let field = match name {
+            "thigh_radius" => &mut c.thigh_radius,
+            "shin_radius" => &mut c.shin_radius,
+            "foot_radius" => &mut c.foot_radius,
+            "below_hips" => &mut c.below_hips,
+            "above_hips" => &mut c.above_hips,
+            "torso_clearance" => &mut c.torso_clearance,
+            "arm_clearance" => &mut c.arm_clearance,
+            "hand_clearance" => &mut c.hand_clearance,
+            "max_distance" => &mut c.max_distance,
+            "midline" => &mut c.midline,
+            "damping" => &mut c.damping,
+            "follow" => &mut c.follow,
+            "max_correction" => &mut c.max_correction,
+            _ => return Err(format!("--depth-legs: no field `{name}`").into()),
+        };
+        *field = v;
     }
     Ok(Some(c))
 }
