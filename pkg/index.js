@@ -107,7 +107,7 @@ function footLockOption(footLock = {}, where = 'options.footLock') {
   return { enabled, armsCue };
 }
 
-/** A switch (`options.mirrorTwin`, `setDepthLegs`'s argument, …) checked: a boolean, `fallback`
+/** A switch (`options.depthLegs`, `setDepthLegs`'s argument) checked: a boolean, `fallback`
  * when not given. */
 function switchOption(on, fallback, where) {
   const value = on === undefined ? fallback : on;
@@ -115,10 +115,21 @@ function switchOption(on, fallback, where) {
   return value;
 }
 
+/** `options.mirrorTwin` / `setMirrorTwin`'s argument checked: 'off', 'depth' or 'all' (true is
+ * 'all', false 'off'); undefined stays undefined (the tracker's default). */
+function mirrorTwinOption(runs, where) {
+  if (runs === undefined) return undefined;
+  if (typeof runs === 'boolean') return runs ? 'all' : 'off';
+  if (!['off', 'depth', 'all'].includes(runs)) {
+    throw new Error(`xr-mbt: ${where} is ${show(runs)}, expected 'off', 'depth' or 'all'`);
+  }
+  return runs;
+}
+
 function configured(tracker, size, footLock, switches) {
   if (size) tracker.setBodySize(size);
   tracker.setFootLock(footLock);
-  if (switches.mirrorTwin) tracker.setMirrorTwin(true);
+  if (switches.mirrorTwin !== undefined) tracker.setMirrorTwin(switches.mirrorTwin);
   if (!switches.depthLegs) tracker.setDepthLegs(false);
   return tracker;
 }
@@ -132,7 +143,7 @@ export async function createBodyTracker(options = {}) {
   const size = bodySizeOption(options);
   const footLock = footLockOption(options.footLock);
   const switches = {
-    mirrorTwin: switchOption(options.mirrorTwin, false, 'options.mirrorTwin'),
+    mirrorTwin: mirrorTwinOption(options.mirrorTwin, 'options.mirrorTwin'),
     depthLegs: switchOption(options.depthLegs, true, 'options.depthLegs'),
   };
   if (!['auto', 'webgpu', 'cpu'].includes(backend)) {
@@ -589,14 +600,16 @@ class BodyTracker {
   }
 
   /**
-   * From the next frame, also run the networks on the mirrored user and average the two
-   * poses: more accurate (test MPJPE 8.48 → 8.22 cm, lower body 14.54 → 13.93 in
-   * docs/RESULTS.md), but every network runs twice (on the CPU, on either backend: about
-   * 1.3 ms more per frame in wasm). Off by default.
+   * From the next frame, the networks that also run on the mirrored user (on the CPU, on
+   * either backend), the two poses averaged: 'depth' (the default: SPC + MPE, about 0.5 ms
+   * more per frame in wasm), 'all' (the synthesis too, about 0.9 ms) or 'off'; true is 'all',
+   * false 'off'. Validation MPJPE 7.94 (off) → 7.83 ('depth') → 7.77 cm ('all'),
+   * docs/RESULTS.md.
    */
-  setMirrorTwin(on) {
+  setMirrorTwin(runs) {
     if (this.#disposed) throw new Error('xr-mbt: the tracker was disposed');
-    const value = switchOption(on, undefined, 'setMirrorTwin');
+    const value = mirrorTwinOption(runs, 'setMirrorTwin');
+    if (value === undefined) throw new Error("xr-mbt: setMirrorTwin needs 'off', 'depth' or 'all'");
     this.#whenIdle(() => this.#tracker.setMirrorTwin(value));
   }
 

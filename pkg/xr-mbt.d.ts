@@ -52,7 +52,7 @@ export interface StageMilliseconds {
   mpe: number;
   /** WebGPU: the three networks, submit to read-back (synthesis, spc, mpe are then 0). */
   gpu: number;
-  /** The mirror twin's whole frame, its networks on the CPU (0 without `mirrorTwin`). */
+  /** The mirror twin's frame, its networks on the CPU (0 with `mirrorTwin: 'off'`). */
   twin: number;
   total: number;
 }
@@ -126,6 +126,9 @@ export type DepthStatus =
   | 'unsupported-format' | 'no-gl' | 'no-depth-information' | 'waiting' | 'readback-failed'
   | 'no-depth-samples' | 'no-body-points';
 
+/** What the mirror twin runs again on the mirrored user (`TrackerOptions.mirrorTwin`). */
+export type MirrorTwin = 'off' | 'depth' | 'all';
+
 export interface TrackerOptions {
   /** 'auto' (default): WebGPU where the browser gives an adapter and the kernels build, else
    * the CPU (see `fallbackReason`); 'webgpu' fails instead of falling back. */
@@ -143,9 +146,10 @@ export interface TrackerOptions {
   armSpan?: number;
   /** Planted feet (default: both true); see `BodyTracker.setFootLock`. */
   footLock?: FootLockOptions;
-  /** true: also run the networks on the mirrored user and average the two poses (default
-   * false); see `BodyTracker.setMirrorTwin`. */
-  mirrorTwin?: boolean;
+  /** Which networks also run on the mirrored user, the two poses averaged: 'depth' (the
+   * default: SPC + MPE), 'all' (the synthesis too) or 'off'; true is 'all', false 'off'. See
+   * `BodyTracker.setMirrorTwin`. */
+  mirrorTwin?: MirrorTwin | boolean;
   /** false: the legs stay the networks' where the depth sees them (default true: fitted to
    * the points below the hips); see `BodyTracker.setDepthLegs`. */
   depthLegs?: boolean;
@@ -200,10 +204,10 @@ export interface BodyTracker {
   calibrate(seconds?: number): void;
   /** Planted feet from the next frame (omitted fields: true). Throws on a non-boolean. */
   setFootLock(footLock: FootLockOptions): void;
-  /** From the next frame, also run the networks on the mirrored user and average the two
-   * poses: more accurate, every network run twice (about +1.3 ms a frame in wasm). Throws on
-   * a non-boolean. */
-  setMirrorTwin(on: boolean): void;
+  /** From the next frame, the networks that also run on the mirrored user, the two poses
+   * averaged: 'depth' (the default; about +0.5 ms a frame in wasm), 'all' (about +0.9 ms) or
+   * 'off'; true is 'all', false 'off'. Throws on anything else. */
+  setMirrorTwin(runs: MirrorTwin | boolean): void;
   /** From the next frame, fit the legs to the depth points below the hips (true, the default)
    * or leave them to the networks. Throws on a non-boolean. */
   setDepthLegs(on: boolean): void;

@@ -1,6 +1,6 @@
 // Benchmark of the npm package in Node (wasm, CPU backend, one thread): per-stage and
 // whole-frame milliseconds over a simulated sequence with depth, and memory over a long run.
-//   node scripts/bench-wasm.mjs SEQUENCE_DIR [--frames N] [--long N] [--model DIR] [--mirror-twin] [--no-depth-legs]
+//   node scripts/bench-wasm.mjs SEQUENCE_DIR [--frames N] [--long N] [--model DIR] [--mirror-twin off|depth|all] [--no-depth-legs]
 // SEQUENCE_DIR from `xrmbt data sequence`; the sequence is replayed in a loop at 60 Hz.
 import { readFileSync } from 'node:fs';
 import { resolve } from 'node:path';
@@ -18,6 +18,8 @@ const measured = option('--frames', 2000);
 const long = option('--long', 0);
 const modelAt = args.indexOf('--model');
 const model = modelAt < 0 ? undefined : pathToFileURL(`${resolve(args[modelAt + 1])}/`);
+const twinAt = args.indexOf('--mirror-twin');
+const mirrorTwin = twinAt < 0 ? undefined : args[twinAt + 1];
 const seq = JSON.parse(readFileSync(`${dir}/sequence.json`, 'utf8'));
 const depth = readFileSync(`${dir}/depth.f32`);
 const pixels = seq.width * seq.height;
@@ -32,7 +34,7 @@ const inputs = seq.frames.map((f, t) => ({
 }));
 
 const tracker = await createBodyTracker({
-  backend: 'cpu', model, mirrorTwin: args.includes('--mirror-twin'), depthLegs: !args.includes('--no-depth-legs'),
+  backend: 'cpu', model, mirrorTwin, depthLegs: !args.includes('--no-depth-legs'),
 });
 let frame = 0;
 const step = () => {

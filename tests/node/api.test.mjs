@@ -211,7 +211,7 @@ test('planted feet can be turned off, or told not to read the arms', async () =>
   tracker.dispose();
 });
 
-test('the mirror twin changes the pose, keeps it valid, and can be turned off again', async () => {
+test('the mirror twin: the depth networks by default, all or off, each a valid pose, changed between frames', async () => {
   const walking = (k) => frame(k / 60, {
     head: pose([0.3 * Math.sin(k / 20), 1.62, -k * 0.01], [-0.1, 0.05, 0, 0.99]),
     left: pose([-0.25, 1.0 + 0.05 * Math.sin(k / 10), -0.2 - k * 0.01]),
@@ -229,12 +229,17 @@ test('the mirror twin changes the pose, keeps it valid, and can be turned off ag
     tracker.dispose();
     return rotations;
   };
-  const plain = await run({});
-  const twin = await run({ mirrorTwin: true });
-  assert.notDeepEqual(twin[40], plain[40], 'the twin changes the pose');
-  assert.deepEqual(await run({}, false), plain, 'setMirrorTwin(false) on a plain tracker changes nothing');
-  const later = await run({}, true);
-  assert.deepEqual(later.slice(0, 30), plain.slice(0, 30), 'before setMirrorTwin(true) the pose is the plain one');
+  const plain = await run({ mirrorTwin: 'off' });
+  const depth = await run({ mirrorTwin: 'depth' });
+  const all = await run({ mirrorTwin: 'all' });
+  assert.deepEqual(await run({}), depth, "the default twin is 'depth'");
+  assert.notDeepEqual(depth[40], plain[40], 'the depth twin changes the pose');
+  assert.notDeepEqual(all[40], depth[40], 'the whole twin runs its own synthesis');
+  assert.deepEqual(await run({ mirrorTwin: true }), all, "true is 'all'");
+  assert.deepEqual(await run({ mirrorTwin: false }), plain, "false is 'off'");
+  assert.deepEqual(await run({ mirrorTwin: 'off' }, 'off'), plain, "setMirrorTwin('off') without a twin changes nothing");
+  const later = await run({ mirrorTwin: 'off' }, 'all');
+  assert.deepEqual(later.slice(0, 30), plain.slice(0, 30), "before setMirrorTwin('all') the pose is the plain one");
   assert.notDeepEqual(later[40], plain[40], 'after it, the twin takes part');
   // The twin's time is its own stage, and part of the total.
   const timed = async (mirrorTwin) => {
@@ -244,12 +249,15 @@ test('the mirror twin changes the pose, keeps it valid, and can be turned off ag
     tracker.dispose();
     return body.milliseconds;
   };
-  const [withTwin, without] = [await timed(true), await timed(false)];
-  assert.ok(withTwin.twin > 0, `milliseconds.twin ${withTwin.twin} with the twin`);
-  assert.equal(without.twin, 0, 'milliseconds.twin without the twin');
-  assert.ok(withTwin.total >= withTwin.twin + withTwin.synthesis, 'the total counts the twin');
+  for (const runs of ['depth', 'all']) {
+    const withTwin = await timed(runs);
+    assert.ok(withTwin.twin > 0, `milliseconds.twin ${withTwin.twin} with the ${runs} twin`);
+    assert.ok(withTwin.total >= withTwin.twin + withTwin.synthesis, 'the total counts the twin');
+  }
+  assert.equal((await timed('off')).twin, 0, 'milliseconds.twin without the twin');
   const tracker = await createBodyTracker({ backend: 'cpu' });
-  for (const bad of [null, 1, 'on', {}]) {
+  assert.throws(() => tracker.setMirrorTwin(), /xr-mbt: setMirrorTwin/, 'no argument');
+  for (const bad of [null, 1, 'on', 'full', {}]) {
     assert.throws(() => tracker.setMirrorTwin(bad), /xr-mbt: setMirrorTwin/, JSON.stringify(bad));
     await assert.rejects(createBodyTracker({ backend: 'cpu', mirrorTwin: bad }), /xr-mbt: options\.mirrorTwin/);
   }

@@ -140,6 +140,46 @@ pub struct StageTimes {
     pub twin_ms: f64,
 }
 
+/// What the mirror twin runs again on the mirrored user (x → −x, left and right swapped)
+/// before its pose is mirrored back and averaged with the pipeline's. Validation, three MPE
+/// seeds, MPJPE / lower body cm: off 7.94 / 14.74, `DepthNetworks` 7.83 / 14.58, `AllNetworks`
+/// 7.77 / 14.47 (`docs/RESULTS.md`, twenty-fourth round).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum MirrorTwin {
+    /// No twin.
+    Off,
+    /// SPC + MPE on the mirrored points, given the mirror of the pipeline's own synthesis
+    /// window: the second view costs no second synthesis (+0.5 ms a frame in wasm against
+    /// +0.9, `docs/PERF.md`). The default. Without the depth networks it is `Off`.
+    #[default]
+    DepthNetworks,
+    /// Every network again, the synthesis included.
+    AllNetworks,
+}
+
+impl MirrorTwin {
+    /// The names the SDK and the command line use: `off`, `depth`, `all`.
+    pub const NAMES: [(&'static str, MirrorTwin); 3] = [
+        ("off", MirrorTwin::Off),
+        ("depth", MirrorTwin::DepthNetworks),
+        ("all", MirrorTwin::AllNetworks),
+    ];
+
+    pub fn from_name(name: &str) -> Option<MirrorTwin> {
+        Self::NAMES
+            .iter()
+            .find(|(n, _)| *n == name)
+            .map(|(_, t)| *t)
+    }
+
+    pub fn name(self) -> &'static str {
+        Self::NAMES
+            .iter()
+            .find(|(_, t)| *t == self)
+            .map_or("off", |(n, _)| n)
+    }
+}
+
 pub struct Pipeline {
     nets: Networks,
     /// A millisecond clock for `timings` (the platform's: `Instant` natively,
@@ -226,11 +266,21 @@ pub struct Pipeline {
     /// its pose mirrored back and averaged with this one's before the feet and hands; and the
     /// mirrored depth points it is given (reused).
     twin: Option<Box<Pipeline>>,
+    twin_runs: MirrorTwin,
     mirrored_points: Vec<Vec3>,
+    /// A `DepthNetworks` twin: its synthesis window `y` is written by the pipeline it twins.
+    synthesis_given: bool,
 }
 
 impl Pipeline {
+    /// A pipeline with the default mirror twin ([`MirrorTwin::default`]).
     pub fn new(nets: Networks, skeleton: Skeleton, seed: u64) -> Self {
+        let mut p = Self::without_twin(nets, skeleton, seed);
+        p.set_mirror_twin(MirrorTwin::default());
+        p
+    }
+
+    fn without_twin(nets: Networks, skeleton: Skeleton, seed: u64) -> Self {
         let w = nets.synthesis.config.window;
         let in_dim = nets.mpe.as_ref().map_or(0, |m| m.config.input_dim());
         let measured_dim = nets
@@ -309,7 +359,9 @@ impl Pipeline {
             clock: None,
             timings: StageTimes::default(),
             twin: None,
+            twin_runs: MirrorTwin::Off,
             mirrored_points: Vec::with_capacity(NUM_POINTS),
+            synthesis_given: false,
         };
         // SPC of a frame without depth (all-zero points), as in training.
         if let (Some(spc), Some(s)) = (&p.nets.spc, &mut p.spc_scratch) {
@@ -352,26 +404,34 @@ impl Pipeline {
         self.nets.body_filter()
     }
 
-    /// Also run the networks on the mirrored user (x → −x, left and right swapped) and average
-    /// the two poses: validation MPJPE 8.13 → 7.96 cm, test lower body 14.54 → 13.93
-    /// (`docs/RESULTS.md`, twenty-second round), for a second pass of every network. Off by
-    /// default. The twin runs on the CPU on either backend. Turning it on starts its session
-    /// afresh.
-    pub fn set_mirror_twin(&mut self, on: bool) {
-        self.twin = on.then(|| {
-            let mut twin = Pipeline::new(self.nets.clone(), self.skeleton.mirrored(), self.seed);
+    /// Also run the networks (`runs`) on the mirrored user and average the two poses (the
+    /// figures at [`MirrorTwin`]). The twin runs on the CPU on either backend.
+    /// Changing it starts the twin's session afresh.
+    pub fn set_mirror_twin(&mut self, runs: MirrorTwin) {
+        let runs = match runs {
+            MirrorTwin::DepthNetworks if !self.has_depth_networks() => MirrorTwin::Off,
+            runs => runs,
+        };
+        if runs == self.twin_runs {
+            return;
+        }
+        self.twin_runs = runs;
+        self.twin = (runs != MirrorTwin::Off).then(|| {
+            let mut twin =
+                Pipeline::without_twin(self.nets.clone(), self.skeleton.mirrored(), self.seed);
             // It gives its networks' pose only: the feet and hands are placed on the average.
             twin.estimate_size = false;
             twin.plant_feet = false;
             twin.follow_seen_legs = false;
             twin.align_hands = false;
+            twin.synthesis_given = runs == MirrorTwin::DepthNetworks;
             Box::new(twin)
         });
     }
 
-    /// Whether the mirror twin is on.
-    pub fn mirror_twin(&self) -> bool {
-        self.twin.is_some()
+    /// What the mirror twin runs (`Off` without one).
+    pub fn mirror_twin(&self) -> MirrorTwin {
+        self.twin_runs
     }
 
     /// The twin's pose for the mirror of `input`, on the mirror of this frame's skeleton and
@@ -390,6 +450,9 @@ impl Pipeline {
                 .extend(points.iter().copied().map(flip));
             (&self.mirrored_points[..], flip(sensor))
         });
+        if twin.synthesis_given {
+            mirror_motion(&self.y, &mut twin.y);
+        }
         let out = twin.step(&FrameInput {
             three_point: input.three_point.mirrored(),
             depth,
@@ -538,7 +601,10 @@ impl Pipeline {
                 noise: frame.session_start.then_some(&self.noise[..]),
             })
             .await?;
-        self.last.copy_from_slice(&result.synthesis_pose);
+        self.y.copy_from_slice(&result.synthesis_window);
+        let w = self.window();
+        self.last
+            .copy_from_slice(&self.y[(w - 1) * MOTION_DIM..w * MOTION_DIM]);
         if result.mpe_pose.len() == MOTION_DIM {
             self.z.copy_from_slice(&result.mpe_pose);
         }
@@ -657,9 +723,12 @@ impl Pipeline {
             true => &self.sparse,
             false => &self.synthesis_sparse,
         };
-        self.nets
-            .synthesis
-            .sample_from(sparse, &self.noise, &mut self.synth, &mut self.y);
+        // A `DepthNetworks` twin was given the mirror of its pipeline's window.
+        if !self.synthesis_given {
+            self.nets
+                .synthesis
+                .sample_from(sparse, &self.noise, &mut self.synth, &mut self.y);
+        }
         let t2 = clock();
         self.labels_valid = false;
         self.last
@@ -857,6 +926,22 @@ impl Pipeline {
     }
 }
 
+/// Frames of 6D local rotations (`[n × MOTION_DIM]`) mirrored left/right: joints swapped,
+/// each rotation R → M R M with M = diag(−1, 1, 1), whose first two columns are
+/// (c0.x, −c0.y, −c0.z) and (−c1.x, c1.y, c1.z).
+fn mirror_motion(from: &[f32], to: &mut [f32]) {
+    for (a, b) in from
+        .chunks_exact(MOTION_DIM)
+        .zip(to.chunks_exact_mut(MOTION_DIM))
+    {
+        for j in 0..NUM_JOINTS {
+            let src = &a[xrmbt_core::skeleton::MIRROR[j] * 6..][..6];
+            let dst = &mut b[j * 6..][..6];
+            dst.copy_from_slice(&[src[0], -src[1], -src[2], -src[3], src[4], src[5]]);
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -867,6 +952,34 @@ mod tests {
 
     fn nets(depth: bool) -> Networks {
         nets_with(depth, false)
+    }
+
+    /// `mirror_motion` on 6D rotations is `mirror_local_rotations` on quaternions.
+    #[test]
+    fn mirrored_6d_motion_is_the_mirrored_pose() {
+        use xrmbt_core::rotation::{quat_from_6d, quat_to_6d};
+        use xrmbt_core::skeleton::mirror_local_rotations;
+        let pose: [Quat; NUM_JOINTS] = std::array::from_fn(|j| {
+            let angles = (0.1 * j as f32, -0.3 + 0.05 * j as f32, 0.7);
+            Quat::from_euler(
+                xrmbt_core::glam::EulerRot::YXZ,
+                angles.0,
+                angles.1,
+                angles.2,
+            )
+        });
+        let six: Vec<f32> = pose.iter().flat_map(|q| quat_to_6d(*q)).collect();
+        let mut mirrored = vec![0.0; MOTION_DIM];
+        mirror_motion(&six, &mut mirrored);
+        let expected = mirror_local_rotations(&pose);
+        for j in 0..NUM_JOINTS {
+            let got = quat_from_6d(&mirrored[j * 6..j * 6 + 6]);
+            assert!(
+                got.dot(expected[j]).abs() > 1.0 - 1e-5,
+                "joint {j}: {got} vs {}",
+                expected[j]
+            );
+        }
     }
 
     fn nets_with(depth: bool, ik_legs: bool) -> Networks {
@@ -950,9 +1063,9 @@ mod tests {
         }
     }
 
-    /// With the mirror twin the pipeline is mirror-symmetric: the mirrored user (3 points and
-    /// depth) gets the mirrored pose, frame by frame. Without it, networks with random weights
-    /// are not.
+    /// With the whole mirror twin the pipeline is mirror-symmetric: the mirrored user (3 points
+    /// and depth) gets the mirrored pose, frame by frame. Without it, networks with random
+    /// weights are not.
     #[test]
     fn with_the_mirror_twin_the_mirrored_user_gets_the_mirrored_pose() {
         let skeleton = Skeleton::default();
@@ -961,7 +1074,7 @@ mod tests {
             skeleton.offsets,
             "a symmetric skeleton"
         );
-        let run = |mirror: bool, twin: bool| -> Vec<[Quat; NUM_JOINTS]> {
+        let run = |mirror: bool, twin: MirrorTwin| -> Vec<[Quat; NUM_JOINTS]> {
             let mut p = Pipeline::new(nets(true), skeleton.clone(), 7);
             p.estimate_size = false;
             p.plant_feet = false;
@@ -999,7 +1112,7 @@ mod tests {
                 })
                 .collect()
         };
-        let worst = |twin: bool| {
+        let worst = |twin: MirrorTwin| {
             let (plain, mirrored) = (run(false, twin), run(true, twin));
             plain
                 .iter()
@@ -1010,8 +1123,46 @@ mod tests {
                 })
                 .fold(0.0f32, f32::max)
         };
-        assert!(worst(true) < 1e-5, "with the twin: {}", worst(true));
-        assert!(worst(false) > 1e-3, "without the twin: {}", worst(false));
+        let all = worst(MirrorTwin::AllNetworks);
+        assert!(all < 1e-5, "with the whole twin: {all}");
+        assert!(worst(MirrorTwin::Off) > 1e-3, "without the twin");
+    }
+
+    /// A `DepthNetworks` twin runs no synthesis of its own: its synthesis window is the mirror
+    /// of the pipeline's in every frame, where a whole twin's is its own. Without the depth
+    /// networks there is nothing for it to run.
+    #[test]
+    fn a_depth_networks_twin_takes_the_mirrored_synthesis() {
+        let synthesis_gap = |runs: MirrorTwin| {
+            let mut p = Pipeline::new(nets(true), Skeleton::default(), 7);
+            p.set_mirror_twin(runs);
+            assert_eq!(p.mirror_twin(), runs);
+            let points = p.nets.spc.as_ref().unwrap().config.points;
+            let pts: Vec<Vec3> = (0..points)
+                .map(|i| Vec3::new(0.01 * i as f32 - 0.3, 0.9, -2.2))
+                .collect();
+            let mut gap = 0.0f32;
+            for t in 0..12 {
+                let tp = frame(t);
+                p.step(&FrameInput {
+                    three_point: tp,
+                    depth: (t % 2 == 0).then_some((&pts[..], tp.head.position)),
+                });
+                let mut own = vec![0.0; p.y.len()];
+                mirror_motion(&p.y, &mut own);
+                let twin = &p.twin.as_ref().unwrap().y;
+                gap = own
+                    .iter()
+                    .zip(twin)
+                    .fold(gap, |g, (a, b)| g.max((a - b).abs()));
+            }
+            gap
+        };
+        assert_eq!(synthesis_gap(MirrorTwin::DepthNetworks), 0.0);
+        assert!(synthesis_gap(MirrorTwin::AllNetworks) > 1e-3);
+        let mut p = Pipeline::new(nets(false), Skeleton::default(), 7);
+        p.set_mirror_twin(MirrorTwin::DepthNetworks);
+        assert_eq!(p.mirror_twin(), MirrorTwin::Off);
     }
 
     /// A size-invariant synthesis sees a user and the same user k times larger (their

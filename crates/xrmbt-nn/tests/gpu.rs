@@ -9,7 +9,7 @@ use xrmbt_core::points::NUM_POINTS;
 use xrmbt_core::Rng;
 use xrmbt_nn::gpu::GpuNetworks;
 use xrmbt_nn::mpe::Mpe;
-use xrmbt_nn::pipeline::{FrameInput, FrameOutput, Pipeline};
+use xrmbt_nn::pipeline::{FrameInput, FrameOutput, MirrorTwin, Pipeline};
 use xrmbt_nn::spc::Spc;
 use xrmbt_nn::synthesis::Synthesis;
 use xrmbt_nn::Networks;
@@ -120,13 +120,16 @@ fn max_difference(a: &FrameOutput, b: &FrameOutput) -> f32 {
     joints.chain(rotations).chain(evidence).fold(0.0, f32::max)
 }
 
-/// Frames 0..n through both backends (depth on two frames of three, a reset half-way);
-/// returns the largest difference.
-fn compare(make: impl Fn() -> Networks, frames: usize) -> f32 {
+/// Frames 0..n through both backends (depth on two frames of three, a reset half-way), each
+/// pipeline with the mirror twin `twin` (it runs on the CPU; a `DepthNetworks` twin reads the
+/// synthesis window back from the GPU); returns the largest difference.
+fn compare(make: impl Fn() -> Networks, frames: usize, twin: MirrorTwin) -> f32 {
     let nets = make();
     let mut gpu = gpu(&nets);
     let mut on_gpu = Pipeline::new(nets, Default::default(), 7);
     let mut on_cpu = Pipeline::new(make(), Default::default(), 7);
+    on_gpu.set_mirror_twin(twin);
+    on_cpu.set_mirror_twin(twin);
     let mut rng = Rng::new(3);
     let mut worst = 0.0f32;
     for t in 0..frames {
@@ -170,20 +173,29 @@ fn gpu_matches_cpu_on_random_networks() {
         (true, false, Some(1.5), true),
     ] {
         let make = || random_networks(11, depth, diffusion, reference, centroids);
-        let worst = compare(make, 30);
-        println!(
-            "depth {depth}, diffusion {diffusion}, reference {reference:?}, label centroids \
-             {centroids}: max difference {worst:e}"
-        );
+        for twin in [MirrorTwin::Off, MirrorTwin::DepthNetworks] {
+            let worst = compare(make, 30, twin);
+            println!(
+                "depth {depth}, diffusion {diffusion}, reference {reference:?}, label \
+                 centroids {centroids}, twin {twin:?}: max difference {worst:e}"
+            );
+        }
     }
 }
 
 #[test]
 fn gpu_matches_cpu_on_the_bundled_model() {
     let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../pkg/models/default");
-    let worst = compare(
-        || xrmbt_nn::model::load_networks_dir(&dir, true).unwrap(),
-        40,
-    );
-    println!("bundled model: max difference {worst:e}");
+    for twin in [
+        MirrorTwin::Off,
+        MirrorTwin::DepthNetworks,
+        MirrorTwin::AllNetworks,
+    ] {
+        let worst = compare(
+            || xrmbt_nn::model::load_networks_dir(&dir, true).unwrap(),
+            40,
+            twin,
+        );
+        println!("bundled model, twin {twin:?}: max difference {worst:e}");
+    }
 }

@@ -22,7 +22,7 @@ use xrmbt_core::points::{BodyFilter, NUM_CLASSES};
 use xrmbt_core::skeleton::{Pose, Skeleton, JOINT_NAMES, LOWER_BODY, NUM_JOINTS};
 use xrmbt_core::Rng;
 use xrmbt_nn::model::load_networks_dir;
-use xrmbt_nn::pipeline::{FrameInput, Pipeline};
+use xrmbt_nn::pipeline::{FrameInput, MirrorTwin, Pipeline};
 use xrmbt_sim::anny::find_wheel;
 use xrmbt_sim::body::{BodyModel, BodyShape};
 use xrmbt_sim::devices::DeviceConfig;
@@ -291,10 +291,14 @@ pub fn eval(args: &[&str]) -> Result<()> {
         }
     };
     synth_only.one_euro = one_euro;
-    // `--mirror-tta`: the synthesis and XR-MBT pipelines also run on the mirrored user, the
-    // poses averaged (the SDK's `mirrorTwin`, `Pipeline::set_mirror_twin`).
-    let mirror_tta = args.contains(&"--mirror-tta");
-    synth_only.set_mirror_twin(mirror_tta);
+    // `--mirror-twin off|depth|all` (default: the SDK's): the XR-MBT pipelines also run
+    // networks on the mirrored user, the poses averaged (`Pipeline::set_mirror_twin`); the
+    // synthesis-only one too with `all`. `--mirror-tta` (older commands) is `all`.
+    let mirror_twin = match args.contains(&"--mirror-tta") {
+        true => MirrorTwin::AllNetworks,
+        false => mirror_twin_flag(args)?,
+    };
+    synth_only.set_mirror_twin(mirror_twin);
     // Every XR-MBT pipeline runs the networks alone (hands are aligned below) with the
     // evaluation's filters.
     let configure = |p: &mut Pipeline| {
@@ -309,7 +313,7 @@ pub fn eval(args: &[&str]) -> Result<()> {
     };
     if let Some(p) = &mut full {
         configure(p);
-        p.set_mirror_twin(mirror_tta);
+        p.set_mirror_twin(mirror_twin);
     }
     // `--ensemble DIR,…`: more SPC + MPE draws run beside `--weights` on the same input, their
     // poses averaged (the `xrmbt_ensemble` row), to measure what an ensemble would buy.
@@ -605,6 +609,7 @@ pub fn eval(args: &[&str]) -> Result<()> {
         "depth_given": !withhold_depth,
         "foot_lock": format!("{foot_lock:?}"),
         "depth_legs": format!("{depth_legs_setting:?}"),
+        "mirror_twin": mirror_twin.name(),
         "legs_fitted": legs_fitted as f32 / legs_frames.max(1) as f32,
         "point_labels": {
             "frames": label_score.frames,
@@ -754,6 +759,15 @@ fn leg_lead_config(spec: Option<&str>) -> Result<LegLeadConfig> {
             turn_smoothing,
         }),
         _ => Err(format!("--leg-lead: `{spec}` is not FRAMES[,TURN_SMOOTHING]").into()),
+    }
+}
+
+/// `--mirror-twin off | depth | all` ([`MirrorTwin`]'s names); without it, the SDK's default.
+pub fn mirror_twin_flag(args: &[&str]) -> Result<MirrorTwin> {
+    match flag(args, "--mirror-twin") {
+        None => Ok(MirrorTwin::default()),
+        Some(name) => MirrorTwin::from_name(name)
+            .ok_or_else(|| format!("--mirror-twin: `{name}` is not one of off, depth, all").into()),
     }
 }
 

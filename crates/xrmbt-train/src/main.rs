@@ -34,10 +34,10 @@ const USAGE: &str = "usage:
         [--unlabeled-loss spc|pc] [--depth-delay FRAMES] [--backend flex|wgpu]
                                                SPC + MPE on the frozen synthesis (resumes RUN)
   xrmbt eval --weights DIR --mocap DIR --out results.json [--action-table] [--joint-table] [--split train|validation|test] [--subjects a,b]
-        [--max-frames N] [--seed S] [--no-depth] [--mirror-tta] [--residual-smoothing A] [--sensor default|quest3] [--hand-cutout M]
+        [--max-frames N] [--seed S] [--no-depth] [--mirror-twin off|depth|all] [--residual-smoothing A] [--sensor default|quest3] [--hand-cutout M]
         [--body-radius M (default: the SPC's)] [--depth-legs on|off|name=value,…] [--foot-lock name=value,…] [--leg-lead FRAMES[,SMOOTHING]]
                                                IK baseline, AGRoL and XR-MBT on simulated headsets
-  xrmbt track SEQUENCE_DIR --out FILE.json [--weights DIR] [--no-depth] [--mirror-twin] [--no-depth-legs]
+  xrmbt track SEQUENCE_DIR --out FILE.json [--weights DIR] [--no-depth] [--mirror-twin off|depth|all] [--no-depth-legs]
                                                the SDK tracker, natively, over a sequence";
 
 fn main() -> ExitCode {

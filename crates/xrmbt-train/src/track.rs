@@ -1,5 +1,5 @@
 //! `xrmbt track SEQUENCE_DIR --weights DIR --out FILE.json [--no-depth]
-//! [--foot-lock name=value,…] [--size true|HEIGHT,ARM_SPAN] [--mirror-twin] [--no-depth-legs]`: runs the SDK's tracker natively over a sequence from `xrmbt data sequence`, exactly as the npm package
+//! [--foot-lock name=value,…] [--size true|HEIGHT,ARM_SPAN] [--mirror-twin off|depth|all] [--no-depth-legs]`: runs the SDK's tracker natively over a sequence from `xrmbt data sequence`, exactly as the npm package
 //! does in wasm (same code, same inputs): the reference the package's parity test compares
 //! against, and the native per-stage timings.
 
@@ -68,8 +68,8 @@ pub fn track(args: &[&str]) -> Result<()> {
     let nets = load_networks_dir(Path::new(weights), with_depth)?;
     let mut tracker = Tracker::new(nets, 1, xrmbt_web::clock_ms);
     tracker.set_foot_lock(crate::eval::foot_lock_config(flag(args, "--foot-lock"))?);
-    // `--mirror-twin`: the networks also run on the mirrored user, the poses averaged.
-    tracker.set_mirror_twin(args.contains(&"--mirror-twin"));
+    // `--mirror-twin off|depth|all`: networks also run on the mirrored user, the poses averaged.
+    tracker.set_mirror_twin(crate::eval::mirror_twin_flag(args)?);
     // `--no-depth-legs`: the legs stay the networks' where the depth sees them.
     tracker.set_depth_legs(!args.contains(&"--no-depth-legs"));
     // As an app that knows the user's size (`createBodyTracker({ height, armSpan })`):

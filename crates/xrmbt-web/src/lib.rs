@@ -10,6 +10,7 @@ use std::rc::Rc;
 use tracker::{out, DepthData, DepthImage, DepthInput, PoseInput, TrackInput, Tracker};
 use wasm_bindgen::prelude::*;
 use xrmbt_nn::model::load_networks;
+use xrmbt_nn::pipeline::MirrorTwin;
 use xrmbt_nn::Networks;
 
 /// Floats per packed pose: position (3) + orientation quaternion (4).
@@ -306,12 +307,18 @@ impl WasmTracker {
         Ok(())
     }
 
-    /// Also run the networks on the mirrored user and average the two poses (more accurate;
-    /// every network runs a second time, on the CPU).
+    /// Also run the networks on the mirrored user and average the two poses (more accurate):
+    /// `runs` is `"off"`, `"depth"` (SPC + MPE a second time, on the CPU) or `"all"` (every
+    /// network).
     #[wasm_bindgen(js_name = setMirrorTwin)]
-    pub fn set_mirror_twin(&mut self, on: bool) -> Result<(), JsError> {
+    pub fn set_mirror_twin(&mut self, runs: &str) -> Result<(), JsError> {
+        let runs = MirrorTwin::from_name(runs).ok_or_else(|| {
+            JsError::new(&format!(
+                "setMirrorTwin: {runs:?} is not one of \"off\", \"depth\", \"all\""
+            ))
+        })?;
         let mut s = self.state.try_borrow_mut().map_err(|_| busy())?;
-        s.tracker.set_mirror_twin(on);
+        s.tracker.set_mirror_twin(runs);
         Ok(())
     }
 

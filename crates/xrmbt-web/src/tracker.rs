@@ -11,7 +11,7 @@ use xrmbt_core::proportions::{BodySize, SizeEstimate};
 use xrmbt_core::skeleton::NUM_JOINTS;
 use xrmbt_core::Rng;
 use xrmbt_nn::config::NUM_CLASSES;
-use xrmbt_nn::pipeline::{FrameInput, FrameOutput, Pipeline};
+use xrmbt_nn::pipeline::{FrameInput, FrameOutput, MirrorTwin, Pipeline};
 use xrmbt_nn::Networks;
 
 /// The networks' frame rate: display frames (72–120 Hz on Quest) are resampled to it.
@@ -369,25 +369,16 @@ impl Tracker {
         self.pipeline.foot_lock()
     }
 
-    /// Also run the networks on the mirrored user and average the two poses (more accurate,
-    /// every network run twice; [`Pipeline::set_mirror_twin`]). Off by default.
-    pub fn set_mirror_twin(&mut self, on: bool) {
-        self.pipeline.set_mirror_twin(on);
-    }
-
-    /// Whether the mirror twin is on.
-    pub fn mirror_twin(&self) -> bool {
-        self.pipeline.mirror_twin()
+    /// Also run the networks (`runs`) on the mirrored user and average the two poses (more
+    /// accurate, a second pass of the networks it names; [`Pipeline::set_mirror_twin`]).
+    pub fn set_mirror_twin(&mut self, runs: MirrorTwin) {
+        self.pipeline.set_mirror_twin(runs);
     }
 
     /// Fit the legs to the depth points below the hips ([`Pipeline::follow_seen_legs`]). On
     /// by default.
     pub fn set_depth_legs(&mut self, on: bool) {
         self.pipeline.follow_seen_legs = on;
-    }
-
-    pub fn depth_legs(&self) -> bool {
-        self.pipeline.follow_seen_legs
     }
 
     pub fn skeleton(&self) -> &xrmbt_core::Skeleton {

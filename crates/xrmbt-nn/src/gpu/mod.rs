@@ -82,8 +82,8 @@ pub struct GpuFrame<'a> {
 
 /// What a model frame gives back.
 pub struct GpuResult {
-    /// Synthesis pose of the newest frame (6D per joint).
-    pub synthesis_pose: Vec<f32>,
+    /// Synthesis pose of the window's frames, oldest first, `[W × 132]` (6D per joint).
+    pub synthesis_window: Vec<f32>,
     /// MPE pose of the newest frame; empty without depth networks.
     pub mpe_pose: Vec<f32>,
     /// SPC logits `[P × 23]` when the frame had points.
@@ -176,27 +176,21 @@ impl GpuNetworks {
         let points = nets.spc.as_ref().map_or(0, |c| c.config.points);
         let staging = device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("xr-mbt readback"),
-            size: (4 * (2 * MOTION_DIM + points * NUM_CLASSES)) as u64,
+            size: (4 * ((window + 1) * MOTION_DIM + points * NUM_CLASSES)) as u64,
             usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
             mapped_at_creation: false,
         });
+        // Read back: the synthesis window (the mirror twin's input), MPE's pose, the logits.
         let mut readback = Vec::new();
-        let newest = 4 * (window - 1) * MOTION_DIM;
-        Builder::copy(
-            &mut readback,
-            &synthesis.pose,
-            newest,
-            &staging,
-            0,
-            MOTION_DIM,
-        );
+        let window_len = window * MOTION_DIM;
+        Builder::copy(&mut readback, &synthesis.pose, 0, &staging, 0, window_len);
         if let Some((_, mpe)) = &depth {
             Builder::copy(
                 &mut readback,
                 &mpe.pose,
                 0,
                 &staging,
-                4 * MOTION_DIM,
+                4 * window_len,
                 MOTION_DIM,
             );
         }
@@ -265,7 +259,7 @@ impl GpuNetworks {
         }
         recorder.record(&self.readback);
         let mut encoder = recorder.encoder;
-        let logits_at = 4 * 2 * MOTION_DIM as u64;
+        let logits_at = 4 * ((w + 1) * MOTION_DIM) as u64;
         if let (Some((spc, _)), true) = (&self.depth, with_points) {
             let bytes = self.staging.size() - logits_at;
             encoder.copy_buffer_to_buffer(&spc.logits, 0, &self.staging, logits_at, Some(bytes));
@@ -305,13 +299,13 @@ impl GpuNetworks {
             return Err(GpuError(error));
         }
         Ok(GpuResult {
-            synthesis_pose: values[..MOTION_DIM].to_vec(),
+            synthesis_window: values[..w * MOTION_DIM].to_vec(),
             mpe_pose: if self.depth.is_some() {
-                values[MOTION_DIM..2 * MOTION_DIM].to_vec()
+                values[w * MOTION_DIM..(w + 1) * MOTION_DIM].to_vec()
             } else {
                 Vec::new()
             },
-            logits: with_points.then(|| values[2 * MOTION_DIM..].to_vec()),
+            logits: with_points.then(|| values[(w + 1) * MOTION_DIM..].to_vec()),
         })
     }
 }
