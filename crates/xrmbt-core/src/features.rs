@@ -90,6 +90,29 @@ impl ThreePoint {
     }
 }
 
+/// Frames of features (`[n × 54]`, `to` as long as `from`) of the mirrored user: the hands
+/// swapped, every rotation R → M R M, positions and deltas x → −x (the mirrored head's heading
+/// frame is the mirror of the head's).
+pub fn mirror_features(from: &[f32], to: &mut [f32]) {
+    use crate::rotation::mirror_6d;
+    const SOURCE: [usize; 3] = [0, 2, 1]; // head, left ← right, right ← left
+    for (a, b) in from
+        .chunks_exact(FEATURE_DIM)
+        .zip(to.chunks_exact_mut(FEATURE_DIM))
+    {
+        for (k, &src) in SOURCE.iter().enumerate() {
+            for base in [0, 18] {
+                let rotation = mirror_6d(&a[base + src * 6..][..6]);
+                b[base + k * 6..][..6].copy_from_slice(&rotation);
+            }
+            for base in [36, 45] {
+                let v = &a[base + src * 3..][..3];
+                b[base + k * 3..][..3].copy_from_slice(&[-v[0], v[1], v[2]]);
+            }
+        }
+    }
+}
+
 /// Features of frame t from frames t−1 and t, expressed in `frame`.
 pub fn three_point_features(
     previous: &ThreePoint,
@@ -153,6 +176,28 @@ mod tests {
             ),
         };
         (make(0.0), make(1.0))
+    }
+
+    /// The mirrored user's features are the user's features mirrored.
+    #[test]
+    fn mirrored_features_are_the_mirrored_users_features() {
+        for yaw in [0.0, 0.7, -2.5] {
+            let (a, b) = sample(yaw, Vec3::new(0.4, 0.0, -1.0));
+            let heading =
+                |tp: &ThreePoint| HeadingFrame::from_head(tp.head.position, tp.head.rotation);
+            let f = three_point_features(&a, &b, &heading(&b));
+            let (ma, mb) = (a.mirrored(), b.mirrored());
+            let expected = three_point_features(&ma, &mb, &heading(&mb));
+            let mut got = [0.0; FEATURE_DIM];
+            mirror_features(&f, &mut got);
+            for (i, (g, e)) in got.iter().zip(&expected).enumerate() {
+                assert!((g - e).abs() < 1e-5, "yaw {yaw}, value {i}: {g} vs {e}");
+            }
+            assert!(
+                f.iter().zip(&got).any(|(x, y)| (x - y).abs() > 1e-3),
+                "not symmetric already"
+            );
+        }
     }
 
     #[test]

@@ -72,6 +72,12 @@ pub fn mirror_quat_x(q: Quat) -> Quat {
     Quat::from_xyzw(q.x, -q.y, -q.z, q.w)
 }
 
+/// [`mirror_quat_x`] in the 6D layout: M R M's first two columns are (c0.x, −c0.y, −c0.z) and
+/// (−c1.x, c1.y, c1.z).
+pub fn mirror_6d(d: &[f32]) -> [f32; 6] {
+    [d[0], -d[1], -d[2], -d[3], d[4], d[5]]
+}
+
 /// Yaw (rotation about +Y) of a rotation's forward axis (−Z), in radians; 0 = facing −Z.
 pub fn yaw_of(q: Quat) -> f32 {
     let f = q * Vec3::NEG_Z;

@@ -244,6 +244,17 @@ pub fn mirror_local_rotations(local: &[Quat; NUM_JOINTS]) -> [Quat; NUM_JOINTS] 
     std::array::from_fn(|j| crate::rotation::mirror_quat_x(local[MIRROR[j]]))
 }
 
+/// [`mirror_local_rotations`] on frames of 6D local rotations (`[n × 22·6]`, `to` as long as
+/// `from`).
+pub fn mirror_local_6d(from: &[f32], to: &mut [f32]) {
+    let frame = NUM_JOINTS * 6;
+    for (a, b) in from.chunks_exact(frame).zip(to.chunks_exact_mut(frame)) {
+        for (j, out) in b.chunks_exact_mut(6).enumerate() {
+            out.copy_from_slice(&crate::rotation::mirror_6d(&a[MIRROR[j] * 6..][..6]));
+        }
+    }
+}
+
 /// A pose averaged, joint by joint, with the pose of the mirrored user mirrored back (signs
 /// aligned, normalised): two estimates of one pose from two views of the same input.
 pub fn mean_with_mirrored(
@@ -265,6 +276,28 @@ pub fn joint_index(name: &str) -> Option<usize> {
 mod tests {
     use super::*;
     use std::f32::consts::FRAC_PI_2;
+
+    /// `mirror_local_6d` on 6D rotations is `mirror_local_rotations` on quaternions.
+    #[test]
+    fn mirrored_6d_motion_is_the_mirrored_pose() {
+        use crate::rotation::{quat_from_6d, quat_to_6d};
+        let pose: [Quat; NUM_JOINTS] = std::array::from_fn(|j| {
+            let angles = (0.1 * j as f32, -0.3 + 0.05 * j as f32, 0.7);
+            Quat::from_euler(glam::EulerRot::YXZ, angles.0, angles.1, angles.2)
+        });
+        let six: Vec<f32> = pose.iter().flat_map(|q| quat_to_6d(*q)).collect();
+        let mut mirrored = vec![0.0; NUM_JOINTS * 6];
+        mirror_local_6d(&six, &mut mirrored);
+        let expected = mirror_local_rotations(&pose);
+        for j in 0..NUM_JOINTS {
+            let got = quat_from_6d(&mirrored[j * 6..j * 6 + 6]);
+            assert!(
+                got.dot(expected[j]).abs() > 1.0 - 1e-5,
+                "joint {j}: {got} vs {}",
+                expected[j]
+            );
+        }
+    }
 
     /// A pose averaged with its exact mirror twin is itself; with another pose, the average
     /// lies halfway between the pose and that pose mirrored back.

@@ -19,7 +19,7 @@ use xrmbt_core::lead::LegLead;
 use xrmbt_core::points::{label_centroids, NUM_POINTS};
 use xrmbt_core::proportions::{standing_head_height, BodySize, SizeEstimate, SizeEstimator};
 use xrmbt_core::rotation::quat_from_6d;
-use xrmbt_core::skeleton::{mean_with_mirrored, Skeleton, NUM_JOINTS};
+use xrmbt_core::skeleton::{mean_with_mirrored, mirror_local_6d, Skeleton, NUM_JOINTS};
 use xrmbt_core::{Rng, MODEL_RATE_HZ};
 
 /// One frame in: the 3-point joint poses (after the device → joint offsets) and, when the
@@ -451,7 +451,7 @@ impl Pipeline {
             (&self.mirrored_points[..], flip(sensor))
         });
         if twin.synthesis_given {
-            mirror_motion(&self.y, &mut twin.y);
+            mirror_local_6d(&self.y, &mut twin.y);
         }
         let out = twin.step(&FrameInput {
             three_point: input.three_point.mirrored(),
@@ -926,22 +926,6 @@ impl Pipeline {
     }
 }
 
-/// Frames of 6D local rotations (`[n × MOTION_DIM]`) mirrored left/right: joints swapped,
-/// each rotation R → M R M with M = diag(−1, 1, 1), whose first two columns are
-/// (c0.x, −c0.y, −c0.z) and (−c1.x, c1.y, c1.z).
-fn mirror_motion(from: &[f32], to: &mut [f32]) {
-    for (a, b) in from
-        .chunks_exact(MOTION_DIM)
-        .zip(to.chunks_exact_mut(MOTION_DIM))
-    {
-        for j in 0..NUM_JOINTS {
-            let src = &a[xrmbt_core::skeleton::MIRROR[j] * 6..][..6];
-            let dst = &mut b[j * 6..][..6];
-            dst.copy_from_slice(&[src[0], -src[1], -src[2], -src[3], src[4], src[5]]);
-        }
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -952,34 +936,6 @@ mod tests {
 
     fn nets(depth: bool) -> Networks {
         nets_with(depth, false)
-    }
-
-    /// `mirror_motion` on 6D rotations is `mirror_local_rotations` on quaternions.
-    #[test]
-    fn mirrored_6d_motion_is_the_mirrored_pose() {
-        use xrmbt_core::rotation::{quat_from_6d, quat_to_6d};
-        use xrmbt_core::skeleton::mirror_local_rotations;
-        let pose: [Quat; NUM_JOINTS] = std::array::from_fn(|j| {
-            let angles = (0.1 * j as f32, -0.3 + 0.05 * j as f32, 0.7);
-            Quat::from_euler(
-                xrmbt_core::glam::EulerRot::YXZ,
-                angles.0,
-                angles.1,
-                angles.2,
-            )
-        });
-        let six: Vec<f32> = pose.iter().flat_map(|q| quat_to_6d(*q)).collect();
-        let mut mirrored = vec![0.0; MOTION_DIM];
-        mirror_motion(&six, &mut mirrored);
-        let expected = mirror_local_rotations(&pose);
-        for j in 0..NUM_JOINTS {
-            let got = quat_from_6d(&mirrored[j * 6..j * 6 + 6]);
-            assert!(
-                got.dot(expected[j]).abs() > 1.0 - 1e-5,
-                "joint {j}: {got} vs {}",
-                expected[j]
-            );
-        }
     }
 
     fn nets_with(depth: bool, ik_legs: bool) -> Networks {
@@ -1149,7 +1105,7 @@ mod tests {
                     depth: (t % 2 == 0).then_some((&pts[..], tp.head.position)),
                 });
                 let mut own = vec![0.0; p.y.len()];
-                mirror_motion(&p.y, &mut own);
+                mirror_local_6d(&p.y, &mut own);
                 let twin = &p.twin.as_ref().unwrap().y;
                 gap = own
                     .iter()

@@ -29,7 +29,7 @@ const USAGE: &str = "usage:
         [--minutes M] [--mpe-latent D] [--mpe-blocks N] [--spc-encoder 64,128,256]
         [--spc-decoder 128,64] [--spc-feature F] [--pos-weight 0.01] [--ce-weight 0.1] [--spc-weight 0.01]
         [--lr 3e-4] [--lr-schedule constant|cosine] [--seed S] [--normalize on|off] [--ik-legs] [--label-centroids]
-        [--balance 0..1] [--synthesis-noise S] [--legs-in-view-share Q] [--pc-weight W] [--ema D]
+        [--balance 0..1] [--synthesis-noise S] [--mirrored-synthesis Q] [--legs-in-view-share Q] [--pc-weight W] [--ema D]
         [--init WEIGHTS_DIR] [--unlabeled RECORDINGS_DIR] [--unlabeled-batch N]
         [--unlabeled-loss spc|pc] [--depth-delay FRAMES] [--backend flex|wgpu]
                                                SPC + MPE on the frozen synthesis (resumes RUN)

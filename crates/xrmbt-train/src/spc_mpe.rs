@@ -31,11 +31,11 @@ use burn::tensor::activation::softmax;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use xrmbt_core::devices::DeviceConfig;
-use xrmbt_core::features::{scale_positions, FEATURE_DIM};
+use xrmbt_core::features::{mirror_features, scale_positions, FEATURE_DIM};
 use xrmbt_core::ik::LEG_FEATURE_DIM;
 use xrmbt_core::points::{CENTROID_DIM, NUM_POINTS};
 use xrmbt_core::proportions::{standing_head_height, ProportionMap};
-use xrmbt_core::skeleton::NUM_JOINTS;
+use xrmbt_core::skeleton::{mirror_local_6d, NUM_JOINTS};
 use xrmbt_core::Rng;
 use xrmbt_nn::config::{MOTION_DIM, NUM_CLASSES};
 use xrmbt_nn::model::ProportionsFile;
@@ -93,6 +93,11 @@ pub struct SpcMpeRun {
     /// smaller than on new people; 0: none).
     #[serde(default)]
     pub synthesis_noise: f32,
+    /// `--mirrored-synthesis Q`: this share of each batch's windows is given the synthesis of
+    /// the window's mirror image, mirrored back: what the SDK's mirror twin on the depth
+    /// networks gives its MPE. 0: the window's own synthesis.
+    #[serde(default)]
+    pub mirrored_synthesis: f32,
     /// `--legs-in-view-share Q`: this share of each batch's windows is drawn from those whose
     /// last frame has at least [`LEGS_IN_VIEW_MIN_POINTS`] depth points on a lower leg (4 % of
     /// the training windows: the MPE otherwise rarely learns from depth that shows the legs);
@@ -212,6 +217,37 @@ pub fn synthesis_samples(net: &Synthesis, batch: &DepthBatch, rng: &mut Rng) -> 
         );
     }
     out
+}
+
+/// Replace a share `share` of the windows of `y` `[B × W × 132]` by the synthesis of their
+/// mirror image (the mirrored user's 3 points), mirrored back.
+pub fn mirror_synthesis(
+    net: &Synthesis,
+    batch: &DepthBatch,
+    y: &mut [f32],
+    share: f32,
+    rng: &mut Rng,
+) {
+    if share <= 0.0 {
+        return;
+    }
+    let w = batch.base.window;
+    let mut scratch = net.scratch();
+    let mut sparse = vec![0.0f32; w * FEATURE_DIM];
+    let mut mirrored = vec![0.0f32; w * MOTION_DIM];
+    for b in 0..batch.base.size {
+        if rng.uniform() >= share {
+            continue;
+        }
+        mirror_features(
+            &batch.base.sparse[b * w * FEATURE_DIM..][..w * FEATURE_DIM],
+            &mut sparse,
+        );
+        let head_height = standing_head_height(&batch.base.skeleton(b).mirrored());
+        scale_positions(&mut sparse, net.config.input_scale(head_height));
+        net.sample(&sparse, rng, &mut scratch, &mut mirrored);
+        mirror_local_6d(&mirrored, &mut y[b * w * MOTION_DIM..][..w * MOTION_DIM]);
+    }
 }
 
 /// Add to every window of `y` `[B × W × 132]` one Gaussian offset of standard deviation
@@ -552,6 +588,13 @@ pub fn train(args: &[&str]) -> Result<()> {
             .collect();
         let batch = data.train.depth_batch(&picks, w);
         let mut y = synthesis_samples(&data.synthesis, &batch, &mut rng);
+        mirror_synthesis(
+            &data.synthesis,
+            &batch,
+            &mut y,
+            run.mirrored_synthesis,
+            &mut rng,
+        );
         offset_windows(&mut y, w, run.synthesis_noise, &mut rng);
         let mut loss = terms(&model, &data.setup(&run), &batch, y, &device);
         if let Some(u) = &data.unlabeled {
@@ -705,6 +748,7 @@ fn configure(args: &[&str], out: &Path) -> Result<SpcMpeRun> {
             ema: number(args, "--ema", 0.0)?,
             balance: number(args, "--balance", 0.0)?,
             synthesis_noise: number(args, "--synthesis-noise", 0.0)?,
+            mirrored_synthesis: number(args, "--mirrored-synthesis", 0.0)?,
             legs_in_view_share: number(args, "--legs-in-view-share", 0.0)?,
             label_balance: number(args, "--label-balance", 0.0)?,
             cosine: cosine_schedule(args)?,
@@ -1188,6 +1232,82 @@ mod tests {
         let mut untouched = vec![0.5f32; w * MOTION_DIM];
         offset_windows(&mut untouched, w, 0.0, &mut Rng::new(2));
         assert!(untouched.iter().all(|v| *v == 0.5));
+    }
+
+    /// Given a walk, a mirrored-synthesis window is the synthesis of the mirrored walker (its
+    /// features made from the mirrored poses), mirrored back; share 0 leaves the windows alone.
+    #[test]
+    fn a_mirrored_synthesis_window_is_the_mirrored_walkers_synthesis_mirrored_back() {
+        use xrmbt_core::features::{three_point_features, RigidPose, ThreePoint};
+        use xrmbt_core::glam::{Quat, Vec3};
+        use xrmbt_core::heading::HeadingFrame;
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../pkg/models/default");
+        let nets = xrmbt_nn::model::load_networks_dir(&dir, false).unwrap();
+        let (net, w) = (&nets.synthesis, nets.synthesis.config.window);
+        let walk: Vec<ThreePoint> = (0..=w)
+            .map(|t| {
+                let (t, z) = (t as f32, -0.02 * t as f32);
+                let swing = 0.15 * (t / 6.0).sin();
+                ThreePoint {
+                    head: RigidPose::new(Vec3::new(0.05, 1.6, z), Quat::from_rotation_y(0.2)),
+                    left: RigidPose::new(Vec3::new(-0.25, 0.95, z + swing), Quat::IDENTITY),
+                    right: RigidPose::new(
+                        Vec3::new(0.3, 1.0, z - swing),
+                        Quat::from_rotation_x(0.3),
+                    ),
+                }
+            })
+            .collect();
+        let batch_of = |poses: &[ThreePoint]| {
+            let last = poses[w].head;
+            let heading = HeadingFrame::from_head(last.position, last.rotation);
+            let sparse = (0..w)
+                .flat_map(|k| three_point_features(&poses[k], &poses[k + 1], &heading))
+                .collect();
+            let offsets = xrmbt_core::Skeleton::default().offsets;
+            DepthBatch {
+                base: Batch {
+                    size: 1,
+                    window: w,
+                    sparse,
+                    motion: Vec::new(),
+                    positions: Vec::new(),
+                    offsets: offsets.iter().flat_map(|o| o.to_array()).collect(),
+                    head: Vec::new(),
+                },
+                points_rel: Vec::new(),
+                frame_features: Vec::new(),
+                points: Vec::new(),
+                one_hot: Vec::new(),
+                mask: Vec::new(),
+                ik_legs: Vec::new(),
+            }
+        };
+        let mirrored_walk: Vec<ThreePoint> = walk.iter().map(|tp| tp.mirrored()).collect();
+        let (walker, mirrored) = (batch_of(&walk), batch_of(&mirrored_walk));
+        let mut y = synthesis_samples(net, &walker, &mut Rng::new(1));
+        let plain = y.clone();
+        mirror_synthesis(net, &walker, &mut y, 0.0, &mut Rng::new(1));
+        assert_eq!(y, plain);
+        mirror_synthesis(net, &walker, &mut y, 1.0, &mut Rng::new(1));
+        let mut expected = vec![0.0; y.len()];
+        mirror_local_6d(
+            &synthesis_samples(net, &mirrored, &mut Rng::new(1)),
+            &mut expected,
+        );
+        let gap = y
+            .iter()
+            .zip(&expected)
+            .fold(0.0f32, |g, (a, b)| g.max((a - b).abs()));
+        assert!(gap < 1e-4, "{gap}");
+        let moved = y
+            .iter()
+            .zip(&plain)
+            .fold(0.0f32, |g, (a, b)| g.max((a - b).abs()));
+        assert!(
+            moved > 1e-3,
+            "the synthesis is not mirror-symmetric: {moved}"
+        );
     }
 
     /// Balanced by frequency, each class weighs the same in all; the points' mean weight is 1.
