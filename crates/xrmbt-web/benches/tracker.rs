@@ -1,6 +1,7 @@
 //! Native benchmark of the tracker with the bundled model: median milliseconds per stage and
 //! per whole frame over a synthetic 60 Hz session with a 160 × 160 depth frame every frame (a
-//! user looking down at a floor patch 10 cm up, which the body filter keeps). One thread.
+//! user looking down at a floor patch 10 cm up, which the body filter keeps), once for each
+//! mirror twin (`off`, `depth`: the default, `all`). One thread.
 //! `cargo bench -p xrmbt-web [-- FRAMES]`.
 
 use std::path::PathBuf;
@@ -8,6 +9,7 @@ use std::time::Instant;
 use xrmbt_core::glam::{Mat4, Quat, Vec3};
 use xrmbt_core::points::gl_projection;
 use xrmbt_nn::model::load_networks_dir;
+use xrmbt_nn::pipeline::MirrorTwin;
 use xrmbt_web::tracker::{out, DepthData, DepthImage, DepthInput, PoseInput, TrackInput, Tracker};
 
 fn main() {
@@ -16,11 +18,19 @@ fn main() {
         .find_map(|a| a.parse().ok())
         .unwrap_or(1000);
     let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../pkg/models/default");
-    let mut tracker = Tracker::new(
-        load_networks_dir(&dir, true).unwrap(),
-        1,
-        xrmbt_web::clock_ms,
-    );
+    for (name, twin) in MirrorTwin::NAMES {
+        let mut tracker = Tracker::new(
+            load_networks_dir(&dir, true).unwrap(),
+            1,
+            xrmbt_web::clock_ms,
+        );
+        tracker.set_mirror_twin(twin);
+        session(&mut tracker, frames, name);
+    }
+}
+
+/// `frames` measured frames (after 100 to warm up) of the synthetic session; prints the medians.
+fn session(tracker: &mut Tracker, frames: usize, twin: &str) {
     let (w, h) = (160usize, 160usize);
     let depth: Vec<f32> = (0..w * h).map(|i| 1.5 + 0.01 * ((i % 7) as f32)).collect();
     let quarter = std::f32::consts::FRAC_PI_2;
@@ -34,7 +44,8 @@ fn main() {
         position: p,
         orientation: [0.0, 0.0, 0.0, 1.0],
     };
-    let (mut whole, mut stages) = (Vec::new(), vec![Vec::new(); 5]);
+    // The output record's stage timers: depth, features, synthesis, SPC, MPE, GPU, twin.
+    let (mut whole, mut stages) = (Vec::new(), vec![Vec::new(); 7]);
     for t in 0..frames + 100 {
         let s = (t as f32 * 0.05).sin() * 0.2;
         let input = TrackInput {
@@ -66,12 +77,22 @@ fn main() {
         v[v.len() / 2]
     };
     let macs = tracker.macs_per_frame();
-    println!("tracker, native, one thread, {frames} frames with depth (median ms):");
-    for (name, s) in ["depth → points", "features", "synthesis", "spc", "mpe"]
-        .iter()
-        .zip(stages.iter_mut())
-    {
-        println!("  {name:<15} {:>8.3}", median(s));
+    println!(
+        "tracker, native, one thread, {frames} frames with depth, mirror twin {twin} (median ms):"
+    );
+    let names = [
+        "depth → points",
+        "features",
+        "synthesis",
+        "spc",
+        "mpe",
+        "gpu",
+        "twin",
+    ];
+    for (name, s) in names.iter().zip(stages.iter_mut()) {
+        if *name != "gpu" {
+            println!("  {name:<15} {:>8.3}", median(s));
+        }
     }
     println!("  {:<15} {:>8.3}", "whole frame", median(&mut whole));
     println!(
