@@ -19,6 +19,7 @@ use xrmbt_core::metrics::{
     SequenceMetrics,
 };
 use xrmbt_core::points::{BodyFilter, NUM_CLASSES};
+use xrmbt_core::proportions::BodySize;
 use xrmbt_core::skeleton::{Pose, Skeleton, JOINT_NAMES, LOWER_BODY, NUM_JOINTS};
 use xrmbt_core::Rng;
 use xrmbt_nn::model::load_networks_dir;
@@ -201,12 +202,14 @@ pub fn eval(args: &[&str]) -> Result<()> {
     let seed: u64 = number(args, "--seed", 1)?;
     let skeleton_mode = match flag(args, "--skeleton").unwrap_or("estimated") {
         "true" => SkeletonMode::True,
+        "size" => SkeletonMode::Size,
         "estimated" => SkeletonMode::Estimated,
         "canonical" => SkeletonMode::Canonical,
         other => {
-            return Err(
-                format!("--skeleton: `{other}`, expected true, estimated or canonical").into(),
+            return Err(format!(
+                "--skeleton: `{other}`, expected estimated, size, true or canonical"
             )
+            .into())
         }
     };
     // `--heights LO,HI`: each clip's body is drawn this tall (metres, uniformly).
@@ -387,8 +390,12 @@ pub fn eval(args: &[&str]) -> Result<()> {
         let given = match skeleton_mode {
             SkeletonMode::True => Some(body.skeleton.clone()),
             SkeletonMode::Canonical => Some(Skeleton::default()),
-            SkeletonMode::Estimated => None,
+            SkeletonMode::Estimated | SkeletonMode::Size => None,
         };
+        let known_size = (skeleton_mode == SkeletonMode::Size).then_some(BodySize {
+            height: body.height,
+            arm_span: body.arm_span(),
+        });
         let mut ik = IkBaseline::new(given.clone().unwrap_or_default());
         sensor.reset();
         let mut feet = FootLock::new(foot_lock);
@@ -400,6 +407,10 @@ pub fn eval(args: &[&str]) -> Result<()> {
             p.estimate_size = given.is_none();
             if let Some(s) = &given {
                 p.skeleton = s.clone();
+            }
+            if known_size.is_some() {
+                // (`set_body_size` also turns the estimate on: not for a given skeleton.)
+                p.set_body_size(known_size);
             }
             p.forget_size();
             p.reset();
@@ -836,12 +847,15 @@ enum SkeletonMode {
     True,
     /// Estimated online from the 3 points, as the runtime does: what a user gets.
     Estimated,
+    /// The body's own height and arm span through the model's proportion map: what an app
+    /// that sets them gets (`createBodyTracker({ height, armSpan })`).
+    Size,
     /// The one fixed skeleton for everyone (before the size estimate).
     Canonical,
 }
 
 fn given_skeleton(mode: SkeletonMode) -> bool {
-    mode != SkeletonMode::Estimated
+    matches!(mode, SkeletonMode::True | SkeletonMode::Canonical)
 }
 
 fn print_tables(methods: &BTreeMap<String, MethodMetrics>, by_action: bool, by_joint: bool) {
