@@ -132,15 +132,17 @@ function makeAvatar(offsets, style) {
 async function makeTrackers(backend) {
   full?.dispose();
   threePoint?.dispose();
+  // Both get the same twin: with 'all', 3-point only runs its synthesis on the mirrored user too.
+  const mirrorTwin = $('mirror-twin').value;
   try {
-    full = await createBodyTracker({ backend });
-    threePoint = await createBodyTracker({ backend, depth: false });
+    full = await createBodyTracker({ backend, mirrorTwin });
+    threePoint = await createBodyTracker({ backend, depth: false, mirrorTwin });
     $('backend-used').textContent = `running on: ${full.backend}`;
   } catch (e) {
     $('backend-used').textContent = `${e.message} — using auto`;
     $('backend').value = 'auto';
-    full = await createBodyTracker({ backend: 'auto' });
-    threePoint = await createBodyTracker({ backend: 'auto', depth: false });
+    full = await createBodyTracker({ backend: 'auto', mirrorTwin });
+    threePoint = await createBodyTracker({ backend: 'auto', depth: false, mirrorTwin });
   }
   rebuildXrAvatar();
 }
@@ -155,6 +157,7 @@ function rebuildXrAvatar() {
 // --- simulator mode --------------------------------------------------------------------------
 const clips = await (await fetch('./assets/sequences/index.json')).json();
 for (const c of clips) $('clip').add(new Option(`${c.name} (${c.action})`, c.name));
+if (['off', 'depth', 'all'].includes(params.get('mirrorTwin'))) $('mirror-twin').value = params.get('mirrorTwin');
 await makeTrackers(params.get('backend') ?? 'auto');
 
 async function loadClip(name) {
@@ -278,11 +281,13 @@ async function stepClip() {
     (full.backend === 'webgpu'
       ? `networks (GPU) ${ms.gpu.toFixed(2)}\n`
       : `SPC            ${ms.spc.toFixed(2)}\nMPE            ${ms.mpe.toFixed(2)}\n`) +
+    `mirror twin    ${ms.twin.toFixed(2)}\n` +
     `total          ${ms.total.toFixed(2)}\ndepth          ${body.depthStatus}`;
   $('frame').textContent = String(frame);
   $('scrub').value = String(frame);
   window.__xrmbtDemo = {
     frame, frames: clip.frames.length, clip: clip.clip, backend: full.backend,
+    mirrorTwin: $('mirror-twin').value, twinMs: ms.twin,
     mpjpe: { threePoint: sums.threePoint.map((v) => v / sums.n), xrmbt: sums.xrmbt.map((v) => v / sums.n) },
     bones: avatars.xrmbt.bones.map((b) => b.quaternion.toArray()),
     avatar: avatars.xrmbt instanceof MeshAvatar ? 'mesh' : 'capsules',
@@ -309,6 +314,13 @@ $('scrub').addEventListener('input', (e) => {
 $('backend').addEventListener('change', async (e) => {
   await idle();
   await makeTrackers(e.target.value);
+  seek(frame);
+  resetErrors();
+});
+$('mirror-twin').addEventListener('change', async (e) => {
+  await idle();
+  full.setMirrorTwin(e.target.value);
+  threePoint.setMirrorTwin(e.target.value);
   seek(frame);
   resetErrors();
 });

@@ -51,6 +51,20 @@ for (const [mode, extra] of [['cpu', []], ['webgpu', ['--enable-unsafe-webgpu']]
         await page.waitForFunction((n) => window.__xrmbtDemo.clip === 'humanoid3d_walk' && window.__xrmbtDemo.steps > n + 300, at, { timeout: 300_000, polling: 500 });
         walk = (await page.evaluate(() => window.__xrmbtDemo)).mpjpe;
         console.log(`walk: lower-body MPJPE 3-point ${(100 * walk.threePoint[1]).toFixed(1)} cm, XR-MBT ${(100 * walk.xrmbt[1]).toFixed(1)} cm`);
+        // The mirror twin's control: the depth networks by default, then off and all networks.
+        const twin = await page.evaluate(() => window.__xrmbtDemo);
+        assert.equal(twin.mirrorTwin, 'depth');
+        assert.ok(twin.twinMs > 0, `the default twin takes time: ${twin.twinMs} ms`);
+        for (const runs of ['off', 'all']) {
+          const before = await page.evaluate(() => window.__xrmbtDemo.steps);
+          await page.selectOption('#mirror-twin', runs);
+          const after = await (await page.waitForFunction((n) => {
+            const d = window.__xrmbtDemo;
+            return d.steps > n + 10 ? d : null;
+          }, before, { timeout: 120_000, polling: 500 })).jsonValue();
+          assert.equal(after.mirrorTwin, runs);
+          assert.ok(runs === 'off' ? after.twinMs === 0 : after.twinMs > 0, `${runs}: twin ${after.twinMs} ms`);
+        }
         await page.uncheck('#show-mesh');
         await page.uncheck('#side-by-side');
         await page.waitForFunction(() => window.__xrmbtDemo.avatar === 'capsules', null, { timeout: 60_000 });
