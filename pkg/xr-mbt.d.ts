@@ -147,8 +147,8 @@ export interface TrackerOptions {
   /** Planted feet (default: both true); see `BodyTracker.setFootLock`. */
   footLock?: FootLockOptions;
   /** Which networks also run on the mirrored user, the two poses averaged: 'depth' (the
-   * default: SPC + MPE), 'all' (the synthesis too) or 'off'; true is 'all', false 'off'. See
-   * `BodyTracker.setMirrorTwin`. */
+   * default: SPC + MPE; nothing with `depth: false`, whose model has no depth networks), 'all'
+   * (the synthesis too) or 'off'; true is 'all', false 'off'. See `BodyTracker.setMirrorTwin`. */
   mirrorTwin?: MirrorTwin | boolean;
   /** false: the legs stay the networks' where the depth sees them (default true: fitted to
    * the points below the hips); see `BodyTracker.setDepthLegs`. */
