@@ -256,15 +256,18 @@ pub fn mirror_local_6d(from: &[f32], to: &mut [f32]) {
 }
 
 /// A pose averaged, joint by joint, with the pose of the mirrored user mirrored back (signs
-/// aligned, normalised): two estimates of one pose from two views of the same input.
+/// aligned, normalised): two estimates of one pose from two views of the same input. `weight`
+/// is the mirrored estimate's share (0.5: the plain mean).
 pub fn mean_with_mirrored(
     local: &[Quat; NUM_JOINTS],
     mirrored: &[Quat; NUM_JOINTS],
+    weight: f32,
 ) -> [Quat; NUM_JOINTS] {
     let back = mirror_local_rotations(mirrored);
     std::array::from_fn(|j| {
         let (a, b) = (local[j], back[j]);
-        (a + if a.dot(b) < 0.0 { -b } else { b }).normalize()
+        let b = if a.dot(b) < 0.0 { -b } else { b };
+        (a * (1.0 - weight) + b * weight).normalize()
     })
 }
 
@@ -299,8 +302,9 @@ mod tests {
         }
     }
 
-    /// A pose averaged with its exact mirror twin is itself; with another pose, the average
-    /// lies halfway between the pose and that pose mirrored back.
+    /// A pose averaged with its exact mirror twin is itself; with another pose, the plain mean
+    /// lies halfway between the pose and that pose mirrored back, a weighted one nearer the
+    /// heavier.
     #[test]
     fn mean_with_mirrored_of_an_agreeing_twin_is_the_pose() {
         let mut rng = crate::Rng::new(3);
@@ -315,13 +319,14 @@ mod tests {
             })
         };
         let local = random_pose();
-        let mean = mean_with_mirrored(&local, &mirror_local_rotations(&local));
+        let mean = mean_with_mirrored(&local, &mirror_local_rotations(&local), 0.3);
         for j in 0..NUM_JOINTS {
             // (f32 acos near 1 resolves about 3e-4 rad: compare the dot product.)
             assert!(mean[j].dot(local[j]).abs() > 1.0 - 1e-6, "joint {j}");
         }
         let other = random_pose();
-        let mean = mean_with_mirrored(&local, &other);
+        let mean = mean_with_mirrored(&local, &other, 0.5);
+        let leaning = mean_with_mirrored(&local, &other, 0.3);
         let back = mirror_local_rotations(&other);
         for j in 0..NUM_JOINTS {
             let (a, b) = (
@@ -332,6 +337,11 @@ mod tests {
                 a > 0.01 && (a - b).abs() < 1e-3,
                 "joint {j}: {a} against {b}"
             );
+            let (a, b) = (
+                leaning[j].angle_between(local[j]),
+                leaning[j].angle_between(back[j]),
+            );
+            assert!(a < b && a > 0.005, "joint {j}, weight 0.3: {a} against {b}");
         }
     }
 

@@ -142,7 +142,7 @@ pub struct StageTimes {
 
 /// What the mirror twin runs again on the mirrored user (x → −x, left and right swapped)
 /// before its pose is mirrored back and averaged with the pipeline's. Validation, three MPE
-/// seeds, MPJPE / lower body cm: off 7.94 / 14.74, `DepthNetworks` 7.83 / 14.58, `AllNetworks`
+/// seeds, MPJPE / lower body cm: off 7.94 / 14.74, `DepthNetworks` 7.84 / 14.59, `AllNetworks`
 /// 7.77 / 14.47 (`docs/RESULTS.md`, twenty-fourth round).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum MirrorTwin {
@@ -156,6 +156,12 @@ pub enum MirrorTwin {
     /// Every network again, the synthesis included.
     AllNetworks,
 }
+
+/// The share of a `DepthNetworks` twin's pose in the average (an `AllNetworks` twin's is 0.5,
+/// which makes the pipeline mirror-symmetric). Its MPE is given a synthesis window that is not
+/// its own; on validation 0.2–0.5 tie (7.74–7.75 cm MPJPE, seed 1; 0.3 and 0.5: 7.84 and 7.83
+/// over three seeds), and 0.3 costs the training subjects less (10.02 against 10.10 cm).
+const DEPTH_TWIN_WEIGHT: f32 = 0.3;
 
 impl MirrorTwin {
     /// The names the SDK and the command line use: `off`, `depth`, `all`.
@@ -864,7 +870,11 @@ impl Pipeline {
         self.leg_lead.apply(&mut local);
         local[0] = heading.rotation_to_world(local[0]).normalize();
         if let Some(twin) = twin {
-            local = mean_with_mirrored(&local, twin);
+            let weight = match self.twin_runs {
+                MirrorTwin::DepthNetworks => DEPTH_TWIN_WEIGHT,
+                _ => 0.5,
+            };
+            local = mean_with_mirrored(&local, twin, weight);
         }
         let rel = self.skeleton.forward(Vec3::ZERO, &local);
         // The body hangs under the headset's position, filtered (the pose itself is not).
