@@ -114,23 +114,14 @@ pub fn track(args: &[&str]) -> Result<()> {
         let o = tracker.track(&input).map_err(|e| e.0)?;
         joints.push(o[out::JOINTS..out::JOINTS + 66].to_vec());
         planted.push(o[out::PLANTED..out::PLANTED + 2].to_vec());
-        stage_ms.push(o[out::STAGE_MS..out::STAGE_MS + 7].to_vec());
+        stage_ms.push(o[out::STAGE_MS..out::MODEL_FRAMES].to_vec());
     }
     let median = |k: usize| {
         let mut v: Vec<f32> = stage_ms.iter().map(|s| s[k]).collect();
         v.sort_by(f32::total_cmp);
         v[v.len() / 2]
     };
-    let stages = [
-        "depth",
-        "features",
-        "synthesis",
-        "spc",
-        "mpe",
-        "gpu",
-        "twin",
-    ];
-    let medians: serde_json::Map<String, Value> = stages
+    let medians: serde_json::Map<String, Value> = out::STAGE_NAMES
         .iter()
         .enumerate()
         .map(|(k, s)| (s.to_string(), Value::from(median(k))))

@@ -44,8 +44,7 @@ fn session(tracker: &mut Tracker, frames: usize, twin: &str) {
         position: p,
         orientation: [0.0, 0.0, 0.0, 1.0],
     };
-    // The output record's stage timers: depth, features, synthesis, SPC, MPE, GPU, twin.
-    let (mut whole, mut stages) = (Vec::new(), vec![Vec::new(); 7]);
+    let (mut whole, mut stages) = (Vec::new(), vec![Vec::new(); out::STAGE_NAMES.len()]);
     for t in 0..frames + 100 {
         let s = (t as f32 * 0.05).sin() * 0.2;
         let input = TrackInput {
@@ -80,16 +79,7 @@ fn session(tracker: &mut Tracker, frames: usize, twin: &str) {
     println!(
         "tracker, native, one thread, {frames} frames with depth, mirror twin {twin} (median ms):"
     );
-    let names = [
-        "depth → points",
-        "features",
-        "synthesis",
-        "spc",
-        "mpe",
-        "gpu",
-        "twin",
-    ];
-    for (name, s) in names.iter().zip(stages.iter_mut()) {
+    for (name, s) in out::STAGE_NAMES.iter().zip(stages.iter_mut()) {
         if *name != "gpu" {
             println!("  {name:<15} {:>8.3}", median(s));
         }

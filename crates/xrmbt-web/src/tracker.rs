@@ -40,14 +40,24 @@ pub mod out {
     pub const POINTS: usize = EVIDENCE + NUM_JOINTS; // the sampled body points, world
     pub const LABELS: usize = POINTS + NUM_POINTS * 3; // most likely SPC class per point
     pub const POINT_COUNT: usize = LABELS + NUM_POINTS;
-    pub const STAGE_MS: usize = POINT_COUNT + 1; // depth, features, synthesis, spc, mpe, gpu, twin
-    pub const MODEL_FRAMES: usize = STAGE_MS + 7; // model frames run by the last call
+    pub const STAGE_MS: usize = POINT_COUNT + 1; // milliseconds of each of `STAGE_NAMES`
+    pub const MODEL_FRAMES: usize = STAGE_MS + STAGE_NAMES.len(); // model frames run by the last call
     pub const DEPTH_SAMPLES: usize = MODEL_FRAMES + 1; // depth readings back-projected this call
     pub const SESSION_START: usize = DEPTH_SAMPLES + 1; // a `SessionStart` code, 0: the session goes on
     pub const OFFSETS: usize = SESSION_START + 1; // NUM_JOINTS × (x, y, z): the skeleton posed on
     pub const SIZE: usize = OFFSETS + NUM_JOINTS * 3; // height, arm span (m), confidence, arm span seen (0/1)
     pub const PLANTED: usize = SIZE + 4; // left, right foot locked (0/1)
     pub const LEN: usize = PLANTED + 2;
+    /// The stages timed at `STAGE_MS`, in order.
+    pub const STAGE_NAMES: [&str; 7] = [
+        "depth",
+        "features",
+        "synthesis",
+        "spc",
+        "mpe",
+        "gpu",
+        "twin",
+    ];
 
     /// Every offset by the name the JS side reads it by (`outputLayout()`).
     pub const FIELDS: [(&str, usize); 15] = [
