@@ -8,7 +8,7 @@
 
 use crate::features::RigidPose;
 use crate::ik::reach;
-use crate::skeleton::{Joint, Skeleton, NUM_JOINTS};
+use crate::skeleton::{Joint, Skeleton, LEGS, NUM_JOINTS};
 use glam::{Quat, Vec3};
 
 /// Which points are a leg's and how hard they pull (metres, unless said).
@@ -69,11 +69,6 @@ impl Default for DepthLegsConfig {
         }
     }
 }
-
-const LEGS: [[Joint; 4]; 2] = [
-    [Joint::LHip, Joint::LKnee, Joint::LAnkle, Joint::LFoot],
-    [Joint::RHip, Joint::RKnee, Joint::RAnkle, Joint::RFoot],
-];
 
 /// One leg's joints (world) and its capsules' radii.
 #[derive(Clone, Copy, Debug)]

@@ -8,7 +8,7 @@ use crate::features::{RigidPose, ThreePoint};
 use crate::gait::{GaitConfig, GaitPhase};
 use crate::ik::reach;
 use crate::rotation::{rotation_between, yaw_of};
-use crate::skeleton::{Joint, Skeleton, FOOT_CLEARANCE, NUM_JOINTS};
+use crate::skeleton::{Joint, Skeleton, FOOT_CLEARANCE, LEGS, NUM_JOINTS};
 use crate::MODEL_RATE_HZ;
 use glam::{Quat, Vec3};
 
@@ -95,11 +95,6 @@ impl Default for FootLockConfig {
         }
     }
 }
-
-const LEGS: [[Joint; 4]; 2] = [
-    [Joint::LHip, Joint::LKnee, Joint::LAnkle, Joint::LFoot],
-    [Joint::RHip, Joint::RKnee, Joint::RAnkle, Joint::RFoot],
-];
 
 /// A foot stepping back to the prediction after it lifted.
 #[derive(Clone, Copy, Debug)]

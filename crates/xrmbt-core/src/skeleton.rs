@@ -94,6 +94,11 @@ pub const UPPER_BODY: [usize; 13] = [3, 6, 9, 12, 13, 14, 15, 16, 17, 18, 19, 20
 pub const LOWER_BODY: [usize; 9] = [0, 1, 2, 4, 5, 7, 8, 10, 11];
 pub const HANDS: [usize; 2] = [20, 21];
 pub const ROOT: [usize; 1] = [0];
+/// Each leg's chain, left then right: hip, knee, ankle, foot.
+pub const LEGS: [[Joint; 4]; 2] = [
+    [Joint::LHip, Joint::LKnee, Joint::LAnkle, Joint::LFoot],
+    [Joint::RHip, Joint::RKnee, Joint::RAnkle, Joint::RFoot],
+];
 
 /// Named indices for the joints the code refers to directly.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
