@@ -68,6 +68,10 @@ pub struct FootLockConfig {
     pub swing_release_frames: f32,
     /// When the arms count as a cue.
     pub gait: GaitConfig,
+    /// true: every length and speed above (and the gait cue's) is for a body of the default
+    /// skeleton's size and scales with the user's leg length; a child's walk is an adult's
+    /// made smaller, with the same timing, so its steps and speeds are smaller by as much.
+    pub scale_with_size: bool,
 }
 
 impl Default for FootLockConfig {
@@ -92,6 +96,28 @@ impl Default for FootLockConfig {
             stance_contact_height: 0.3,
             swing_release_frames: 6.0,
             gait: GaitConfig::default(),
+            scale_with_size: true,
+        }
+    }
+}
+
+impl FootLockConfig {
+    /// The lengths and speeds (metres, m/s) multiplied by `size`; times, angles, leg lengths
+    /// and switches kept.
+    pub fn scaled(self, size: f32) -> Self {
+        Self {
+            contact_height: self.contact_height * size,
+            contact_speed: self.contact_speed * size,
+            still_speed: self.still_speed * size,
+            still_contact_height: self.still_contact_height * size,
+            release_height: self.release_height * size,
+            release_rise: self.release_rise * size,
+            release_distance: self.release_distance * size,
+            step_height: self.step_height * size,
+            drift_speed: self.drift_speed * size,
+            stance_contact_height: self.stance_contact_height * size,
+            gait: self.gait.scaled(size),
+            ..self
         }
     }
 }
@@ -236,12 +262,17 @@ impl FootLock {
         root: Vec3,
         three_point: &ThreePoint,
     ) {
+        let c = if self.config.scale_with_size {
+            self.config
+                .scaled(skeleton.leg_length() / Skeleton::default().leg_length())
+        } else {
+            self.config
+        };
         // (Kept up to date while off, so it is ready when turned on.)
         let stance = self
             .gait
-            .update(three_point, &self.config.gait)
-            .filter(|_| self.config.arms_cue);
-        let c = self.config;
+            .update(three_point, &c.gait)
+            .filter(|_| c.arms_cue);
         if !c.enabled {
             self.feet = Default::default();
         }
@@ -698,6 +729,42 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn a_smaller_user_walking_the_same_walk_has_the_same_feet_locked() {
+        // The walk of the test above at 0.5 m/s, and the same walk by a user 0.6 × as large in
+        // every length (so 0.6 × as fast: 0.3 m/s, the adult's threshold for walking).
+        let planted = |size: f32, config: FootLockConfig| {
+            let s = Skeleton {
+                offsets: Skeleton::default().offsets.map(|o| o * size),
+            };
+            let stand = s.leg_length() + FOOT_CLEARANCE - 0.03 * size;
+            let mut lock = FootLock::new(config);
+            (0..150)
+                .map(|t| {
+                    let mut tp = crate::gait::tests::walking(t, 0.5, 0.25);
+                    for p in [&mut tp.head, &mut tp.left, &mut tp.right] {
+                        p.position *= size;
+                    }
+                    let root = Vec3::new(0.0, stand, tp.head.position.z);
+                    lock.apply(&s, &mut standing(), root, &tp);
+                    lock.planted()
+                })
+                .collect::<Vec<_>>()
+        };
+        let scaled = FootLockConfig::default();
+        assert!(scaled.scale_with_size);
+        let adult = planted(1.0, scaled);
+        assert!(adult.contains(&[true, false]) && adult.contains(&[false, true]));
+        assert_eq!(planted(0.6, scaled), adult);
+        // With thresholds for an adult, the smaller user walks too slowly for the arms' cue.
+        let fixed = FootLockConfig {
+            scale_with_size: false,
+            ..scaled
+        };
+        assert_eq!(planted(1.0, fixed), adult);
+        assert_ne!(planted(0.6, fixed), adult);
     }
 
     #[test]

@@ -46,6 +46,22 @@ impl Default for GaitConfig {
     }
 }
 
+impl GaitConfig {
+    /// The speeds and the sway's dead zone multiplied by `size` (see
+    /// [`crate::feet::FootLockConfig::scaled`]).
+    pub fn scaled(self, size: f32) -> Self {
+        Self {
+            walk_speed: self.walk_speed * size,
+            swing_speed: self.swing_speed * size,
+            lead: CueLeadConfig {
+                sway_dead_zone: self.lead.sway_dead_zone * size,
+                ..self.lead
+            },
+            ..self
+        }
+    }
+}
+
 /// How the arms' lead over the feet is measured: against the head's sway, whose lag behind the
 /// standing foot is taken as known (model frames unless said).
 #[derive(Clone, Copy, Debug, PartialEq)]

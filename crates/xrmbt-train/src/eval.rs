@@ -707,6 +707,7 @@ pub fn foot_lock_config(spec: Option<&str>) -> Result<FootLockConfig> {
             "enabled" => Some(&mut c.enabled),
             "arms_cue" => Some(&mut c.arms_cue),
             "stance_drag" => Some(&mut c.stance_drag),
+            "scale_with_size" => Some(&mut c.scale_with_size),
             _ => None,
         };
         if let Some(on) = switch {
