@@ -66,6 +66,9 @@ pub struct FootLockConfig {
     /// …and a locked foot the arms say swings lifts after this many model frames (both feet
     /// stand for a moment after each heel strike).
     pub swing_release_frames: f32,
+    /// A foot the arms lock while the user walks lands this far ahead of the networks' foot
+    /// along the walk (metres): the networks' foot trails the real one at heel strike.
+    pub land_ahead: f32,
     /// When the arms count as a cue.
     pub gait: GaitConfig,
     /// true: every length and speed above (and the gait cue's) is for a body of the default
@@ -95,6 +98,7 @@ impl Default for FootLockConfig {
             stance_drag: true,
             stance_contact_height: 0.3,
             swing_release_frames: 6.0,
+            land_ahead: 0.0,
             gait: GaitConfig::default(),
             scale_with_size: true,
         }
@@ -116,6 +120,7 @@ impl FootLockConfig {
             step_height: self.step_height * size,
             drift_speed: self.drift_speed * size,
             stance_contact_height: self.stance_contact_height * size,
+            land_ahead: self.land_ahead * size,
             gait: self.gait.scaled(size),
             ..self
         }
@@ -276,6 +281,7 @@ impl FootLock {
         if !c.enabled {
             self.feet = Default::default();
         }
+        let walking = self.gait.walking_direction(&c.gait);
         let pose = skeleton.forward(root, local);
         for (k, (foot, [hip, knee, ankle, toe])) in self.feet.iter_mut().zip(LEGS).enumerate() {
             // What the arms say of this foot: Some(true) it stands, Some(false) it swings.
@@ -350,8 +356,13 @@ impl FootLock {
                     && ((sole < c.contact_height && speed < c.contact_speed)
                         || (sole < c.still_contact_height && speed < c.still_speed));
                 let arms_contact = arms == Some(true) && now_sole < c.stance_contact_height;
-                // Land it on the floor under where it is: the sole at its standing clearance.
-                let landing = now - Vec3::Y * now_sole;
+                // Land it on the floor under where it is: the sole at its standing clearance
+                // (a foot the arms lock, a little ahead along the walk).
+                let ahead = match (arms_contact, walking) {
+                    (true, Some(dir)) => dir * c.land_ahead,
+                    _ => Vec3::ZERO,
+                };
+                let landing = now - Vec3::Y * now_sole + ahead;
                 if ((networks_contact && arms != Some(false)) || arms_contact)
                     && within(landing, 1.03)
                 {
@@ -729,6 +740,40 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn a_foot_the_arms_lock_lands_ahead_along_the_walk_by_land_ahead() {
+        let s = Skeleton::default();
+        // The walk of the test above (along −Z): where does the left foot lock first?
+        let stand = s.leg_length() + FOOT_CLEARANCE - 0.03;
+        let first_lock = |land_ahead: f32| {
+            let mut lock = FootLock::new(FootLockConfig {
+                land_ahead,
+                ..Default::default()
+            });
+            let mut was = true;
+            for t in 0..120 {
+                let tp = crate::gait::tests::walking(t, 0.6, 0.25);
+                let root = Vec3::new(0.0, stand, tp.head.position.z);
+                let mut l = standing();
+                lock.apply(&s, &mut l, root, &tp);
+                let [left, _] = lock.planted();
+                if left && !was && t > 20 {
+                    let ankle = s.forward(root, &l).positions[Joint::LAnkle.index()];
+                    let networks = s.forward(root, &standing()).positions[Joint::LAnkle.index()];
+                    // (Horizontally: the lock also lifts the foot out of the floor.)
+                    return (t, (ankle - networks) * Vec3::new(1.0, 0.0, 1.0));
+                }
+                was = left;
+            }
+            panic!("the left foot never locked");
+        };
+        let (t0, at0) = first_lock(0.0);
+        let (t1, at1) = first_lock(0.1);
+        assert_eq!(t0, t1);
+        assert!(at0.length() < 1e-3, "{at0}");
+        assert!((at1 - Vec3::new(0.0, 0.0, -0.1)).length() < 0.01, "{at1}");
     }
 
     #[test]

@@ -147,7 +147,9 @@ impl GaitPhase {
         let cue = self.delayed(swing, sway, &c.lead);
         self.last = match (cue, self.last) {
             (Some(foot), _) => Some((foot, 0)),
-            (None, Some((foot, ago))) if ago < c.hold_frames && self.walking(c).is_some() => {
+            (None, Some((foot, ago)))
+                if ago < c.hold_frames && self.walking_direction(c).is_some() =>
+            {
                 Some((foot, ago + 1))
             }
             _ => None,
@@ -156,7 +158,7 @@ impl GaitPhase {
     }
 
     /// The walking direction (horizontal, unit) when the head moves fast enough along it.
-    fn walking(&self, c: &GaitConfig) -> Option<Vec3> {
+    pub fn walking_direction(&self, c: &GaitConfig) -> Option<Vec3> {
         let n = self.history.len();
         if c.heading_frames == 0 || n <= c.heading_frames {
             return None;
@@ -176,7 +178,7 @@ impl GaitPhase {
         let alpha = (1.0 / (c.lead.sway_time_s * MODEL_RATE_HZ)).min(1.0);
         let centre = self.sway_centre.map_or(head, |m| m + alpha * (head - m));
         self.sway_centre = Some(centre);
-        let forward = self.walking(c)?;
+        let forward = self.walking_direction(c)?;
         let left = Vec3::new(forward.z, 0.0, -forward.x); // up × forward
         let side = (head - centre).dot(left);
         if side > c.lead.sway_dead_zone {
@@ -248,7 +250,7 @@ impl GaitPhase {
         if c.swing_frames == 0 || n <= c.swing_frames {
             return None;
         }
-        let forward = self.walking(c)?;
+        let forward = self.walking_direction(c)?;
         let [_, left, right] = self.history[n - 1];
         let [_, left0, right0] = self.history[n - 1 - c.swing_frames];
         // How fast the right hand moves forward against the left one, along the walk.
