@@ -24,6 +24,34 @@ pub struct Networks {
 }
 
 impl Networks {
+    /// Networks of these shapes with random weights drawn from `rng` (tests and benchmarks),
+    /// without SPC + MPE where `depth` is `None`; the canonical skeleton scaled uniformly.
+    pub fn random(
+        synthesis: &SynthesisConfig,
+        depth: Option<(&SpcConfig, &MpeConfig)>,
+        rng: &mut xrmbt_core::Rng,
+    ) -> Networks {
+        let weights = Weights::random(&Synthesis::parameter_shapes(synthesis), rng);
+        let synthesis = Synthesis::load(synthesis, &weights).expect("weights of its own shapes");
+        let (spc, mpe) = match depth {
+            Some((spc, mpe)) => {
+                let spc_weights = Weights::random(&Spc::parameter_shapes(spc), rng);
+                let mpe_weights = Weights::random(&Mpe::parameter_shapes(mpe), rng);
+                (
+                    Some(Spc::load(spc, &spc_weights).expect("weights of its own shapes")),
+                    Some(Mpe::load(mpe, &mpe_weights).expect("weights of its own shapes")),
+                )
+            }
+            None => (None, None),
+        };
+        Networks {
+            synthesis,
+            spc,
+            mpe,
+            proportions: ProportionMap::uniform(),
+        }
+    }
+
     /// The body filter the SPC was trained behind, so the runtime keeps the points it learned
     /// from (the default filter for a 3-point-only model).
     pub fn body_filter(&self) -> BodyFilter {

@@ -939,8 +939,7 @@ impl Pipeline {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::{mpe::Mpe, spc::Spc, synthesis::Synthesis};
-    use crate::{MpeConfig, SpcConfig, SynthesisConfig, Weights};
+    use crate::{MpeConfig, SpcConfig, SynthesisConfig};
     use xrmbt_core::features::RigidPose;
     use xrmbt_core::points::CENTROID_DIM;
 
@@ -972,19 +971,6 @@ mod tests {
             diffusion: true,
             reference_head_height,
         };
-        let synthesis = Synthesis::load(
-            &sc,
-            &Weights::random(&Synthesis::parameter_shapes(&sc), &mut rng),
-        )
-        .unwrap();
-        if !depth {
-            return Networks {
-                synthesis,
-                spc: None,
-                mpe: None,
-                proportions: xrmbt_core::proportions::ProportionMap::uniform(),
-            };
-        }
         let spc_c = SpcConfig {
             encoder: vec![16, 32, 48],
             decoder: vec![24],
@@ -1000,24 +986,7 @@ mod tests {
             ik_legs,
             label_centroids,
         };
-        Networks {
-            synthesis,
-            spc: Some(
-                Spc::load(
-                    &spc_c,
-                    &Weights::random(&Spc::parameter_shapes(&spc_c), &mut rng),
-                )
-                .unwrap(),
-            ),
-            mpe: Some(
-                Mpe::load(
-                    &mpe_c,
-                    &Weights::random(&Mpe::parameter_shapes(&mpe_c), &mut rng),
-                )
-                .unwrap(),
-            ),
-            proportions: xrmbt_core::proportions::ProportionMap::uniform(),
-        }
+        Networks::random(&sc, depth.then_some((&spc_c, &mpe_c)), &mut rng)
     }
 
     fn frame(t: usize) -> ThreePoint {

@@ -8,12 +8,9 @@ use xrmbt_core::glam::{Quat, Vec3, Vec4};
 use xrmbt_core::points::NUM_POINTS;
 use xrmbt_core::Rng;
 use xrmbt_nn::gpu::GpuNetworks;
-use xrmbt_nn::mpe::Mpe;
 use xrmbt_nn::pipeline::{FrameInput, FrameOutput, MirrorTwin, Pipeline};
-use xrmbt_nn::spc::Spc;
-use xrmbt_nn::synthesis::Synthesis;
 use xrmbt_nn::Networks;
-use xrmbt_nn::{MpeConfig, SpcConfig, SynthesisConfig, Weights};
+use xrmbt_nn::{MpeConfig, SpcConfig, SynthesisConfig};
 
 const TOLERANCE: f32 = 1e-3;
 
@@ -34,19 +31,6 @@ fn random_networks(
         diffusion,
         reference_head_height,
     };
-    let synthesis = Synthesis::load(
-        &sc,
-        &Weights::random(&Synthesis::parameter_shapes(&sc), &mut rng),
-    )
-    .unwrap();
-    if !depth {
-        return Networks {
-            synthesis,
-            spc: None,
-            mpe: None,
-            proportions: xrmbt_core::proportions::ProportionMap::uniform(),
-        };
-    }
     let spc_c = SpcConfig {
         encoder: vec![16, 32, 48],
         decoder: vec![24, 20],
@@ -62,24 +46,7 @@ fn random_networks(
         ik_legs: true,
         label_centroids,
     };
-    Networks {
-        synthesis,
-        spc: Some(
-            Spc::load(
-                &spc_c,
-                &Weights::random(&Spc::parameter_shapes(&spc_c), &mut rng),
-            )
-            .unwrap(),
-        ),
-        mpe: Some(
-            Mpe::load(
-                &mpe_c,
-                &Weights::random(&Mpe::parameter_shapes(&mpe_c), &mut rng),
-            )
-            .unwrap(),
-        ),
-        proportions: xrmbt_core::proportions::ProportionMap::uniform(),
-    }
+    Networks::random(&sc, depth.then_some((&spc_c, &mpe_c)), &mut rng)
 }
 
 fn gpu(nets: &Networks) -> GpuNetworks {
