@@ -16,7 +16,7 @@ use glam::{Quat, Vec3};
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct FootLockConfig {
     /// false: no foot is locked, the legs keep the networks' pose (only lifted out of the
-    /// floor).
+    /// floor, and turned in by `toe_in`).
     pub enabled: bool,
     /// false: the arms' swing does not say which foot stands (a user who carries something,
     /// or holds the arms still while walking, would plant the wrong foot).
@@ -69,6 +69,11 @@ pub struct FootLockConfig {
     /// A foot the arms lock while the user walks lands this far ahead of the networks' foot
     /// along the walk (metres): the networks' foot trails the real one at heel strike.
     pub land_ahead: f32,
+    /// The share (0–1) of each foot's turn away from the pelvis's heading that is taken back,
+    /// about the vertical at the ankle, before anything is locked: the networks turn the feet
+    /// out 10–15° further than people do (docs/RESULTS.md, twenty-fifth round; 1, chosen
+    /// there: the feet point where the pelvis does).
+    pub toe_in: f32,
     /// When the arms count as a cue.
     pub gait: GaitConfig,
     /// true: every length and speed above (and the gait cue's) is for a body of the default
@@ -99,6 +104,7 @@ impl Default for FootLockConfig {
             stance_contact_height: 0.3,
             swing_release_frames: 6.0,
             land_ahead: 0.0,
+            toe_in: 1.0,
             gait: GaitConfig::default(),
             scale_with_size: true,
         }
@@ -226,6 +232,26 @@ fn heel_off(
     lifted(hi)
 }
 
+/// Turn each foot about the vertical at its ankle by `share` of its heading's angle from the
+/// pelvis's (a foot pointing up or down, whose heading says little, is left as it is).
+fn turn_feet_in(skeleton: &Skeleton, local: &mut [Quat; NUM_JOINTS], share: f32) {
+    let pose = skeleton.forward(Vec3::ZERO, local);
+    let heading = yaw_of(pose.rotations[Joint::Pelvis.index()]);
+    for [_, knee, ankle, toe] in LEGS {
+        let rotation = pose.rotations[ankle.index()];
+        let to_toe = rotation * skeleton.offsets[toe.index()];
+        let flat = Vec3::new(to_toe.x, 0.0, to_toe.z);
+        if flat.length() < 0.5 * to_toe.length() {
+            continue;
+        }
+        let out = (-flat.x).atan2(-flat.z) - heading;
+        let out =
+            (out + std::f32::consts::PI).rem_euclid(std::f32::consts::TAU) - std::f32::consts::PI;
+        let turned = Quat::from_rotation_y(-share * out) * rotation;
+        local[ankle.index()] = (pose.rotations[knee.index()].inverse() * turned).normalize();
+    }
+}
+
 /// The angle about the vertical between a foot turned by `a` and by `b` (radians, 0 – π).
 fn yaw_between(skeleton: &Skeleton, a: Quat, b: Quat, toe: Joint) -> f32 {
     let flat = |q: Quat| {
@@ -282,6 +308,9 @@ impl FootLock {
             self.feet = Default::default();
         }
         let walking = self.gait.walking_direction(&c.gait);
+        if c.toe_in > 0.0 {
+            turn_feet_in(skeleton, local, c.toe_in);
+        }
         let pose = skeleton.forward(root, local);
         for (k, (foot, [hip, knee, ankle, toe])) in self.feet.iter_mut().zip(LEGS).enumerate() {
             // What the arms say of this foot: Some(true) it stands, Some(false) it swings.
@@ -774,6 +803,30 @@ mod tests {
         assert_eq!(t0, t1);
         assert!(at0.length() < 1e-3, "{at0}");
         assert!((at1 - Vec3::new(0.0, 0.0, -0.1)).length() < 0.01, "{at1}");
+    }
+
+    #[test]
+    fn feet_turned_out_from_the_pelvis_are_turned_back_by_toe_in() {
+        let s = Skeleton::default();
+        // The pelvis faces 90° to the left; the left foot turns 20° out (to the left), the right
+        // one points straight down (its heading says nothing).
+        let mut local = standing();
+        local[0] = Quat::from_rotation_y(std::f32::consts::FRAC_PI_2);
+        local[Joint::LAnkle.index()] = Quat::from_rotation_y(20f32.to_radians());
+        local[Joint::RAnkle.index()] = Quat::from_rotation_x(-1.2);
+        let heading = |l: &[Quat; NUM_JOINTS], ankle: Joint, toe: Joint| {
+            let p = s.forward(Vec3::ZERO, l).positions;
+            let d = p[toe.index()] - p[ankle.index()];
+            ((-d.x).atan2(-d.z) - std::f32::consts::FRAC_PI_2).to_degrees()
+        };
+        for (share, left) in [(0.0, 20.0), (0.5, 10.0), (1.0, 0.0)] {
+            let mut l = local;
+            turn_feet_in(&s, &mut l, share);
+            let h = heading(&l, Joint::LAnkle, Joint::LFoot);
+            assert!((h - left).abs() < 0.1, "share {share}: {h}°");
+            assert_eq!(l[Joint::RAnkle.index()], local[Joint::RAnkle.index()]);
+            assert_eq!(l[Joint::LKnee.index()], local[Joint::LKnee.index()]);
+        }
     }
 
     #[test]

@@ -741,6 +741,7 @@ pub fn foot_lock_config(spec: Option<&str>) -> Result<FootLockConfig> {
             "stance_contact_height" => &mut c.stance_contact_height,
             "swing_release_frames" => &mut c.swing_release_frames,
             "land_ahead" => &mut c.land_ahead,
+            "toe_in" => &mut c.toe_in,
             "walk_speed" => &mut c.gait.walk_speed,
             "swing_speed" => &mut c.gait.swing_speed,
             _ => return Err(format!("--foot-lock: no field `{name}`").into()),
