@@ -7,7 +7,7 @@
 use crate::features::{RigidPose, ThreePoint};
 use crate::gait::{GaitConfig, GaitPhase};
 use crate::ik::reach;
-use crate::rotation::{rotation_between, yaw_of};
+use crate::rotation::{rotation_between, wrap_angle, yaw_of};
 use crate::skeleton::{Joint, Skeleton, FOOT_CLEARANCE, LEGS, NUM_JOINTS};
 use crate::MODEL_RATE_HZ;
 use glam::{Quat, Vec3};
@@ -244,9 +244,7 @@ fn turn_feet_in(skeleton: &Skeleton, local: &mut [Quat; NUM_JOINTS], share: f32)
         if flat.length() < 0.5 * to_toe.length() {
             continue;
         }
-        let out = (-flat.x).atan2(-flat.z) - heading;
-        let out =
-            (out + std::f32::consts::PI).rem_euclid(std::f32::consts::TAU) - std::f32::consts::PI;
+        let out = wrap_angle((-flat.x).atan2(-flat.z) - heading);
         let turned = Quat::from_rotation_y(-share * out) * rotation;
         local[ankle.index()] = (pose.rotations[knee.index()].inverse() * turned).normalize();
     }

@@ -1,10 +1,9 @@
 //! AGRoL's metrics (`utils/metrics.py`): MPJRE, MPJPE and its joint groups, MPJVE and jitter,
 //! averaged over the frames of a sequence; `SequenceMetrics::mean` averages over sequences.
 
-use crate::rotation::quat_to_axis_angle;
+use crate::rotation::{quat_to_axis_angle, wrap_angle};
 use crate::skeleton::{Joint, FOOT_CLEARANCE, HANDS, LOWER_BODY, NUM_JOINTS, ROOT, UPPER_BODY};
 use glam::{Quat, Vec3};
-use std::f32::consts::PI;
 
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct SequenceMetrics {
@@ -133,17 +132,6 @@ fn jitter(pos: &[[Vec3; NUM_JOINTS]], fps: f32) -> f32 {
     (sum / ((pos.len() - 3) * NUM_JOINTS) as f64) as f32
 }
 
-/// Wrap an angle difference into [−π, π] like AGRoL does component-wise.
-fn wrap(mut d: f32) -> f32 {
-    if d > PI {
-        d -= 2.0 * PI;
-    }
-    if d < -PI {
-        d += 2.0 * PI;
-    }
-    d
-}
-
 /// Metrics of one sequence: global joint positions and local rotations per frame.
 pub fn evaluate_sequence(
     pred_positions: &[[Vec3; NUM_JOINTS]],
@@ -170,7 +158,8 @@ pub fn evaluate_sequence(
     for (p, g) in pred_local.iter().zip(gt_local) {
         for j in 1..NUM_JOINTS {
             let d = quat_to_axis_angle(g[j]) - quat_to_axis_angle(p[j]);
-            rot_sum += (wrap(d.x).abs() + wrap(d.y).abs() + wrap(d.z).abs()) as f64;
+            rot_sum +=
+                (wrap_angle(d.x).abs() + wrap_angle(d.y).abs() + wrap_angle(d.z).abs()) as f64;
         }
     }
     let mpjre = rot_sum / (n * (NUM_JOINTS - 1) * 3) as f64;
@@ -426,7 +415,8 @@ mod tests {
         pred[0][0] = Quat::from_rotation_x(1.0);
         let m = evaluate_sequence(&pos, &pos, &pred, &gt, 60.0).unwrap();
         assert_eq!(m.mpjre_deg, 0.0);
-        assert!((wrap(1.9 * PI) + 0.1 * PI).abs() < 1e-5);
+        use std::f32::consts::PI;
+        assert!((wrap_angle(1.9 * PI) + 0.1 * PI).abs() < 1e-5);
     }
 
     #[test]

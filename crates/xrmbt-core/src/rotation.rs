@@ -78,6 +78,19 @@ pub fn mirror_6d(d: &[f32]) -> [f32; 6] {
     [d[0], -d[1], -d[2], -d[3], d[4], d[5]]
 }
 
+/// A difference of two angles in [−π, π] (so within [−2π, 2π]) wrapped into [−π, π], like
+/// AGRoL does component-wise.
+pub fn wrap_angle(mut d: f32) -> f32 {
+    use std::f32::consts::PI;
+    if d > PI {
+        d -= 2.0 * PI;
+    }
+    if d < -PI {
+        d += 2.0 * PI;
+    }
+    d
+}
+
 /// Yaw (rotation about +Y) of a rotation's forward axis (−Z), in radians; 0 = facing −Z.
 pub fn yaw_of(q: Quat) -> f32 {
     let f = q * Vec3::NEG_Z;
