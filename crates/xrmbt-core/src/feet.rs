@@ -233,10 +233,16 @@ fn heel_off(
 }
 
 /// Turn each foot about the vertical at its ankle by `share` of its heading's angle from the
-/// pelvis's (a foot pointing up or down, whose heading says little, is left as it is).
+/// pelvis's (a foot pointing up or down, or a pelvis facing up or down — lying, crawling —
+/// whose heading says little, is left as it is).
 fn turn_feet_in(skeleton: &Skeleton, local: &mut [Quat; NUM_JOINTS], share: f32) {
     let pose = skeleton.forward(Vec3::ZERO, local);
-    let heading = yaw_of(pose.rotations[Joint::Pelvis.index()]);
+    let pelvis = pose.rotations[Joint::Pelvis.index()];
+    let forward = pelvis * Vec3::NEG_Z;
+    if Vec3::new(forward.x, 0.0, forward.z).length() < 0.5 {
+        return;
+    }
+    let heading = yaw_of(pelvis);
     for [_, knee, ankle, toe] in LEGS {
         let rotation = pose.rotations[ankle.index()];
         let to_toe = rotation * skeleton.offsets[toe.index()];
@@ -825,6 +831,12 @@ mod tests {
             assert_eq!(l[Joint::RAnkle.index()], local[Joint::RAnkle.index()]);
             assert_eq!(l[Joint::LKnee.index()], local[Joint::LKnee.index()]);
         }
+        // Lying on the back (the pelvis facing up): no heading, the feet are left alone.
+        let mut lying = local;
+        lying[0] = Quat::from_rotation_x(std::f32::consts::FRAC_PI_2);
+        let mut l = lying;
+        turn_feet_in(&s, &mut l, 1.0);
+        assert_eq!(l, lying);
     }
 
     #[test]
