@@ -7,7 +7,7 @@
 use crate::features::{RigidPose, ThreePoint};
 use crate::gait::{GaitConfig, GaitPhase};
 use crate::ik::reach;
-use crate::rotation::{rotation_between, wrap_angle, yaw_of};
+use crate::rotation::{rotation_between, wrap_angle, yaw_of, yaw_of_direction};
 use crate::skeleton::{Joint, Skeleton, FOOT_CLEARANCE, LEGS, NUM_JOINTS};
 use crate::MODEL_RATE_HZ;
 use glam::{Quat, Vec3};
@@ -242,7 +242,7 @@ fn turn_feet_in(skeleton: &Skeleton, local: &mut [Quat; NUM_JOINTS], share: f32)
     if Vec3::new(forward.x, 0.0, forward.z).length() < 0.5 {
         return;
     }
-    let heading = yaw_of(pelvis);
+    let heading = yaw_of_direction(forward);
     for [_, knee, ankle, toe] in LEGS {
         let rotation = pose.rotations[ankle.index()];
         let to_toe = rotation * skeleton.offsets[toe.index()];
@@ -250,7 +250,7 @@ fn turn_feet_in(skeleton: &Skeleton, local: &mut [Quat; NUM_JOINTS], share: f32)
         if flat.length() < 0.5 * to_toe.length() {
             continue;
         }
-        let out = wrap_angle((-flat.x).atan2(-flat.z) - heading);
+        let out = wrap_angle(yaw_of_direction(flat) - heading);
         let turned = Quat::from_rotation_y(-share * out) * rotation;
         local[ankle.index()] = (pose.rotations[knee.index()].inverse() * turned).normalize();
     }

@@ -93,7 +93,11 @@ pub fn wrap_angle(mut d: f32) -> f32 {
 
 /// Yaw (rotation about +Y) of a rotation's forward axis (−Z), in radians; 0 = facing −Z.
 pub fn yaw_of(q: Quat) -> f32 {
-    let f = q * Vec3::NEG_Z;
+    yaw_of_direction(q * Vec3::NEG_Z)
+}
+
+/// Yaw (rotation about +Y) of a direction, in radians; 0 = along −Z.
+pub fn yaw_of_direction(f: Vec3) -> f32 {
     (-f.x).atan2(-f.z)
 }
 
