@@ -601,9 +601,9 @@ class BodyTracker {
 
   /**
    * From the next frame, the networks that also run on the mirrored user (on the CPU, on
-   * either backend), the two poses averaged: 'depth' (the default: SPC + MPE, about 0.5 ms
-   * more per frame in wasm), 'all' (the synthesis too, about 0.9 ms) or 'off'; true is 'all',
-   * false 'off'. Validation MPJPE 7.94 (off) → 7.84 ('depth') → 7.77 cm ('all'),
+   * either backend), the two poses averaged: 'all' (the default: every network, about 1 ms
+   * more per frame in wasm), 'depth' (SPC + MPE only, about 0.5 ms) or 'off'; true is 'all',
+   * false 'off'. Validation MPJPE 7.94 (off) → 7.76 ('depth') → 7.68 cm ('all'),
    * docs/RESULTS.md.
    */
   setMirrorTwin(runs) {

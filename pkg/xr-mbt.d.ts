@@ -146,9 +146,9 @@ export interface TrackerOptions {
   armSpan?: number;
   /** Planted feet (default: both true); see `BodyTracker.setFootLock`. */
   footLock?: FootLockOptions;
-  /** Which networks also run on the mirrored user, the two poses averaged: 'depth' (the
-   * default: SPC + MPE; nothing with `depth: false`, whose model has no depth networks), 'all'
-   * (the synthesis too) or 'off'; true is 'all', false 'off'. See `BodyTracker.setMirrorTwin`. */
+  /** Which networks also run on the mirrored user, the two poses averaged: 'all' (the
+   * default: every network), 'depth' (SPC + MPE only; nothing with `depth: false`, whose model
+   * has no depth networks) or 'off'; true is 'all', false 'off'. See `BodyTracker.setMirrorTwin`. */
   mirrorTwin?: MirrorTwin | boolean;
   /** false: the legs stay the networks' where the depth sees them (default true: fitted to
    * the points below the hips); see `BodyTracker.setDepthLegs`. */
@@ -205,7 +205,7 @@ export interface BodyTracker {
   /** Planted feet from the next frame (omitted fields: true). Throws on a non-boolean. */
   setFootLock(footLock: FootLockOptions): void;
   /** From the next frame, the networks that also run on the mirrored user, the two poses
-   * averaged: 'depth' (the default; about +0.5 ms a frame in wasm), 'all' (about +0.9 ms) or
+   * averaged: 'all' (the default; about +1 ms a frame in wasm), 'depth' (about +0.5 ms) or
    * 'off'; true is 'all', false 'off'. Throws on anything else. */
   setMirrorTwin(runs: MirrorTwin | boolean): void;
   /** From the next frame, fit the legs to the depth points below the hips (true, the default)

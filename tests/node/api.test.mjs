@@ -211,7 +211,7 @@ test('planted feet can be turned off, or told not to read the arms', async () =>
   tracker.dispose();
 });
 
-test('the mirror twin: the depth networks by default, all or off, each a valid pose, changed between frames', async () => {
+test('the mirror twin: all networks by default, the depth networks or off, each a valid pose, changed between frames', async () => {
   const walking = (k) => frame(k / 60, {
     head: pose([0.3 * Math.sin(k / 20), 1.62, -k * 0.01], [-0.1, 0.05, 0, 0.99]),
     left: pose([-0.25, 1.0 + 0.05 * Math.sin(k / 10), -0.2 - k * 0.01]),
@@ -232,7 +232,7 @@ test('the mirror twin: the depth networks by default, all or off, each a valid p
   const plain = await run({ mirrorTwin: 'off' });
   const depth = await run({ mirrorTwin: 'depth' });
   const all = await run({ mirrorTwin: 'all' });
-  assert.deepEqual(await run({}), depth, "the default twin is 'depth'");
+  assert.deepEqual(await run({}), all, "the default twin is 'all'");
   assert.notDeepEqual(depth[40], plain[40], 'the depth twin changes the pose');
   assert.notDeepEqual(all[40], depth[40], 'the whole twin runs its own synthesis');
   assert.deepEqual(await run({ mirrorTwin: true }), all, "true is 'all'");

@@ -142,18 +142,19 @@ pub struct StageTimes {
 
 /// What the mirror twin runs again on the mirrored user (x → −x, left and right swapped)
 /// before its pose is mirrored back and averaged with the pipeline's. Validation, three MPE
-/// seeds, MPJPE / lower body cm: off 7.94 / 14.74, `DepthNetworks` 7.84 / 14.59, `AllNetworks`
-/// 7.77 / 14.47 (`docs/RESULTS.md`, twenty-fourth round).
+/// seeds, MPJPE / lower body cm: `DepthNetworks` 7.76 / 14.39, `AllNetworks` 7.68 / 14.25
+/// (`docs/RESULTS.md`, twenty-sixth round; off 7.94 / 14.74 in the twenty-fourth).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum MirrorTwin {
     /// No twin.
     Off,
     /// SPC + MPE on the mirrored points, given the mirror of the pipeline's own synthesis
     /// window: the second view costs no second synthesis (+0.5 ms a frame in wasm against
-    /// +0.9, `docs/PERF.md`). The default. Without the depth networks it is `Off`.
-    #[default]
+    /// +1.0, `docs/PERF.md`). Without the depth networks it is `Off`.
     DepthNetworks,
-    /// Every network again, the synthesis included.
+    /// Every network again, the synthesis included. The default: a `track()` call is 2.2 ms
+    /// in wasm with it, inside the 3 ms budget, and it is the most accurate on validation.
+    #[default]
     AllNetworks,
 }
 
