@@ -51,11 +51,11 @@ for (const [mode, extra] of [['cpu', []], ['webgpu', ['--enable-unsafe-webgpu']]
         await page.waitForFunction((n) => window.__xrmbtDemo.clip === 'humanoid3d_walk' && window.__xrmbtDemo.steps > n + 300, at, { timeout: 300_000, polling: 500 });
         walk = (await page.evaluate(() => window.__xrmbtDemo)).mpjpe;
         console.log(`walk: lower-body MPJPE 3-point ${(100 * walk.threePoint[1]).toFixed(1)} cm, XR-MBT ${(100 * walk.xrmbt[1]).toFixed(1)} cm`);
-        // The mirror twin's control: the depth networks by default, then off and all networks.
+        // The mirror twin's control: all networks by default, then off and the depth networks.
         const twin = await page.evaluate(() => window.__xrmbtDemo);
-        assert.equal(twin.mirrorTwin, 'depth');
+        assert.equal(twin.mirrorTwin, 'all');
         assert.ok(twin.twinMs > 0, `the default twin takes time: ${twin.twinMs} ms`);
-        for (const runs of ['off', 'all']) {
+        for (const runs of ['off', 'depth']) {
           const before = await page.evaluate(() => window.__xrmbtDemo.steps);
           await page.selectOption('#mirror-twin', runs);
           const after = await (await page.waitForFunction((n) => {
