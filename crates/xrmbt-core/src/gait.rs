@@ -22,8 +22,15 @@ use std::collections::VecDeque;
 pub struct GaitConfig {
     /// The walking direction is the head's horizontal motion over this many frames…
     pub heading_frames: usize,
-    /// …and the user walks when the head moves faster than this along it.
+    /// …and the user walks when the head moves faster than this along it…
     pub walk_speed: f32,
+    /// …with both wrists at least this far below the head (a ladder climber's, a dancer's or
+    /// a jumper's arms swing in turn too, up there; 0.2 chosen on validation, docs/RESULTS.md,
+    /// twenty-sixth round: 0.3 stopped the cue on a walk with high-swinging arms)…
+    pub hands_below_head: f32,
+    /// …and the head rising or falling slower than this over the same frames (a jump; ∞, the
+    /// default: any; 0.4 lost the walks' skating, docs/RESULTS.md, twenty-sixth round).
+    pub max_rise_speed: f32,
     /// The hands' relative forward speed is measured over this many frames…
     pub swing_frames: usize,
     /// …and names a standing foot when it is faster than this; slower (around the swing's
@@ -38,6 +45,8 @@ impl Default for GaitConfig {
         Self {
             heading_frames: 10,
             walk_speed: 0.3,
+            hands_below_head: 0.2,
+            max_rise_speed: f32::INFINITY,
             swing_frames: 6,
             swing_speed: 0.1,
             hold_frames: 10,
@@ -52,6 +61,8 @@ impl GaitConfig {
     pub fn scaled(self, size: f32) -> Self {
         Self {
             walk_speed: self.walk_speed * size,
+            hands_below_head: self.hands_below_head * size,
+            max_rise_speed: self.max_rise_speed * size,
             swing_speed: self.swing_speed * size,
             lead: CueLeadConfig {
                 sway_dead_zone: self.lead.sway_dead_zone * size,
@@ -157,15 +168,21 @@ impl GaitPhase {
         self.last.map(|(foot, _)| foot)
     }
 
-    /// The walking direction (horizontal, unit) when the head moves fast enough along it.
+    /// The walking direction (horizontal, unit) when the head moves fast enough along it, not
+    /// much up or down, and the hands are low.
     pub fn walking_direction(&self, c: &GaitConfig) -> Option<Vec3> {
         let n = self.history.len();
         if c.heading_frames == 0 || n <= c.heading_frames {
             return None;
         }
-        let walked = self.history[n - 1][0] - self.history[n - 1 - c.heading_frames][0];
-        let walked = Vec3::new(walked.x, 0.0, walked.z);
-        (walked.length() >= c.walk_speed * c.heading_frames as f32 / MODEL_RATE_HZ)
+        let [head, left, right] = self.history[n - 1];
+        let moved = head - self.history[n - 1 - c.heading_frames][0];
+        let seconds = c.heading_frames as f32 / MODEL_RATE_HZ;
+        let walked = Vec3::new(moved.x, 0.0, moved.z);
+        let hands_low = head.y - left.y.max(right.y) >= c.hands_below_head;
+        (walked.length() >= c.walk_speed * seconds
+            && moved.y.abs() < c.max_rise_speed * seconds
+            && hands_low)
             .then(|| walked.normalize())
     }
 
@@ -303,6 +320,26 @@ pub(crate) mod tests {
         for t in [25, 35, 85, 100] {
             assert_eq!(cues[t], Some(1), "frame {t}");
         }
+    }
+
+    #[test]
+    fn arms_swinging_up_by_the_head_name_no_foot() {
+        // The same walk with the wrists swinging at head height (a ladder, jumping jacks, a
+        // dance): they name no foot; 0.25 m lower they do.
+        let raised = |t: usize, y: f32| {
+            let mut tp = walking(t, 1.2, 0.25);
+            tp.left.position.y = y;
+            tp.right.position.y = y;
+            tp
+        };
+        let cues = |y: f32| {
+            let mut gait = GaitPhase::default();
+            (0..120)
+                .map(|t| gait.update(&raised(t, y), &GaitConfig::default()))
+                .collect::<Vec<_>>()
+        };
+        assert!(cues(1.5).iter().all(Option::is_none));
+        assert_eq!(cues(1.25)[65], Some(0));
     }
 
     /// [`walking`] with the head swaying `sway` m toward the side of the foot the arms name,

@@ -743,6 +743,8 @@ pub fn foot_lock_config(spec: Option<&str>) -> Result<FootLockConfig> {
             "land_ahead" => &mut c.land_ahead,
             "toe_in" => &mut c.toe_in,
             "walk_speed" => &mut c.gait.walk_speed,
+            "hands_below_head" => &mut c.gait.hands_below_head,
+            "max_rise_speed" => &mut c.gait.max_rise_speed,
             "swing_speed" => &mut c.gait.swing_speed,
             _ => return Err(format!("--foot-lock: no field `{name}`").into()),
         };
