@@ -43,6 +43,11 @@ pub struct DepthLegsConfig {
     /// Per frame, the share of the way the applied correction moves towards this frame's
     /// (1 = at once); an unseen leg's correction decays at the same rate.
     pub follow: f32,
+    /// The same for a seen leg whose fitted ankle is higher than `raised_height` above the
+    /// floor (a kick, a knee raised): a standing foot's points come late on a Quest-like
+    /// sensor, and pulling onto them fast slides the foot; a raised leg's do not stand.
+    pub raised_follow: f32,
+    pub raised_height: f32,
     /// A larger correction of the ankle is taken for a wrong fit and left to the networks.
     pub max_correction: f32,
 }
@@ -65,6 +70,8 @@ impl Default for DepthLegsConfig {
             damping: 2.0,
             iterations: 3,
             follow: 0.1,
+            raised_follow: 0.1,
+            raised_height: 0.2,
             max_correction: 0.5,
         }
     }
@@ -271,8 +278,10 @@ impl DepthLegs {
         }
         for (leg, [hip, knee, ankle, _]) in LEGS.into_iter().enumerate() {
             let applied = &mut self.correction[leg];
+            let raised = self.seen[leg] && legs[leg].ankle.y + wanted[leg][1].y > c.raised_height;
+            let follow = if raised { c.raised_follow } else { c.follow };
             for (a, w) in applied.iter_mut().zip(wanted[leg]) {
-                *a += (w - *a) * c.follow.clamp(0.0, 1.0);
+                *a += (w - *a) * follow.clamp(0.0, 1.0);
             }
             if applied[1].length_squared() < 1e-10 && applied[0].length_squared() < 1e-10 {
                 continue;
@@ -377,6 +386,47 @@ mod tests {
         legs.apply(&skeleton, &mut again, root, None, hands);
         assert_eq!(legs.seen(), [false, false]);
         assert_eq!(again, standing());
+    }
+
+    /// The same shin points with the body lifted so the ankle is off the floor: a raised leg
+    /// eases onto them at `raised_follow`, a standing one at `follow`.
+    #[test]
+    fn a_raised_leg_follows_its_points_faster() {
+        let skeleton = Skeleton::default();
+        let moved_by = |root_height: f32| {
+            let root = Vec3::new(0.0, root_height, 0.0);
+            let pose = skeleton.forward(root, &standing());
+            let (knee, ankle) = (
+                pose.positions[Joint::LKnee.index()],
+                pose.positions[Joint::LAnkle.index()],
+            );
+            let radius = DepthLegsConfig::default().shin_radius * 0.85;
+            let sensor = Vec3::new(0.0, root_height + 0.6, 1.0);
+            let points: Vec<Vec3> = (1..8)
+                .map(|i| {
+                    let axis = knee.lerp(ankle, i as f32 / 8.0) + Vec3::new(0.0, 0.0, 0.15);
+                    axis - (axis - sensor).normalize() * radius
+                })
+                .collect();
+            let mut legs = DepthLegs::new(DepthLegsConfig {
+                follow: 0.1,
+                raised_follow: 1.0,
+                ..Default::default()
+            });
+            let mut local = standing();
+            let hands = [Vec3::new(-0.5, 1.0, 0.0), Vec3::new(0.5, 1.0, 0.0)];
+            legs.apply(&skeleton, &mut local, root, Some((&points, sensor)), hands);
+            skeleton.forward(root, &local).positions[Joint::LAnkle.index()].z - ankle.z
+        };
+        let (standing_leg, raised_leg) = (moved_by(1.0), moved_by(1.4));
+        assert!(
+            standing_leg < 0.02,
+            "the standing ankle moved {standing_leg}"
+        );
+        assert!(
+            raised_leg > 0.08,
+            "the raised ankle moved only {raised_leg}"
+        );
     }
 
     /// Points at the hands, above the hips or far from both legs move nothing.

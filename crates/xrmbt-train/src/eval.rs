@@ -820,6 +820,8 @@ fn depth_legs_config(spec: Option<&str>) -> Result<Option<DepthLegsConfig>> {
             "midline" => &mut c.midline,
             "damping" => &mut c.damping,
             "follow" => &mut c.follow,
+            "raised_follow" => &mut c.raised_follow,
+            "raised_height" => &mut c.raised_height,
             "max_correction" => &mut c.max_correction,
             _ => return Err(format!("--depth-legs: no field `{name}`").into()),
         };
