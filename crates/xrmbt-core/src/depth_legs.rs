@@ -338,6 +338,25 @@ mod tests {
         [Quat::IDENTITY; NUM_JOINTS]
     }
 
+    /// The points a sensor at `sensor` sees on the near side of the left shin of a standing
+    /// body at `root`, the shin moved 15 cm forward.
+    fn points_on_the_left_shin(skeleton: &Skeleton, root: Vec3, sensor: Vec3) -> Vec<Vec3> {
+        let pose = skeleton.forward(root, &standing());
+        let (knee, ankle) = (
+            pose.positions[Joint::LKnee.index()],
+            pose.positions[Joint::LAnkle.index()],
+        );
+        let leg_length = skeleton.offsets[Joint::LKnee.index()].length()
+            + skeleton.offsets[Joint::LAnkle.index()].length();
+        let radius = DepthLegsConfig::default().shin_radius * leg_length;
+        (1..8)
+            .map(|i| {
+                let axis = knee.lerp(ankle, i as f32 / 8.0) + Vec3::new(0.0, 0.0, 0.15);
+                axis - (axis - sensor).normalize() * radius
+            })
+            .collect()
+    }
+
     /// Points on the front of a shin posed 15 cm forward: the fitted ankle moves most of the
     /// way there, the other leg stays, and with no depth the correction decays.
     #[test]
@@ -345,22 +364,10 @@ mod tests {
         let skeleton = Skeleton::default();
         let root = Vec3::new(0.0, 1.0, 0.0);
         let pose = skeleton.forward(root, &standing());
-        let (knee, ankle) = (
-            pose.positions[Joint::LKnee.index()],
-            pose.positions[Joint::LAnkle.index()],
-        );
-        let shift = Vec3::new(0.0, 0.0, 0.15);
-        let leg_length = skeleton.offsets[Joint::LKnee.index()].length()
-            + skeleton.offsets[Joint::LAnkle.index()].length();
-        let radius = DepthLegsConfig::default().shin_radius * leg_length;
-        // The sensor in front of the body, the points on the shin's near side.
+        let ankle = pose.positions[Joint::LAnkle.index()];
+        // The sensor in front of the body.
         let sensor = Vec3::new(0.0, 1.6, 1.0);
-        let points: Vec<Vec3> = (1..8)
-            .map(|i| {
-                let axis = knee.lerp(ankle, i as f32 / 8.0) + shift;
-                axis - (axis - sensor).normalize() * radius
-            })
-            .collect();
+        let points = points_on_the_left_shin(&skeleton, root, sensor);
         let mut legs = DepthLegs::new(DepthLegsConfig {
             follow: 1.0,
             ..Default::default()
@@ -395,19 +402,9 @@ mod tests {
         let skeleton = Skeleton::default();
         let moved_by = |root_height: f32| {
             let root = Vec3::new(0.0, root_height, 0.0);
-            let pose = skeleton.forward(root, &standing());
-            let (knee, ankle) = (
-                pose.positions[Joint::LKnee.index()],
-                pose.positions[Joint::LAnkle.index()],
-            );
-            let radius = DepthLegsConfig::default().shin_radius * 0.85;
+            let ankle = skeleton.forward(root, &standing()).positions[Joint::LAnkle.index()];
             let sensor = Vec3::new(0.0, root_height + 0.6, 1.0);
-            let points: Vec<Vec3> = (1..8)
-                .map(|i| {
-                    let axis = knee.lerp(ankle, i as f32 / 8.0) + Vec3::new(0.0, 0.0, 0.15);
-                    axis - (axis - sensor).normalize() * radius
-                })
-                .collect();
+            let points = points_on_the_left_shin(&skeleton, root, sensor);
             let mut legs = DepthLegs::new(DepthLegsConfig {
                 follow: 0.1,
                 raised_follow: 1.0,
