@@ -46,7 +46,8 @@ pub struct DepthLegsConfig {
     /// The same for a seen leg whose fitted ankle is higher than `raised_height` above the
     /// floor (a kick, a knee raised): a standing foot's points come late on a Quest-like
     /// sensor, and pulling onto them fast slides the foot; a raised leg's do not stand.
-    pub raised_follow: f32,
+    /// `None` (the default): `follow`.
+    pub raised_follow: Option<f32>,
     pub raised_height: f32,
     /// A larger correction of the ankle is taken for a wrong fit and left to the networks.
     pub max_correction: f32,
@@ -70,7 +71,7 @@ impl Default for DepthLegsConfig {
             damping: 2.0,
             iterations: 3,
             follow: 0.1,
-            raised_follow: 0.1,
+            raised_follow: None,
             raised_height: 0.2,
             max_correction: 0.5,
         }
@@ -279,7 +280,7 @@ impl DepthLegs {
         for (leg, [hip, knee, ankle, _]) in LEGS.into_iter().enumerate() {
             let applied = &mut self.correction[leg];
             let raised = self.seen[leg] && legs[leg].ankle.y + wanted[leg][1].y > c.raised_height;
-            let follow = if raised { c.raised_follow } else { c.follow };
+            let follow = c.raised_follow.filter(|_| raised).unwrap_or(c.follow);
             for (a, w) in applied.iter_mut().zip(wanted[leg]) {
                 *a += (w - *a) * follow.clamp(0.0, 1.0);
             }
@@ -407,7 +408,7 @@ mod tests {
             let points = points_on_the_left_shin(&skeleton, root, sensor);
             let mut legs = DepthLegs::new(DepthLegsConfig {
                 follow: 0.1,
-                raised_follow: 1.0,
+                raised_follow: Some(1.0),
                 ..Default::default()
             });
             let mut local = standing();

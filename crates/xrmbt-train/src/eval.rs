@@ -807,6 +807,10 @@ fn depth_legs_config(spec: Option<&str>) -> Result<Option<DepthLegsConfig>> {
             *count = v as usize;
             continue;
         }
+        if name == "raised_follow" {
+            c.raised_follow = Some(v);
+            continue;
+        }
         let field = match name {
             "thigh_radius" => &mut c.thigh_radius,
             "shin_radius" => &mut c.shin_radius,
@@ -820,7 +824,6 @@ fn depth_legs_config(spec: Option<&str>) -> Result<Option<DepthLegsConfig>> {
             "midline" => &mut c.midline,
             "damping" => &mut c.damping,
             "follow" => &mut c.follow,
-            "raised_follow" => &mut c.raised_follow,
             "raised_height" => &mut c.raised_height,
             "max_correction" => &mut c.max_correction,
             _ => return Err(format!("--depth-legs: no field `{name}`").into()),
