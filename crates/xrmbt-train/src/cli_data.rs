@@ -403,17 +403,26 @@ pub fn build(args: &[&str]) -> Result<()> {
     })?;
     let mut results = results.into_inner().expect("no poisoned lock");
     results.sort_by_key(|r| r.0);
-    let (val_seqs, train_seqs): (Vec<_>, Vec<_>) = results
+    let (val, mut train): (Vec<_>, Vec<_>) = results
         .into_iter()
-        .map(|r| r.1)
-        .partition(|(s, _)| split.contains(Part::Validation, &s.subject));
+        .partition(|(_, (s, _))| split.contains(Part::Validation, &s.subject));
+    // `--refit`: the validation subjects train too, for the recipe chosen on them refit on every
+    // person but the test subjects (in the jobs' order, as one split would hold them); `val.bin`
+    // still holds them, so the trainers' validation column is then one more training column.
+    let refit = args.contains(&"--refit");
+    if refit {
+        train.extend(val.iter().cloned());
+        train.sort_by_key(|r| r.0);
+    }
+    let val_seqs: Vec<_> = val.into_iter().map(|r| r.1).collect();
+    let train_seqs: Vec<_> = train.into_iter().map(|r| r.1).collect();
     let subjects = |v: &[(xrmbt_sim::dataset::Sequence, Vec<f32>)]| {
         let mut s: Vec<String> = v.iter().map(|x| x.0.subject.clone()).collect();
         s.sort();
         s.dedup();
         s
     };
-    let record = serde_json::json!({ "train": subjects(&train_seqs), "validation": subjects(&val_seqs), "test_left_out": split.test, "seed": seed, "shapes_per_clip": shapes, "speeds": speeds, "mirrored": true, "depth": format!("{:?}", sensor.mode), "body_radius": sensor.filter.radius });
+    let record = serde_json::json!({ "train": subjects(&train_seqs), "validation": subjects(&val_seqs), "refit": refit, "test_left_out": split.test, "seed": seed, "shapes_per_clip": shapes, "speeds": speeds, "mirrored": true, "depth": format!("{:?}", sensor.mode), "body_radius": sensor.filter.radius });
     error::write_json(&out.join("split.json"), &record)?;
     let train_frames = write_split(&out.join("train.bin"), train_seqs)?;
     let val_frames = write_split(&out.join("val.bin"), val_seqs)?;

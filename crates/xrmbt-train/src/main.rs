@@ -8,7 +8,7 @@ const USAGE: &str = "usage:
   xrmbt data inspect FILE                       one clip's checks as JSON
   xrmbt data render FILE --frame N --out OUT.png [--body-seed S]
   xrmbt data table DIR [--out docs/DATA-table.md]  the checks of every clip under DIR
-  xrmbt data build DIR --out OUT_DIR [--shapes K] [--seed S] [--speeds 0.8,1,1.25] [--split FILE] [--depth rendered|surface] [--surface-points N]
+  xrmbt data build DIR --out OUT_DIR [--shapes K] [--seed S] [--speeds 0.8,1,1.25] [--split FILE] [--refit] [--depth rendered|surface] [--surface-points N]
         [--body-radius M]                      depth points kept within M of the head column (0.8)
   xrmbt data sequence CLIP --out DIR [--frames N] [--body-seed S] [--height M] [--speed S] [--depth-u16]
         [--sensor default|quest3] [--hand-cutout M]

@@ -23,6 +23,16 @@ fn mocap() -> Option<PathBuf> {
     dir
 }
 
+/// The motion capture and the Anny body model, or `None` with the test's reason to skip.
+fn mocap_and_body_model() -> Option<PathBuf> {
+    let dir = mocap()?;
+    if xrmbt_sim::anny::find_wheel().is_none() {
+        eprintln!("SKIPPED: no Anny wheel");
+        return None;
+    }
+    Some(dir)
+}
+
 #[test]
 fn malformed_input_is_a_clear_error_not_a_panic() {
     let dir = std::env::temp_dir().join(format!("xrmbt-cli-{}", std::process::id()));
@@ -140,11 +150,9 @@ fn inspect_prints_the_checks_as_json() {
 
 #[test]
 fn render_writes_a_two_panel_png() {
-    let Some(m) = mocap() else { return };
-    if xrmbt_sim::anny::find_wheel().is_none() {
-        eprintln!("SKIPPED: no Anny wheel");
+    let Some(m) = mocap_and_body_model() else {
         return;
-    }
+    };
     let out = std::env::temp_dir().join(format!("xrmbt-render-{}.png", std::process::id()));
     let clip = m.join("deepmimic/humanoid3d_kick.txt");
     let (ok, _, err) = xrmbt(&[
@@ -177,17 +185,65 @@ fn render_writes_a_two_panel_png() {
     assert!(!ok && err.contains("past the clip"), "{err}");
 }
 
+/// `data build --refit`: the validation subjects train too (the chosen recipe refit on every
+/// person but the test subjects); `val.bin` keeps them; the training split's other sequences
+/// are the plain build's, the same bodies in the same order.
+#[test]
+fn a_refit_build_trains_on_the_validation_subjects_too() {
+    let Some(m) = mocap_and_body_model() else {
+        return;
+    };
+    let root = std::env::temp_dir().join(format!("xrmbt-refit-{}", std::process::id()));
+    // A training walk, a validation walk and a test walk.
+    for (dir, file) in [
+        ("cmu_asfamc/03", "03.asf"),
+        ("cmu_asfamc/03", "03_02.amc"),
+        ("cmu_bvh_daz/08", "08_01.bvh"),
+        ("cmu_bvh_iclone/007", "007_01.bvh"),
+    ] {
+        let folder = root.join("mocap").join(dir);
+        std::fs::create_dir_all(&folder).unwrap();
+        std::os::unix::fs::symlink(m.join(dir).join(file), folder.join(file)).unwrap();
+    }
+    type Split = (Vec<String>, Vec<f32>);
+    let build = |name: &str, refit: bool| -> (Split, Split) {
+        let (mocap, out) = (root.join("mocap"), root.join(name));
+        let mut args = vec!["data", "build", mocap.to_str().unwrap()];
+        args.extend(["--out", out.to_str().unwrap()]);
+        if refit {
+            args.push("--refit");
+        }
+        let (ok, _, err) = xrmbt(&args);
+        assert!(ok, "{err}");
+        let read = |file: &str| {
+            let (header, data) = xrmbt_sim::dataset::read_split(&out.join(file)).unwrap();
+            (header.sequences.into_iter().map(|s| s.clip).collect(), data)
+        };
+        (read("train.bin"), read("val.bin"))
+    };
+    let ((plain_clips, plain_train), (val_clips, plain_val)) = build("plain", false);
+    let ((refit_clips, refit_train), (refit_val_clips, refit_val)) = build("refit", true);
+    std::fs::remove_dir_all(&root).ok();
+    assert_eq!(plain_clips, ["03_02", "03_02_mirror"]);
+    assert_eq!(val_clips, ["08_01", "08_01_mirror"]);
+    assert_eq!(
+        refit_clips,
+        ["03_02", "03_02_mirror", "08_01", "08_01_mirror"]
+    );
+    assert_eq!((refit_val_clips, &refit_val), (val_clips, &plain_val));
+    // Frame for frame the plain build's training split, then its validation split.
+    assert!(refit_train == [plain_train, plain_val].concat());
+}
+
 /// Fit first: the whole chain (features, standardisation, the regression synthesis, FK and
 /// the position loss, the export the runtime loads) learns one short walk of a training
 /// subject — MPJRE ≤ 3° and hand PE ≤ 1 cm on the windows of that walk, on the body it was
 /// simulated with, measured by the trainer's probe on the exported network.
 #[test]
 fn the_synthesis_overfits_one_clip() {
-    let Some(m) = mocap() else { return };
-    if xrmbt_sim::anny::find_wheel().is_none() {
-        eprintln!("SKIPPED: no Anny wheel");
+    let Some(m) = mocap_and_body_model() else {
         return;
-    }
+    };
     let root = std::env::temp_dir().join(format!("xrmbt-overfit-{}", std::process::id()));
     // One walk of training subject 03 (3 s), and one validation clip so the run has a
     // validation split.
