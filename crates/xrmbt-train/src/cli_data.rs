@@ -403,19 +403,26 @@ pub fn build(args: &[&str]) -> Result<()> {
     })?;
     let mut results = results.into_inner().expect("no poisoned lock");
     results.sort_by_key(|r| r.0);
-    let (val, mut train): (Vec<_>, Vec<_>) = results
-        .into_iter()
-        .partition(|(_, (s, _))| split.contains(Part::Validation, &s.subject));
+    let results: Vec<_> = results.into_iter().map(|r| r.1).collect();
+    let in_validation = |(s, _): &(xrmbt_sim::dataset::Sequence, Vec<f32>)| {
+        split.contains(Part::Validation, &s.subject)
+    };
     // `--refit`: the validation subjects train too, for the recipe chosen on them refit on every
     // person but the test subjects (in the jobs' order, as one split would hold them); `val.bin`
     // still holds them, so the trainers' validation column is then one more training column.
     let refit = args.contains(&"--refit");
-    if refit {
-        train.extend(val.iter().cloned());
-        train.sort_by_key(|r| r.0);
-    }
-    let val_seqs: Vec<_> = val.into_iter().map(|r| r.1).collect();
-    let train_seqs: Vec<_> = train.into_iter().map(|r| r.1).collect();
+    let (val_seqs, train_seqs): (Vec<_>, Vec<_>) = if refit {
+        (
+            results
+                .iter()
+                .filter(|r| in_validation(r))
+                .cloned()
+                .collect(),
+            results,
+        )
+    } else {
+        results.into_iter().partition(in_validation)
+    };
     let subjects = |v: &[(xrmbt_sim::dataset::Sequence, Vec<f32>)]| {
         let mut s: Vec<String> = v.iter().map(|x| x.0.subject.clone()).collect();
         s.sort();
