@@ -62,6 +62,32 @@ pub struct LossWeights {
     pub pos_lower: f32,
 }
 
+impl LossWeights {
+    /// The weights the flags give (the paper's where a flag is absent), each a number ≥ 0.
+    fn from_args(args: &[&str]) -> Result<Self> {
+        let weights = Self {
+            rot: 1.0,
+            pos: number(args, "--pos-weight", 0.01)?,
+            ce: number(args, "--ce-weight", 0.1)?,
+            spc: number(args, "--spc-weight", 0.01)?,
+            pc: number(args, "--pc-weight", 0.0)?,
+            pos_lower: number(args, "--pos-lower-weight", 0.0)?,
+        };
+        for (name, w) in [
+            ("--pos-weight", weights.pos),
+            ("--ce-weight", weights.ce),
+            ("--spc-weight", weights.spc),
+            ("--pc-weight", weights.pc),
+            ("--pos-lower-weight", weights.pos_lower),
+        ] {
+            if !(w.is_finite() && w >= 0.0) {
+                return Err(format!("{name} must be a number ≥ 0, got {w}").into());
+            }
+        }
+        Ok(weights)
+    }
+}
+
 /// A training window shows the legs when its last frame has this many depth points on a lower
 /// leg (as `xrmbt eval`'s legs-in-view rows count them).
 pub const LEGS_IN_VIEW_MIN_POINTS: usize = 10;
@@ -671,6 +697,7 @@ fn dataset_body_radius(data: &Path) -> Result<f32> {
 /// else one from the flags; checked and written back to `run.json`.
 fn configure(args: &[&str], out: &Path) -> Result<SpcMpeRun> {
     let config_path = out.join("run.json");
+    let weights = LossWeights::from_args(args)?;
     let run: SpcMpeRun = if config_path.is_file() {
         let mut r: SpcMpeRun = error::read_json(&config_path)?;
         r.iterations = number(args, "--iters", r.iterations)?;
@@ -753,14 +780,7 @@ fn configure(args: &[&str], out: &Path) -> Result<SpcMpeRun> {
             label_balance: number(args, "--label-balance", 0.0)?,
             cosine: cosine_schedule(args)?,
             normalize: normalize_flag(args)?,
-            weights: LossWeights {
-                rot: 1.0,
-                pos: number(args, "--pos-weight", 0.01)?,
-                ce: number(args, "--ce-weight", 0.1)?,
-                spc: number(args, "--spc-weight", 0.01)?,
-                pc: number(args, "--pc-weight", 0.0)?,
-                pos_lower: number(args, "--pos-lower-weight", 0.0)?,
-            },
+            weights,
         }
     };
     run.spc.validate()?;

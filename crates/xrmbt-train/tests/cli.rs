@@ -94,6 +94,22 @@ fn malformed_input_is_a_clear_error_not_a_panic() {
         "-1",
     ]);
     assert!(!ok && err.contains("--weight-decay must be ≥ 0"), "{err}");
+    let (ok, _, err) = xrmbt(&[
+        "train",
+        "spc-mpe",
+        "--data",
+        "d",
+        "--synthesis",
+        "s",
+        "--out",
+        run.to_str().unwrap(),
+        "--pos-weight",
+        "-1",
+    ]);
+    assert!(
+        !ok && err.contains("--pos-weight must be a number ≥ 0"),
+        "{err}"
+    );
     let split = dir.join("split.json");
     std::fs::write(&split, r#"{"train":["a"],"validation":["a"],"test":["b"]}"#).unwrap();
     let (ok, _, err) = build("--split", split.to_str().unwrap());
