@@ -9,7 +9,7 @@ use crate::error::{self, Error, Result};
 use crate::model::layers::values;
 use crate::model::losses::{
     cross_entropy, forward_kinematics, lower_position_loss, mse, pc_loss, place_on_head,
-    position_loss, spc_loss, RigidSurface,
+    position_distance_loss, position_loss, spc_loss, RigidSurface,
 };
 use crate::model::mpe::MpeNet;
 use crate::model::normalization::DepthNormalization;
@@ -60,6 +60,9 @@ pub struct LossWeights {
     /// L_pos again over the lower-body joints only (0 in the recipe).
     #[serde(default)]
     pub pos_lower: f32,
+    /// L_pos as the mean joint distance instead of its square (0 in the recipe).
+    #[serde(default)]
+    pub pos_distance: f32,
 }
 
 impl LossWeights {
@@ -72,6 +75,7 @@ impl LossWeights {
             spc: number(args, "--spc-weight", 0.01)?,
             pc: number(args, "--pc-weight", 0.0)?,
             pos_lower: number(args, "--pos-lower-weight", 0.0)?,
+            pos_distance: number(args, "--pos-distance-weight", 0.0)?,
         };
         for (name, w) in [
             ("--pos-weight", weights.pos),
@@ -79,6 +83,7 @@ impl LossWeights {
             ("--spc-weight", weights.spc),
             ("--pc-weight", weights.pc),
             ("--pos-lower-weight", weights.pos_lower),
+            ("--pos-distance-weight", weights.pos_distance),
         ] {
             if !(w.is_finite() && w >= 0.0) {
                 return Err(format!("{name} must be a number ≥ 0, got {w}").into());
@@ -199,6 +204,7 @@ pub struct Terms {
     pub rot: Tensor<1>,
     pub pos: Tensor<1>,
     pub pos_lower: Tensor<1>,
+    pub pos_distance: Tensor<1>,
     pub ce: Tensor<1>,
     pub spc: Tensor<1>,
     /// Zero unless a surface was given.
@@ -218,6 +224,7 @@ impl Terms {
         self.rot.clone() * w.rot
             + self.pos.clone() * w.pos
             + self.pos_lower.clone() * w.pos_lower
+            + self.pos_distance.clone() * w.pos_distance
             + self.ce.clone() * w.ce
             + self.spc.clone() * w.spc
             + self.pc.clone() * w.pc
@@ -473,7 +480,8 @@ pub fn terms(
     let head = observed_head(&batch.base, device);
     let gt_pos = tensor(batch.base.positions.clone(), [n, NUM_JOINTS, 3], device);
     let pos = position_loss(out.rel.clone(), head.clone(), gt_pos.clone());
-    let pos_lower = lower_position_loss(out.rel.clone(), head.clone(), gt_pos);
+    let pos_lower = lower_position_loss(out.rel.clone(), head.clone(), gt_pos.clone());
+    let pos_distance = position_distance_loss(out.rel.clone(), head.clone(), gt_pos);
     // (A class weight on the one-hot target weights each point's negative log-likelihood.)
     let one_hot = match setup.label_weights {
         Some(weights) => batch
@@ -497,6 +505,7 @@ pub fn terms(
         rot,
         pos,
         pos_lower,
+        pos_distance,
         ce,
         spc: spc_term,
         pc,
@@ -1548,6 +1557,7 @@ mod tests {
             spc: 1.0,
             pc: 1.0,
             pos_lower: 1.0,
+            pos_distance: 1.0,
         };
         let flex = Device::flex().autodiff();
         flex.seed(2);

@@ -139,6 +139,26 @@ pub fn lower_position_loss(pred_rel: Tensor<3>, head: Tensor<2>, target: Tensor<
     squared.mean() * (NUM_JOINTS as f32 / LOWER_BODY.len() as f32)
 }
 
+/// Within this distance (m) of its target a joint's distance term turns quadratic, so a
+/// joint already on its target (the hands) is not pushed about by a unit gradient.
+pub const DISTANCE_SOFTENING: f32 = 0.01;
+
+/// L_pos as the metric measures it: the mean distance (m) of the joints `[N, 22, 3]` from
+/// the truth, the prediction placed on the observed head. Where a pose is ambiguous (unseen
+/// legs) the squared error pulls towards the mean of the possible poses, the distance towards
+/// their median, which is what lowers MPJPE. Softened: √(d² + ε²) − ε.
+pub fn position_distance_loss(
+    pred_rel: Tensor<3>,
+    head: Tensor<2>,
+    target: Tensor<3>,
+) -> Tensor<1> {
+    let squared = (place_on_head(pred_rel, head) - target)
+        .powi_scalar(2)
+        .sum_dim(2);
+    let eps = DISTANCE_SOFTENING;
+    (squared + eps * eps).sqrt().mean() - eps
+}
+
 /// Joints `[N, 22, 3]` relative to the root, moved so the head joint sits on `head` `[N, 3]`.
 pub fn place_on_head(pred_rel: Tensor<3>, head: Tensor<2>) -> Tensor<3> {
     let n = head.dims()[0];
@@ -264,6 +284,13 @@ mod tests {
         let (r, h, t) = args();
         let lower = values(lower_position_loss(r, h, t))[0];
         assert!((lower - 0.09 / 27.0).abs() < 1e-6, "{lower}");
+        // Distances 0.3 and 0.6 m, softened by ε, over 22 joints; the 20 on target add 0.
+        let (r, h, t) = args();
+        let distance = values(position_distance_loss(r, h, t))[0];
+        let eps = DISTANCE_SOFTENING;
+        let soft = |d: f32| (d * d + eps * eps).sqrt() - eps;
+        let want = (soft(0.3) + soft(0.6)) / 22.0;
+        assert!((distance - want).abs() < 1e-5, "{distance} vs {want}");
     }
 
     #[test]
