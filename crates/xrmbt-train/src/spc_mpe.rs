@@ -60,7 +60,8 @@ pub struct LossWeights {
     /// L_pos again over the lower-body joints only (0 in the recipe).
     #[serde(default)]
     pub pos_lower: f32,
-    /// L_pos as the mean joint distance instead of its square (0 in the recipe).
+    /// L_pos as the mean joint distance instead of its square (0 in the recipe's first
+    /// 1,000 steps; 1, with `pos` 0, in its 300-step continuation).
     #[serde(default)]
     pub pos_distance: f32,
 }
