@@ -46,7 +46,7 @@ test('a recording fine-tunes the shipped model and the npm package loads the res
     const model = join(root, 'pkg/models/default');
     run(['train', 'spc-mpe', '--data', join(work, 'data'), '--synthesis', model, '--init', model,
       '--unlabeled', join(work, 'recordings'), '--out', join(work, 'run'), '--batch', '4', '--iters', '4',
-      '--lr', '1e-3', '--eval-every', '4', '--pos-weight', '10', '--spc-weight', '1', '--depth-delay', '3']);
+      '--lr', '1e-3', '--eval-every', '4', '--pos-weight', '0', '--pos-distance-weight', '1', '--spc-weight', '1', '--depth-delay', '3']);
     const log = readFileSync(join(work, 'run/log.csv'), 'utf8').trim().split('\n');
     const header = log[0].split(',');
     const last = log.at(-1).split(',').map(Number);
