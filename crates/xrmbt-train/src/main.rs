@@ -21,8 +21,9 @@ const USAGE: &str = "usage:
   xrmbt train synthesis --data DATASET --out RUN [--preset realtime|paper|regression]
         [--latent D] [--blocks N] [--window W] [--sampling-steps K] [--batch B] [--iters N]
         [--minutes M] [--lr 3e-4] [--lr-schedule constant|cosine] [--seed S] [--normalize on|off]
-        [--pos-weight W] [--hand-weight W] [--velocity-weight W] [--size-invariant on|off]
-        [--balance B] [--weight-decay W] [--dropout P] [--eval-every N] [--backend flex|wgpu]
+        [--pos-weight W] [--pos-distance-weight W] [--hand-weight W] [--velocity-weight W]
+        [--size-invariant on|off] [--balance B] [--weight-decay W] [--dropout P] [--eval-every N]
+        [--init WEIGHTS_DIR] [--backend flex|wgpu]
                                                pre-train AGRoL's DiffMLP (resumes RUN)
   xrmbt train plot RUN                          redraw RUN/curves.png from RUN/log.csv
   xrmbt train spc-mpe --data DATASET --synthesis SYNTH_RUN --out RUN [--batch B] [--iters N]

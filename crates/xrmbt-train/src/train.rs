@@ -5,7 +5,7 @@
 use crate::cli_data::flag;
 use crate::error::{self, Error, Result};
 use crate::fit_probe::FitProbe;
-use crate::model::losses::{forward_kinematics, mse, place_on_head};
+use crate::model::losses::{forward_kinematics, mse, place_on_head, position_distance_loss};
 use crate::model::normalization::Normalization;
 use crate::model::synthesis::SynthesisNet;
 use crate::plot::{line_chart, Series};
@@ -58,6 +58,10 @@ pub struct RunConfig {
     /// while training (the probe and the export see the whole network); 0 in older runs.
     #[serde(default)]
     pub dropout: f64,
+    /// `--init DIR`: the run starts from the synthesis exported in DIR (its shape and any
+    /// standardisation folded into it are DIR's) instead of from random weights.
+    #[serde(default)]
+    pub init: Option<PathBuf>,
 }
 
 impl RunConfig {
@@ -189,7 +193,7 @@ pub fn scheduled_learning_rate(
 }
 
 /// Weights of the synthesis loss's position terms, each against the 6D rotation MSE
-/// (`--pos-weight`, `--hand-weight`, `--velocity-weight`). The rotations alone leave the hands
+/// (`--pos-weight`, `--pos-distance-weight`, `--hand-weight`, `--velocity-weight`). The rotations alone leave the hands
 /// 12–15 cm from the controllers that are the network's input: an error at the shoulder
 /// costs the same as one at the wrist, and nothing says where the chain ends up.
 #[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -197,6 +201,10 @@ pub struct SynthesisLoss {
     /// L_pos: every joint's position (m²) through FK on the window's body, hung from the
     /// observed head as the runtime hangs it.
     pub pos: f64,
+    /// L_pos as the metric measures it: the joints' mean distance (m), softened
+    /// ([`position_distance_loss`]); 0 in runs made before it existed.
+    #[serde(default)]
+    pub pos_distance: f64,
     /// The two wrists' positions again (m²).
     pub hand: f64,
     /// Joint velocities (m/s, squared) against the ground truth's: the regression variant's
@@ -208,11 +216,13 @@ impl SynthesisLoss {
     fn from_args(args: &[&str]) -> Result<Self> {
         let loss = Self {
             pos: number(args, "--pos-weight", 0.0)?,
+            pos_distance: number(args, "--pos-distance-weight", 0.0)?,
             hand: number(args, "--hand-weight", 0.0)?,
             velocity: number(args, "--velocity-weight", 0.0)?,
         };
         for (name, w) in [
             ("--pos-weight", loss.pos),
+            ("--pos-distance-weight", loss.pos_distance),
             ("--hand-weight", loss.hand),
             ("--velocity-weight", loss.velocity),
         ] {
@@ -224,7 +234,7 @@ impl SynthesisLoss {
     }
 
     fn uses_positions(&self) -> bool {
-        self.pos > 0.0 || self.hand > 0.0 || self.velocity > 0.0
+        self.pos > 0.0 || self.pos_distance > 0.0 || self.hand > 0.0 || self.velocity > 0.0
     }
 
     /// The whole loss of predicted clean motion `pred` `[B, W, 132]` on `batch`.
@@ -238,11 +248,16 @@ impl SynthesisLoss {
         let n = b * w;
         let offsets = frame_offsets(batch, &device);
         let (rel, _) = forward_kinematics(pred.reshape([n, MOTION_DIM]), offsets);
-        let placed = place_on_head(rel, observed_head(batch, &device));
+        let head = observed_head(batch, &device);
+        let placed = place_on_head(rel.clone(), head.clone());
         let truth = tensor(batch.positions.clone(), [n, NUM_JOINTS, 3], &device);
         let mut loss = rot;
         if self.pos > 0.0 {
             loss = loss + mse(placed.clone(), truth.clone()) * self.pos as f32;
+        }
+        if self.pos_distance > 0.0 {
+            let distance = position_distance_loss(rel, head, truth.clone());
+            loss = loss + distance * self.pos_distance as f32;
         }
         if self.hand > 0.0 {
             let hands = |t: Tensor<3>| t.narrow(1, HANDS[0], HANDS.len());
@@ -539,10 +554,16 @@ pub fn synthesis(args: &[&str]) -> Result<()> {
 
     let ckpt = Checkpoint::new(&out)?;
     let mut state = ckpt.state();
-    let fresh = backend.start(
-        SynthesisNet::new(c, config.dropout, &initial_weights_device(config.seed)),
-        &device,
-    );
+    let mut start = SynthesisNet::new(c, config.dropout, &initial_weights_device(config.seed));
+    if let Some(dir) = &config.init {
+        let path = dir.join("synthesis.safetensors");
+        let weights = Weights::from_safetensors(&error::read(&path)?)
+            .map_err(|e| Error::content(&path, e))?;
+        start
+            .import(&weights)
+            .map_err(|e| Error::content(&path, e))?;
+    }
+    let fresh = backend.start(start, &device);
     let (mut model, mut optim) = ckpt.resume(&state, fresh, optimizer(config.weight_decay))?;
     let alphas = cosine_alphas_cumprod(c.diffusion_steps);
     let log_path = out.join("log.csv");
@@ -663,15 +684,25 @@ fn configure_synthesis(args: &[&str], out: &Path) -> Result<RunConfig> {
         c.iterations = number(args, "--iters", c.iterations)?;
         c
     } else {
-        let mut model = preset(flag(args, "--preset").unwrap_or("realtime"))?;
-        model.latent = number(args, "--latent", model.latent)?;
-        model.blocks = number(args, "--blocks", model.blocks)?;
-        model.window = number(args, "--window", model.window)?;
-        model.sampling_steps = number(args, "--sampling-steps", model.sampling_steps)?;
-        model.reference_head_height = match flag(args, "--size-invariant").unwrap_or("off") {
-            "on" => Some(standing_head_height(&Skeleton::default())),
-            "off" => None,
-            other => return Err(format!("--size-invariant: `{other}` is not on or off").into()),
+        let init = flag(args, "--init").map(PathBuf::from);
+        let model = match &init {
+            Some(dir) => init_config(args, dir)?,
+            None => {
+                let mut model = preset(flag(args, "--preset").unwrap_or("realtime"))?;
+                model.latent = number(args, "--latent", model.latent)?;
+                model.blocks = number(args, "--blocks", model.blocks)?;
+                model.window = number(args, "--window", model.window)?;
+                model.sampling_steps = number(args, "--sampling-steps", model.sampling_steps)?;
+                model.reference_head_height = match flag(args, "--size-invariant").unwrap_or("off")
+                {
+                    "on" => Some(standing_head_height(&Skeleton::default())),
+                    "off" => None,
+                    other => {
+                        return Err(format!("--size-invariant: `{other}` is not on or off").into())
+                    }
+                };
+                model
+            }
         };
         model.validate()?;
         RunConfig {
@@ -689,6 +720,7 @@ fn configure_synthesis(args: &[&str], out: &Path) -> Result<RunConfig> {
             balance: number(args, "--balance", 0.0)?,
             weight_decay: number(args, "--weight-decay", 0.0)?,
             dropout: number(args, "--dropout", 0.0)?,
+            init,
         }
     };
     WindowSampler::check_balance(config.balance)?;
@@ -704,6 +736,31 @@ fn configure_synthesis(args: &[&str], out: &Path) -> Result<RunConfig> {
     }
     error::write_json(&config_path, &config)?;
     Ok(config)
+}
+
+/// `--init DIR`'s network: DIR's own shape. Its standardisation is folded into its weights,
+/// so the shape flags and `--normalize on` beside it are errors, not silently ignored.
+fn init_config(args: &[&str], dir: &Path) -> Result<SynthesisConfig> {
+    let shape_flags = [
+        "--preset",
+        "--latent",
+        "--blocks",
+        "--window",
+        "--sampling-steps",
+        "--size-invariant",
+    ];
+    if let Some(name) = shape_flags.iter().find(|f| flag(args, f).is_some()) {
+        let dir = dir.display();
+        return Err(
+            format!("--init takes the shape of the synthesis in {dir}: leave {name} out").into(),
+        );
+    }
+    if normalize_flag(args)? {
+        return Err(
+            "--init weights have their standardisation folded in: leave --normalize off".into(),
+        );
+    }
+    error::read_json(&dir.join("synthesis.json"))
 }
 
 /// The dataset's splits and the windows a synthesis run draws from and validates on.

@@ -94,6 +94,20 @@ fn malformed_input_is_a_clear_error_not_a_panic() {
         "-1",
     ]);
     assert!(!ok && err.contains("--weight-decay must be ≥ 0"), "{err}");
+    let synthesis = |flags: &[&str]| {
+        let run = run.to_str().unwrap();
+        xrmbt(&[&["train", "synthesis", "--data", "d", "--out", run], flags].concat())
+    };
+    let (ok, _, err) = synthesis(&["--pos-distance-weight", "-1"]);
+    assert!(
+        !ok && err.contains("--pos-distance-weight must be a number ≥ 0"),
+        "{err}"
+    );
+    let (ok, _, err) = synthesis(&["--init", "pkg/models/default", "--latent", "64"]);
+    assert!(
+        !ok && err.contains("--init takes the shape") && err.contains("--latent"),
+        "{err}"
+    );
     let (ok, _, err) = xrmbt(&[
         "train",
         "spc-mpe",
@@ -326,9 +340,40 @@ fn the_synthesis_overfits_one_clip() {
         .map(|v| v.parse().unwrap())
         .collect();
     let column = |name: &str| last[header.iter().position(|h| *h == name).unwrap()];
-    std::fs::remove_dir_all(&root).ok();
     let (mpjre, hand) = (column("train_mpjre_deg"), column("train_hand_cm"));
     eprintln!("one clip after {iters} steps: MPJRE {mpjre:.2}°, hand {hand:.2} cm");
+    // `--init`: a run continued from the exported weights starts where they are. One step at a
+    // learning rate too small to move them fits the clip as they do; from random weights it
+    // would be 10°+ off.
+    let continued = root.join("continued");
+    let (ok, _, err) = xrmbt(&[
+        "train",
+        "synthesis",
+        "--data",
+        data.to_str().unwrap(),
+        "--out",
+        continued.to_str().unwrap(),
+        "--init",
+        run.to_str().unwrap(),
+        "--pos-distance-weight",
+        "1",
+        "--lr",
+        "1e-12",
+        "--iters",
+        "1",
+        "--eval-every",
+        "1",
+    ]);
+    assert!(ok, "{err}");
+    let log = std::fs::read_to_string(continued.join("log.csv")).unwrap();
+    let line = log.lines().last().unwrap().split(',');
+    let continued_mpjre: f64 = line
+        .clone()
+        .nth(header.iter().position(|h| *h == "train_mpjre_deg").unwrap())
+        .unwrap()
+        .parse()
+        .unwrap();
+    std::fs::remove_dir_all(&root).ok();
     assert!(
         mpjre <= 3.0,
         "MPJRE {mpjre:.2}° on the clip it was trained on"
@@ -336,5 +381,9 @@ fn the_synthesis_overfits_one_clip() {
     assert!(
         hand <= 1.0,
         "hand PE {hand:.2} cm on the clip it was trained on"
+    );
+    assert!(
+        (continued_mpjre - mpjre).abs() <= 0.02,
+        "continued from the weights: MPJRE {continued_mpjre:.2}°, the weights {mpjre:.2}°"
     );
 }

@@ -1,6 +1,6 @@
 //! AGRoL's DiffMLP in burn (the inference twin is `xrmbt_nn::synthesis`).
 
-use super::layers::{export_linear, MlpBlock};
+use super::layers::{export_linear, import_linear, MlpBlock};
 use burn::module::Module;
 use burn::nn::{Linear, LinearConfig};
 use burn::prelude::*;
@@ -54,6 +54,18 @@ impl SynthesisNet {
             h = block.forward(h, Some(e.clone()));
         }
         self.output.forward(h)
+    }
+
+    /// Take the exported weights `w` (as [`Self::to_weights`] writes them) of a network of
+    /// this configuration.
+    pub fn import(&mut self, w: &Weights) -> Result<(), xrmbt_nn::weights::WeightsError> {
+        import_linear(&mut self.input, w, "input")?;
+        import_linear(&mut self.sparse, w, "sparse")?;
+        import_linear(&mut self.concat, w, "concat")?;
+        for (i, b) in self.blocks.iter_mut().enumerate() {
+            b.import(w, &format!("blocks.{i}"))?;
+        }
+        import_linear(&mut self.output, w, "output")
     }
 
     /// The weights in `xrmbt-nn`'s names and layouts.
@@ -118,6 +130,34 @@ mod tests {
         let sp_cpu = super::super::layers::values(sp.clone());
         whole.denoise(&x_cpu, &sp_cpu, 0, &mut whole.scratch(), &mut out);
         assert!(max_diff(&pass(&frozen), &out) < 1e-4);
+    }
+
+    #[test]
+    fn imported_weights_are_the_exported_ones() {
+        let device = Device::flex();
+        let c = SynthesisConfig {
+            latent: 16,
+            blocks: 2,
+            window: 4,
+            diffusion_steps: 1000,
+            sampling_steps: 1,
+            diffusion: false,
+            reference_head_height: None,
+        };
+        let shipped = SynthesisNet::new(&c, 0.0, &device).to_weights();
+        let mut fresh = SynthesisNet::new(&c, 0.0, &device);
+        assert_ne!(
+            fresh.to_weights().to_safetensors().unwrap(),
+            shipped.to_safetensors().unwrap()
+        );
+        fresh.import(&shipped).unwrap();
+        assert_eq!(
+            fresh.to_weights().to_safetensors().unwrap(),
+            shipped.to_safetensors().unwrap()
+        );
+        // Another configuration's weights are an error, not a silent partial load.
+        let mut deeper = SynthesisNet::new(&SynthesisConfig { blocks: 3, ..c }, 0.0, &device);
+        assert!(deeper.import(&shipped).is_err());
     }
 
     /// The CPU inference code reproduces burn's forward pass on the exported weights.
