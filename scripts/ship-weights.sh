@@ -22,7 +22,19 @@ out, synth, spcmpe = sys.argv[1:4]
 def state(run):
     p = os.path.join(run, "checkpoint", "state.json")
     return json.load(open(p)) if os.path.exists(p) else {}
-# A shipped directory has no checkpoint: its step counts are in its own manifest.
+def steps(run, key):
+    """A run's steps plus those of the weights it continued (`--init`); a shipped directory's
+    from its manifest."""
+    if run is None:
+        return 0
+    done = state(run).get("step")
+    if done is None:
+        p = os.path.join(run, "model.json")
+        return json.load(open(p)).get("trained", {}).get(key) if os.path.exists(p) else None
+    p = os.path.join(run, "run.json")
+    before = steps(json.load(open(p)).get("init") if os.path.exists(p) else None, key)
+    return done + before if before is not None else None
+# Re-shipping into a directory keeps its counts where the runs no longer have theirs.
 old = os.path.join(out, "model.json")
 old = json.load(open(old)).get("trained", {}) if os.path.exists(old) else {}
 manifest = {
@@ -31,7 +43,11 @@ manifest = {
     "networks": {n: {"config": f"{n}.json", "weights": f"{n}.safetensors"} for n in ("synthesis", "spc", "mpe")},
     "skeleton": "canonical 22-joint SMPL order (xrmbt-core JOINT_NAMES), T-pose rest, Y up, facing -Z",
     "rotations": "6D (first two matrix columns) per joint; pelvis in the heading frame of the window's last frame",
-    "trained": {"synthesis_steps": state(synth).get("step", old.get("synthesis_steps")), "spc_mpe_steps": state(spcmpe).get("step")},
+    "trained": {
+        key: n if n is not None else old.get(key)
+        for key, n in (("synthesis_steps", steps(synth, "synthesis_steps")),
+                       ("spc_mpe_steps", steps(spcmpe, "spc_mpe_steps")))
+    },
 }
 json.dump(manifest, open(os.path.join(out, "model.json"), "w"), indent=2)
 PY

@@ -53,8 +53,11 @@ test('a recording fine-tunes the shipped model and the npm package loads the res
     const unlabeled = last[header.indexOf('unlabeled_spc')];
     assert.ok(Number.isFinite(unlabeled) && unlabeled > 0, `unlabeled SPC-loss ${unlabeled}`);
     execFileSync(join(root, 'scripts/ship-weights.sh'), [model, join(work, 'run'), join(work, 'mine')], { cwd: root, stdio: 'ignore' });
+    // The manifest counts the shipped model's steps and the four it was continued for.
     const manifest = JSON.parse(readFileSync(join(work, 'mine/model.json'), 'utf8'));
-    assert.equal(manifest.trained.spc_mpe_steps, 4);
+    const start = JSON.parse(readFileSync(join(model, 'model.json'), 'utf8'));
+    assert.equal(manifest.trained.spc_mpe_steps, start.trained.spc_mpe_steps + 4);
+    assert.equal(manifest.trained.synthesis_steps, start.trained.synthesis_steps);
 
     // The app's side: the fine-tuned directory as `options.model`, beside the bundled one.
     const mine = await createBodyTracker({ backend: 'cpu', model: pathToFileURL(join(work, 'mine') + '/') });
