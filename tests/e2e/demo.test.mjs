@@ -58,10 +58,13 @@ for (const [mode, extra] of [['cpu', []], ['webgpu', ['--enable-unsafe-webgpu']]
         for (const runs of ['off', 'depth']) {
           const before = await page.evaluate(() => window.__xrmbtDemo.steps);
           await page.selectOption('#mirror-twin', runs);
-          const after = await (await page.waitForFunction((n) => {
+          // A frame's twin time is a difference of the page's clock, which the browser coarsens
+          // (to 0.1 ms): a cheap frame can read 0. So 'depth' waits for a frame that shows its
+          // twin's time; one that never runs it times out here.
+          const after = await (await page.waitForFunction(({ n, runs }) => {
             const d = window.__xrmbtDemo;
-            return d.steps > n + 10 ? d : null;
-          }, before, { timeout: 120_000, polling: 500 })).jsonValue();
+            return d.steps > n + 10 && (runs === 'off' || d.twinMs > 0) ? d : null;
+          }, { n: before, runs }, { timeout: 120_000, polling: 500 })).jsonValue();
           assert.equal(after.mirrorTwin, runs);
           assert.ok(runs === 'off' ? after.twinMs === 0 : after.twinMs > 0, `${runs}: twin ${after.twinMs} ms`);
         }
