@@ -1,6 +1,6 @@
 //! The `xrmbt` command line as a user (and the checks) call it.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::Command;
 
 fn xrmbt(args: &[&str]) -> (bool, String, String) {
@@ -269,6 +269,16 @@ fn a_refit_build_trains_on_the_validation_subjects_too() {
 /// the position loss, the export the runtime loads) learns one short walk of a training
 /// subject — MPJRE ≤ 3° and hand PE ≤ 1 cm on the windows of that walk, on the body it was
 /// simulated with, measured by the trainer's probe on the exported network.
+/// `column` of the last line of `run`'s training log.
+fn last_logged(run: &Path, column: &str) -> f64 {
+    let log = std::fs::read_to_string(run.join("log.csv")).unwrap();
+    let header: Vec<&str> = log.lines().next().unwrap().split(',').collect();
+    let last: Vec<&str> = log.lines().last().unwrap().split(',').collect();
+    last[header.iter().position(|h| *h == column).unwrap()]
+        .parse()
+        .unwrap()
+}
+
 #[test]
 fn the_synthesis_overfits_one_clip() {
     let Some(m) = mocap_and_body_model() else {
@@ -330,17 +340,10 @@ fn the_synthesis_overfits_one_clip() {
         iters,
     ]);
     assert!(ok, "{err}");
-    let log = std::fs::read_to_string(run.join("log.csv")).unwrap();
-    let header: Vec<&str> = log.lines().next().unwrap().split(',').collect();
-    let last: Vec<f64> = log
-        .lines()
-        .last()
-        .unwrap()
-        .split(',')
-        .map(|v| v.parse().unwrap())
-        .collect();
-    let column = |name: &str| last[header.iter().position(|h| *h == name).unwrap()];
-    let (mpjre, hand) = (column("train_mpjre_deg"), column("train_hand_cm"));
+    let (mpjre, hand) = (
+        last_logged(&run, "train_mpjre_deg"),
+        last_logged(&run, "train_hand_cm"),
+    );
     eprintln!("one clip after {iters} steps: MPJRE {mpjre:.2}°, hand {hand:.2} cm");
     // `--init`: a run continued from the exported weights starts where they are. One step at a
     // learning rate too small to move them fits the clip as they do; from random weights it
@@ -365,14 +368,7 @@ fn the_synthesis_overfits_one_clip() {
         "1",
     ]);
     assert!(ok, "{err}");
-    let log = std::fs::read_to_string(continued.join("log.csv")).unwrap();
-    let line = log.lines().last().unwrap().split(',');
-    let continued_mpjre: f64 = line
-        .clone()
-        .nth(header.iter().position(|h| *h == "train_mpjre_deg").unwrap())
-        .unwrap()
-        .parse()
-        .unwrap();
+    let continued_mpjre = last_logged(&continued, "train_mpjre_deg");
     std::fs::remove_dir_all(&root).ok();
     assert!(
         mpjre <= 3.0,
