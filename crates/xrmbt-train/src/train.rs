@@ -193,9 +193,10 @@ pub fn scheduled_learning_rate(
 }
 
 /// Weights of the synthesis loss's position terms, each against the 6D rotation MSE
-/// (`--pos-weight`, `--pos-distance-weight`, `--hand-weight`, `--velocity-weight`). The rotations alone leave the hands
-/// 12–15 cm from the controllers that are the network's input: an error at the shoulder
-/// costs the same as one at the wrist, and nothing says where the chain ends up.
+/// (`--pos-weight`, `--pos-distance-weight`, `--hand-weight`, `--velocity-weight`). The
+/// rotations alone leave the hands 12–15 cm from the controllers that are the network's
+/// input: an error at the shoulder costs the same as one at the wrist, and nothing says where
+/// the chain ends up.
 #[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct SynthesisLoss {
     /// L_pos: every joint's position (m²) through FK on the window's body, hung from the
@@ -687,22 +688,7 @@ fn configure_synthesis(args: &[&str], out: &Path) -> Result<RunConfig> {
         let init = flag(args, "--init").map(PathBuf::from);
         let model = match &init {
             Some(dir) => init_config(args, dir)?,
-            None => {
-                let mut model = preset(flag(args, "--preset").unwrap_or("realtime"))?;
-                model.latent = number(args, "--latent", model.latent)?;
-                model.blocks = number(args, "--blocks", model.blocks)?;
-                model.window = number(args, "--window", model.window)?;
-                model.sampling_steps = number(args, "--sampling-steps", model.sampling_steps)?;
-                model.reference_head_height = match flag(args, "--size-invariant").unwrap_or("off")
-                {
-                    "on" => Some(standing_head_height(&Skeleton::default())),
-                    "off" => None,
-                    other => {
-                        return Err(format!("--size-invariant: `{other}` is not on or off").into())
-                    }
-                };
-                model
-            }
+            None => config_from_flags(args)?,
         };
         model.validate()?;
         RunConfig {
@@ -736,6 +722,21 @@ fn configure_synthesis(args: &[&str], out: &Path) -> Result<RunConfig> {
     }
     error::write_json(&config_path, &config)?;
     Ok(config)
+}
+
+/// A new network's shape: `--preset` and the flags that change it.
+fn config_from_flags(args: &[&str]) -> Result<SynthesisConfig> {
+    let mut model = preset(flag(args, "--preset").unwrap_or("realtime"))?;
+    model.latent = number(args, "--latent", model.latent)?;
+    model.blocks = number(args, "--blocks", model.blocks)?;
+    model.window = number(args, "--window", model.window)?;
+    model.sampling_steps = number(args, "--sampling-steps", model.sampling_steps)?;
+    model.reference_head_height = match flag(args, "--size-invariant").unwrap_or("off") {
+        "on" => Some(standing_head_height(&Skeleton::default())),
+        "off" => None,
+        other => return Err(format!("--size-invariant: `{other}` is not on or off").into()),
+    };
+    Ok(model)
 }
 
 /// `--init DIR`'s network: DIR's own shape. Its standardisation is folded into its weights,
