@@ -16,7 +16,7 @@ use crate::model::normalization::DepthNormalization;
 use crate::model::spc::{label_centroids, SpcNet};
 use crate::recording::Recording;
 use crate::train::{
-    cosine_schedule, export_network, normalize_flag, number, open_log, plot, run_dir,
+    cosine_schedule, export_network, loss_weight, normalize_flag, number, open_log, plot, run_dir,
 };
 use crate::train::{
     frame_offsets, initial_weights_device, observed_head, scheduled_learning_rate, spread,
@@ -69,28 +69,15 @@ pub struct LossWeights {
 impl LossWeights {
     /// The weights the flags give (the paper's where a flag is absent), each a number ≥ 0.
     fn from_args(args: &[&str]) -> Result<Self> {
-        let weights = Self {
+        Ok(Self {
             rot: 1.0,
-            pos: number(args, "--pos-weight", 0.01)?,
-            ce: number(args, "--ce-weight", 0.1)?,
-            spc: number(args, "--spc-weight", 0.01)?,
-            pc: number(args, "--pc-weight", 0.0)?,
-            pos_lower: number(args, "--pos-lower-weight", 0.0)?,
-            pos_distance: number(args, "--pos-distance-weight", 0.0)?,
-        };
-        for (name, w) in [
-            ("--pos-weight", weights.pos),
-            ("--ce-weight", weights.ce),
-            ("--spc-weight", weights.spc),
-            ("--pc-weight", weights.pc),
-            ("--pos-lower-weight", weights.pos_lower),
-            ("--pos-distance-weight", weights.pos_distance),
-        ] {
-            if !(w.is_finite() && w >= 0.0) {
-                return Err(format!("{name} must be a number ≥ 0, got {w}").into());
-            }
-        }
-        Ok(weights)
+            pos: loss_weight(args, "--pos-weight", 0.01)?,
+            ce: loss_weight(args, "--ce-weight", 0.1)?,
+            spc: loss_weight(args, "--spc-weight", 0.01)?,
+            pc: loss_weight(args, "--pc-weight", 0.0)?,
+            pos_lower: loss_weight(args, "--pos-lower-weight", 0.0)?,
+            pos_distance: loss_weight(args, "--pos-distance-weight", 0.0)?,
+        })
     }
 }
 

@@ -215,23 +215,12 @@ pub struct SynthesisLoss {
 
 impl SynthesisLoss {
     fn from_args(args: &[&str]) -> Result<Self> {
-        let loss = Self {
-            pos: number(args, "--pos-weight", 0.0)?,
-            pos_distance: number(args, "--pos-distance-weight", 0.0)?,
-            hand: number(args, "--hand-weight", 0.0)?,
-            velocity: number(args, "--velocity-weight", 0.0)?,
-        };
-        for (name, w) in [
-            ("--pos-weight", loss.pos),
-            ("--pos-distance-weight", loss.pos_distance),
-            ("--hand-weight", loss.hand),
-            ("--velocity-weight", loss.velocity),
-        ] {
-            if !(w.is_finite() && w >= 0.0) {
-                return Err(format!("{name} must be a number ≥ 0, got {w}").into());
-            }
-        }
-        Ok(loss)
+        Ok(Self {
+            pos: loss_weight(args, "--pos-weight", 0.0)?,
+            pos_distance: loss_weight(args, "--pos-distance-weight", 0.0)?,
+            hand: loss_weight(args, "--hand-weight", 0.0)?,
+            velocity: loss_weight(args, "--velocity-weight", 0.0)?,
+        })
     }
 
     fn uses_positions(&self) -> bool {
@@ -377,6 +366,20 @@ pub fn number<T: std::str::FromStr>(args: &[&str], name: &str, default: T) -> Re
         v.parse()
             .map_err(|_| format!("{name}: `{v}` is not a valid number").into())
     })
+}
+
+/// A loss term's weight `name` (`default` where the flag is absent): a number ≥ 0, else a
+/// clear error rather than a run trained on it.
+pub fn loss_weight<T>(args: &[&str], name: &str, default: T) -> Result<T>
+where
+    T: std::str::FromStr + Copy + Into<f64> + std::fmt::Display,
+{
+    let w = number(args, name, default)?;
+    let v: f64 = w.into();
+    if !(v.is_finite() && v >= 0.0) {
+        return Err(format!("{name} must be a number ≥ 0, got {w}").into());
+    }
+    Ok(w)
 }
 
 pub fn tensor<const D: usize>(v: Vec<f32>, shape: [usize; D], device: &Device) -> Tensor<D> {
