@@ -314,21 +314,24 @@ pub fn build(args: &[&str]) -> Result<()> {
         .collect::<Result<_>>()?;
     let seed = parse("--seed", 1)?;
     let threads = parse("--threads", 2)?.max(1) as usize;
+    // `--sensor quest3`: the labelled data seen through the Quest-like sensor, the one the
+    // unlabeled recordings use (a bound on what fine-tuning on them can reach).
+    let sensor = sensor_config(args, BodyFilter::default().radius)?;
     // The depth-simulation ablation: the paper's plain surface sampling instead of the
     // headset-rendered depth (same noise, body filter and P points after it).
-    let mut sensor = match flag(args, "--depth").unwrap_or("rendered") {
-        "rendered" => SensorConfig::default(),
+    let sensor = match flag(args, "--depth").unwrap_or("rendered") {
+        "rendered" => sensor,
+        "surface" if sensor.stereo.is_some() => {
+            return Err("--depth surface samples the default sensor, not --sensor quest3".into())
+        }
         "surface" => SensorConfig {
             mode: DepthMode::Surface {
                 count: parse("--surface-points", 1000)? as usize,
             },
-            ..SensorConfig::default()
+            ..sensor
         },
         other => return Err(format!("--depth: `{other}` is not rendered or surface").into()),
     };
-    if let Some(r) = body_radius_flag(args)? {
-        sensor.filter.radius = r;
-    }
     // Validation subjects go to val.bin; test subjects are left out of the dataset altogether.
     let split = match flag(args, "--split") {
         Some(file) => SubjectSplit::load(Path::new(file))?,
@@ -429,7 +432,7 @@ pub fn build(args: &[&str]) -> Result<()> {
         s.dedup();
         s
     };
-    let record = serde_json::json!({ "train": subjects(&train_seqs), "validation": subjects(&val_seqs), "refit": refit, "test_left_out": split.test, "seed": seed, "shapes_per_clip": shapes, "speeds": speeds, "mirrored": true, "depth": format!("{:?}", sensor.mode), "body_radius": sensor.filter.radius });
+    let record = serde_json::json!({ "train": subjects(&train_seqs), "validation": subjects(&val_seqs), "refit": refit, "test_left_out": split.test, "seed": seed, "shapes_per_clip": shapes, "speeds": speeds, "mirrored": true, "depth": format!("{:?}", sensor.mode), "sensor": flag(args, "--sensor").unwrap_or("default"), "hand_cutout": sensor.stereo.map(|s| s.hand_cutout), "body_radius": sensor.filter.radius });
     error::write_json(&out.join("split.json"), &record)?;
     let train_frames = write_split(&out.join("train.bin"), train_seqs)?;
     let val_frames = write_split(&out.join("val.bin"), val_seqs)?;

@@ -70,6 +70,10 @@ fn malformed_input_is_a_clear_error_not_a_panic() {
     assert!(!ok && err.contains("--speeds: `-0.5`"), "{err}");
     let (ok, _, err) = build("--body-radius", "-1");
     assert!(!ok && err.contains("--body-radius: `-1`"), "{err}");
+    let (ok, _, err) = build("--sensor", "kinect");
+    assert!(!ok && err.contains("--sensor: sensor `kinect`"), "{err}");
+    let (ok, _, err) = build("--hand-cutout", "0.05");
+    assert!(!ok && err.contains("only cut out of the quest3"), "{err}");
     for speed in ["0", "-1", "fast"] {
         let (ok, _, err) = xrmbt(&[
             "data",
@@ -217,7 +221,8 @@ fn render_writes_a_two_panel_png() {
 
 /// `data build --refit`: the validation subjects train too (the chosen recipe refit on every
 /// person but the test subjects); `val.bin` keeps them; the training split's other sequences
-/// are the plain build's, the same bodies in the same order.
+/// are the plain build's, the same bodies in the same order. `--sensor quest3`: the same
+/// people and motions, other depth points.
 #[test]
 fn a_refit_build_trains_on_the_validation_subjects_too() {
     let Some(m) = mocap_and_body_model() else {
@@ -236,13 +241,11 @@ fn a_refit_build_trains_on_the_validation_subjects_too() {
         std::os::unix::fs::symlink(m.join(dir).join(file), folder.join(file)).unwrap();
     }
     type Split = (Vec<String>, Vec<f32>);
-    let build = |name: &str, refit: bool| -> (Split, Split) {
+    let build = |name: &str, extra: &[&str]| -> (Split, Split) {
         let (mocap, out) = (root.join("mocap"), root.join(name));
         let mut args = vec!["data", "build", mocap.to_str().unwrap()];
         args.extend(["--out", out.to_str().unwrap()]);
-        if refit {
-            args.push("--refit");
-        }
+        args.extend(extra);
         let (ok, _, err) = xrmbt(&args);
         assert!(ok, "{err}");
         let read = |file: &str| {
@@ -251,9 +254,27 @@ fn a_refit_build_trains_on_the_validation_subjects_too() {
         };
         (read("train.bin"), read("val.bin"))
     };
-    let ((plain_clips, plain_train), (val_clips, plain_val)) = build("plain", false);
-    let ((refit_clips, refit_train), (refit_val_clips, refit_val)) = build("refit", true);
+    let ((plain_clips, plain_train), (val_clips, plain_val)) = build("plain", &[]);
+    let ((refit_clips, refit_train), (refit_val_clips, refit_val)) = build("refit", &["--refit"]);
+    let ((quest3_clips, quest3_train), _) = build("quest3", &["--sensor", "quest3"]);
+    let quest3_record = std::fs::read_to_string(root.join("quest3/split.json")).unwrap();
     std::fs::remove_dir_all(&root).ok();
+    // `--sensor quest3`: the same people and motions, seen through the other sensor.
+    let quest3_record: serde_json::Value = serde_json::from_str(&quest3_record).unwrap();
+    assert_eq!(quest3_record["sensor"], "quest3");
+    assert_eq!(quest3_clips, plain_clips);
+    assert_eq!(quest3_train.len(), plain_train.len());
+    let field = |name: &str, frames: &[f32]| -> Vec<f32> {
+        use xrmbt_sim::dataset::{field_offset, FRAME_FLOATS, LAYOUT};
+        let start = field_offset(name).unwrap();
+        let len = LAYOUT.iter().find(|(n, _)| *n == name).unwrap().1;
+        frames
+            .chunks(FRAME_FLOATS)
+            .flat_map(|f| f[start..start + len].to_vec())
+            .collect()
+    };
+    assert!(field("joint_positions", &quest3_train) == field("joint_positions", &plain_train));
+    assert!(field("points", &quest3_train) != field("points", &plain_train));
     assert_eq!(plain_clips, ["03_02", "03_02_mirror"]);
     assert_eq!(val_clips, ["08_01", "08_01_mirror"]);
     assert_eq!(
