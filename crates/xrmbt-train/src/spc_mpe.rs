@@ -117,6 +117,14 @@ pub struct SpcMpeRun {
     /// networks gives its MPE. 0: the window's own synthesis.
     #[serde(default)]
     pub mirrored_synthesis: f32,
+    /// `--synthesis-folds RUN,RUN…`: synthesis runs each trained on some of the training
+    /// subjects (`data build --split`); every training window gets its synthesis from a fold
+    /// that did not train on the window's subject, so the MPE learns to correct the errors
+    /// the synthesis makes on people it has not seen, as at runtime (the synthesis on its own
+    /// training windows is better than on new people). Validation and the export keep
+    /// `--synthesis`. Empty: every window's synthesis is `--synthesis`.
+    #[serde(default)]
+    pub synthesis_folds: Vec<PathBuf>,
     /// `--legs-in-view-share Q`: this share of each batch's windows is drawn from those whose
     /// last frame has at least [`LEGS_IN_VIEW_MIN_POINTS`] depth points on a lower leg (4 % of
     /// the training windows: the MPE otherwise rarely learns from depth that shows the legs);
@@ -222,11 +230,21 @@ impl Terms {
 /// Fresh synthesis samples `[B × W × 132]` for the batch's sparse windows (scaled to the
 /// network's reference size where it reads them so).
 pub fn synthesis_samples(net: &Synthesis, batch: &DepthBatch, rng: &mut Rng) -> Vec<f32> {
+    synthesis_samples_by(|_| net, batch, rng)
+}
+
+/// [`synthesis_samples`] with window `b`'s sample from `net(b)` (networks of one shape).
+pub fn synthesis_samples_by<'a>(
+    net: impl Fn(usize) -> &'a Synthesis,
+    batch: &DepthBatch,
+    rng: &mut Rng,
+) -> Vec<f32> {
     let w = batch.base.window;
-    let mut scratch = net.scratch();
+    let mut scratch = net(0).scratch();
     let mut out = vec![0.0f32; batch.base.size * w * MOTION_DIM];
     let mut sparse = vec![0.0f32; w * FEATURE_DIM];
     for b in 0..batch.base.size {
+        let net = net(b);
         sparse.copy_from_slice(&batch.base.sparse[b * w * FEATURE_DIM..(b + 1) * w * FEATURE_DIM]);
         let head_height = standing_head_height(&batch.base.skeleton(b));
         scale_positions(&mut sparse, net.config.input_scale(head_height));
@@ -610,7 +628,13 @@ pub fn train(args: &[&str]) -> Result<()> {
             .map(|_| data.draw(run.legs_in_view_share, &mut rng))
             .collect();
         let batch = data.train.depth_batch(&picks, w);
-        let mut y = synthesis_samples(&data.synthesis, &batch, &mut rng);
+        let mut y = if data.folds.is_empty() {
+            synthesis_samples(&data.synthesis, &batch, &mut rng)
+        } else {
+            let net =
+                |b: usize| &data.folds[data.fold_of_sequence[data.train.sequence_of(picks[b])]];
+            synthesis_samples_by(net, &batch, &mut rng)
+        };
         mirror_synthesis(
             &data.synthesis,
             &batch,
@@ -773,6 +797,8 @@ fn configure(args: &[&str], out: &Path) -> Result<SpcMpeRun> {
             balance: number(args, "--balance", 0.0)?,
             synthesis_noise: number(args, "--synthesis-noise", 0.0)?,
             mirrored_synthesis: number(args, "--mirrored-synthesis", 0.0)?,
+            synthesis_folds: flag(args, "--synthesis-folds")
+                .map_or(Vec::new(), |v| v.split(',').map(PathBuf::from).collect()),
             legs_in_view_share: number(args, "--legs-in-view-share", 0.0)?,
             label_balance: number(args, "--label-balance", 0.0)?,
             cosine: cosine_schedule(args)?,
@@ -813,6 +839,9 @@ fn configure(args: &[&str], out: &Path) -> Result<SpcMpeRun> {
         )
         .into());
     }
+    if !run.synthesis_folds.is_empty() && run.mirrored_synthesis > 0.0 {
+        return Err("--synthesis-folds with --mirrored-synthesis: choose one".into());
+    }
     if run.unlabeled.is_some() && run.unlabeled_batch == 0 {
         return Err("--unlabeled-batch must be ≥ 1".into());
     }
@@ -835,6 +864,10 @@ fn configure(args: &[&str], out: &Path) -> Result<SpcMpeRun> {
 /// sampler, the validation windows and (for the PC-loss) the body surface.
 struct SpcMpeData {
     synthesis: Synthesis,
+    /// `--synthesis-folds`: the fold syntheses, and for every training sequence the fold
+    /// that gives its windows their synthesis (empty without folds).
+    folds: Vec<Synthesis>,
+    fold_of_sequence: Vec<usize>,
     train: Split,
     val: Split,
     sampler: WindowSampler,
@@ -923,6 +956,54 @@ fn proportions_in(dir: Option<&Path>) -> Result<ProportionMap> {
     file.to_map().map_err(|e| Error::content(&path, e))
 }
 
+/// `--synthesis-folds`: each fold run's exported synthesis (the main one's shape) and the
+/// subjects it trained on (its data's `split.json`); for every training sequence, the first
+/// fold that did not train on its subject. A subject every fold trained on is an error.
+fn synthesis_folds(
+    dirs: &[PathBuf],
+    main: &SynthesisConfig,
+    train: &Split,
+) -> Result<(Vec<Synthesis>, Vec<usize>)> {
+    if dirs.is_empty() {
+        return Ok((Vec::new(), Vec::new()));
+    }
+    let mut folds = Vec::new();
+    let mut trained_on: Vec<Vec<String>> = Vec::new();
+    for dir in dirs {
+        let run: crate::train::RunConfig = error::read_json(&dir.join("run.json"))
+            .map_err(|e| format!("--synthesis-folds needs synthesis run directories: {e}"))?;
+        let sc: SynthesisConfig = error::read_json(&dir.join("synthesis.json"))?;
+        if sc != *main {
+            return Err(format!("{}: not the shape of --synthesis", dir.display()).into());
+        }
+        let path = dir.join("synthesis.safetensors");
+        let weights = Weights::from_safetensors(&error::read(&path)?)
+            .map_err(|e| Error::content(&path, e))?;
+        folds.push(Synthesis::load(&sc, &weights).map_err(|e| Error::content(&path, e))?);
+        let split: serde_json::Value = error::read_json(&run.data.join("split.json"))?;
+        let subjects = split["train"].as_array().map_or(Vec::new(), |a| {
+            a.iter()
+                .filter_map(|s| s.as_str().map(String::from))
+                .collect()
+        });
+        trained_on.push(subjects);
+    }
+    Ok((folds, out_of_fold(train.subjects(), &trained_on)?))
+}
+
+/// For every sequence's subject, the first fold whose training subjects do not include it.
+fn out_of_fold(subjects: &[String], trained_on: &[Vec<String>]) -> Result<Vec<usize>> {
+    subjects
+        .iter()
+        .map(|subject| {
+            trained_on
+                .iter()
+                .position(|t| !t.contains(subject))
+                .ok_or_else(|| format!("--synthesis-folds: every fold trained on {subject}").into())
+        })
+        .collect()
+}
+
 impl SpcMpeData {
     fn open(run: &SpcMpeRun) -> Result<Self> {
         let sc: SynthesisConfig = error::read_json(&run.synthesis.join("synthesis.json"))?;
@@ -934,6 +1015,7 @@ impl SpcMpeData {
         let w = sc.window;
         let train = Split::open(&run.data.join("train.bin"))?;
         let val = Split::open(&run.data.join("val.bin"))?;
+        let (folds, fold_of_sequence) = synthesis_folds(&run.synthesis_folds, &sc, &train)?;
         let sampler = train
             .sampler(w, run.balance)
             .map_err(|e| Error::content(&run.data, e))?;
@@ -1002,6 +1084,8 @@ impl SpcMpeData {
         }
         Ok(Self {
             synthesis,
+            folds,
+            fold_of_sequence,
             train,
             val,
             sampler,
@@ -1232,6 +1316,21 @@ fn save(
 mod tests {
     use super::*;
     use crate::windows::Batch;
+
+    /// Each sequence is given a fold that did not train on its subject; a subject every fold
+    /// trained on is an error naming it.
+    #[test]
+    fn every_window_is_synthesised_by_a_fold_that_never_saw_its_subject() {
+        let names = |v: &[&str]| -> Vec<String> { v.iter().map(|s| s.to_string()).collect() };
+        let folds = [names(&["a", "b"]), names(&["c"])];
+        let picked = out_of_fold(&names(&["a", "c", "b", "d"]), &folds).unwrap();
+        assert_eq!(picked, [1, 0, 1, 0]);
+        let err = out_of_fold(&names(&["a"]), &[names(&["a"]), names(&["a", "c"])]);
+        assert!(err
+            .unwrap_err()
+            .to_string()
+            .contains("every fold trained on a"));
+    }
 
     /// The synthesis noise moves each window by one offset on all its frames, windows apart.
     #[test]

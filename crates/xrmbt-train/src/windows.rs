@@ -25,6 +25,8 @@ pub struct Split {
     ranges: Vec<(usize, usize)>,
     /// Bone offsets (22 × 3) of every sequence's body.
     skeletons: Vec<Vec<f32>>,
+    /// Every sequence's subject (empty for recordings: nobody is named).
+    subjects: Vec<String>,
     /// The 3-point IK baseline's legs per frame (`LEG_FEATURE_DIM` each), run over each
     /// sequence from its first frame as the runtime runs it over a session.
     ik_legs: Vec<f32>,
@@ -183,10 +185,12 @@ impl Split {
             .iter()
             .map(|s| s.skeleton.iter().flatten().copied().collect())
             .collect();
+        let subjects = header.sequences.iter().map(|s| s.subject.clone()).collect();
         let mut split = Self {
             values,
             ranges,
             skeletons,
+            subjects,
             ik_legs: Vec::new(),
             position_reference: None,
         };
@@ -209,6 +213,7 @@ impl Split {
             values: Vec::new(),
             ranges: Vec::new(),
             skeletons: Vec::new(),
+            subjects: Vec::new(),
             ik_legs: Vec::new(),
             position_reference: None,
         };
@@ -415,7 +420,13 @@ impl Split {
         out
     }
 
-    fn sequence_of(&self, frame: usize) -> usize {
+    /// Every sequence's subject, in order.
+    pub fn subjects(&self) -> &[String] {
+        &self.subjects
+    }
+
+    /// The index of the sequence a window starting at `frame` lies in.
+    pub fn sequence_of(&self, frame: usize) -> usize {
         self.ranges
             .iter()
             .position(|&(s, n)| frame >= s && frame < s + n)
