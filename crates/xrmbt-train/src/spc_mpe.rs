@@ -125,6 +125,12 @@ pub struct SpcMpeRun {
     /// `--synthesis`. Empty: every window's synthesis is `--synthesis`.
     #[serde(default)]
     pub synthesis_folds: Vec<PathBuf>,
+    /// `--out-of-fold-share Q`: with folds, this share of the training windows takes a
+    /// fold's synthesis and the rest `--synthesis` (1: every window a fold's). A fold trained
+    /// on fewer people errs more than the runtime's synthesis; the share sets how much of
+    /// that larger error the MPE learns to correct.
+    #[serde(default = "one")]
+    pub out_of_fold_share: f32,
     /// `--legs-in-view-share Q`: this share of each batch's windows is drawn from those whose
     /// last frame has at least [`LEGS_IN_VIEW_MIN_POINTS`] depth points on a lower leg (4 % of
     /// the training windows: the MPE otherwise rarely learns from depth that shows the legs);
@@ -631,8 +637,15 @@ pub fn train(args: &[&str]) -> Result<()> {
         let mut y = if data.folds.is_empty() {
             synthesis_samples(&data.synthesis, &batch, &mut rng)
         } else {
-            let net =
-                |b: usize| &data.folds[data.fold_of_sequence[data.train.sequence_of(picks[b])]];
+            // A share of 1 draws nothing, so such runs draw what they drew before the share.
+            let share = run.out_of_fold_share;
+            let folded: Vec<bool> = (0..run.batch)
+                .map(|_| share >= 1.0 || rng.uniform() < share)
+                .collect();
+            let net = |b: usize| match folded[b] {
+                true => &data.folds[data.fold_of_sequence[data.train.sequence_of(picks[b])]],
+                false => &data.synthesis,
+            };
             synthesis_samples_by(net, &batch, &mut rng)
         };
         mirror_synthesis(
@@ -799,6 +812,7 @@ fn configure(args: &[&str], out: &Path) -> Result<SpcMpeRun> {
             mirrored_synthesis: number(args, "--mirrored-synthesis", 0.0)?,
             synthesis_folds: flag(args, "--synthesis-folds")
                 .map_or(Vec::new(), |v| v.split(',').map(PathBuf::from).collect()),
+            out_of_fold_share: number(args, "--out-of-fold-share", 1.0)?,
             legs_in_view_share: number(args, "--legs-in-view-share", 0.0)?,
             label_balance: number(args, "--label-balance", 0.0)?,
             cosine: cosine_schedule(args)?,
@@ -841,6 +855,13 @@ fn configure(args: &[&str], out: &Path) -> Result<SpcMpeRun> {
     }
     if !run.synthesis_folds.is_empty() && run.mirrored_synthesis > 0.0 {
         return Err("--synthesis-folds with --mirrored-synthesis: choose one".into());
+    }
+    if !(0.0..=1.0).contains(&run.out_of_fold_share) {
+        return Err(format!(
+            "--out-of-fold-share {}: expected a share from 0 to 1",
+            run.out_of_fold_share
+        )
+        .into());
     }
     if run.unlabeled.is_some() && run.unlabeled_batch == 0 {
         return Err("--unlabeled-batch must be ≥ 1".into());
@@ -954,6 +975,10 @@ fn proportions_in(dir: Option<&Path>) -> Result<ProportionMap> {
     };
     let file: ProportionsFile = error::read_json(&path)?;
     file.to_map().map_err(|e| Error::content(&path, e))
+}
+
+fn one() -> f32 {
+    1.0
 }
 
 /// `--synthesis-folds`: each fold run's exported synthesis (the main one's shape) and the
