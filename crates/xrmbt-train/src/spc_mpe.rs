@@ -122,7 +122,8 @@ pub struct SpcMpeRun {
     /// that did not train on the window's subject, so the MPE learns to correct the errors
     /// the synthesis makes on people it has not seen, as at runtime (the synthesis on its own
     /// training windows is better than on new people). Validation and the export keep
-    /// `--synthesis`. Empty: every window's synthesis is `--synthesis`.
+    /// `--synthesis`. Empty: every window's synthesis is `--synthesis`. Negative on
+    /// validation with two folds (`docs/RESULTS.md`, thirty-third round).
     #[serde(default)]
     pub synthesis_folds: Vec<PathBuf>,
     /// `--out-of-fold-share Q`: with folds, this share of the training windows takes a
@@ -1005,13 +1006,12 @@ fn synthesis_folds(
         let weights = Weights::from_safetensors(&error::read(&path)?)
             .map_err(|e| Error::content(&path, e))?;
         folds.push(Synthesis::load(&sc, &weights).map_err(|e| Error::content(&path, e))?);
-        let split: serde_json::Value = error::read_json(&run.data.join("split.json"))?;
-        let subjects = split["train"].as_array().map_or(Vec::new(), |a| {
-            a.iter()
-                .filter_map(|s| s.as_str().map(String::from))
-                .collect()
-        });
-        trained_on.push(subjects);
+        #[derive(serde::Deserialize)]
+        struct Record {
+            train: Vec<String>,
+        }
+        let record: Record = error::read_json(&run.data.join("split.json"))?;
+        trained_on.push(record.train);
     }
     Ok((folds, out_of_fold(train.subjects(), &trained_on)?))
 }
