@@ -139,10 +139,7 @@ mod tests {
             latent: 16,
             blocks: 2,
             window: 4,
-            diffusion_steps: 1000,
-            sampling_steps: 1,
-            diffusion: false,
-            reference_head_height: None,
+            ..SynthesisConfig::regression()
         };
         let shipped = SynthesisNet::new(&c, 0.0, &device).to_weights();
         let mut fresh = SynthesisNet::new(&c, 0.0, &device);
